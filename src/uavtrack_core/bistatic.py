@@ -1,0 +1,79 @@
+"""Bistatic delay/Doppler measurement model, its Jacobian and the Jacobian's heading derivative.
+
+Transmitter at the origin, receivers (UAVs) at ``p_i`` with velocity ``u_i``;
+target state ``x = [p, v]``. With ``r0 = |p|``, ``d_i = p - p_i``, ``r_i = |d_i|``:
+
+    tau_i = r0 + r_i                                  (bistatic range sum, m)
+    f_i   = v.p / r0 + (v - u_i).d_i / r_i            (bistatic range rate, m/s)
+
+Measurement vector order is ``[tau_1..tau_N, f_1..f_N]``. All functions broadcast
+over leading dimensions of the receiver arrays (``(..., N, 2)``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _geometry(state, rx_pos):
+    p = state[:2]
+    r0 = np.sqrt(p @ p)
+    e0 = p / r0
+    d = p - rx_pos                                   # (..., N, 2)
+    ri = np.sqrt(np.einsum("...j,...j->...", d, d))  # (..., N)
+    ei = d / ri[..., None]
+    return p, r0, e0, d, ri, ei
+
+
+def measure(state: np.ndarray, rx_pos: np.ndarray, rx_vel: np.ndarray) -> np.ndarray:
+    """h(x) = [tau_1..tau_N, f_1..f_N] for receivers at ``rx_pos`` moving at ``rx_vel``."""
+    p, r0, e0, d, ri, ei = _geometry(state, rx_pos)
+    v = state[2:4]
+    tau = r0 + ri
+    f = (v @ p) / r0 + np.einsum("...j,...j->...", v - rx_vel, ei)
+    return np.concatenate([tau, f], axis=-1)
+
+
+def jacobian(state: np.ndarray, rx_pos: np.ndarray, rx_vel: np.ndarray) -> np.ndarray:
+    """H = dh/dx, shape (..., 2N, 4).
+
+    Delay rows ``[g_i, 0, 0]`` with ``g_i = e0 + e_i`` (unit vectors to the target
+    from base and receiver). Doppler rows ``[q_i, g_i]`` with
+    ``q_i = (I - e0 e0^T) v / r0 + (I - e_i e_i^T)(v - u_i) / r_i``.
+    """
+    p, r0, e0, d, ri, ei = _geometry(state, rx_pos)
+    v = state[2:4]
+    s = v - rx_vel
+    g = e0 + ei
+    q0 = (v - (v @ e0) * e0) / r0
+    qi = (s - np.einsum("...j,...j->...", s, ei)[..., None] * ei) / ri[..., None]
+    q = q0 + qi
+    zeros = np.zeros_like(g)
+    delay_rows = np.concatenate([g, zeros], axis=-1)
+    doppler_rows = np.concatenate([q, g], axis=-1)
+    return np.concatenate([delay_rows, doppler_rows], axis=-2)
+
+
+def jacobian_heading_derivative(state: np.ndarray, rx_pos: np.ndarray, rx_vel: np.ndarray,
+                                dpos_dpsi: np.ndarray, dvel_dpsi: np.ndarray):
+    """dH/dpsi_i for receiver i whose position and velocity move with its heading psi_i.
+
+    Only rows i (delay) and N+i (Doppler) of H depend on psi_i; this returns those
+    two rows' derivatives, each of shape (..., N, 4): ``d[delay row i]/dpsi_i`` and
+    ``d[Doppler row i]/dpsi_i``. With ``d' = -dp_i/dpsi``, ``s' = -du_i/dpsi``:
+    ``r' = e.d'``, ``e' = (d' - e r')/r``, ``g' = e'`` and
+    ``q' = (s' - (s'.e + s.e') e - (s.e) e')/r - q_i r'/r``.
+    """
+    p, r0, e0, d, ri, ei = _geometry(state, rx_pos)
+    v = state[2:4]
+    s = v - rx_vel
+    dd = -dpos_dpsi
+    ds = -dvel_dpsi
+    dr = np.einsum("...j,...j->...", ei, dd)
+    de = (dd - ei * dr[..., None]) / ri[..., None]
+    se = np.einsum("...j,...j->...", s, ei)
+    qi = (s - se[..., None] * ei) / ri[..., None]
+    dse = np.einsum("...j,...j->...", ds, ei) + np.einsum("...j,...j->...", s, de)
+    dq = (ds - dse[..., None] * ei - se[..., None] * de) / ri[..., None] - qi * (dr / ri)[..., None]
+    zeros = np.zeros_like(de)
+    return np.concatenate([de, zeros], axis=-1), np.concatenate([dq, de], axis=-1)

@@ -1,0 +1,38 @@
+# The paper's scenario (Zhan, Casbeer & Swindlehurst 2005, section IV) in ROS 2
+# params-file format. Every node reads it with `--ros-args --params-file FILE`;
+# the offline simulation reads the same file. Units are SI (m, s, rad), the
+# frame is ENU with the base station at the origin, headings are REP-103 yaw
+# (counter-clockwise from +x). Keys marked "choice" are not given by the paper.
+/**:
+  ros__parameters:
+    dt: 1.0                   # step length [s]
+    steps: 900                # steps per run
+    seed: 0                   # one seed spawns every random stream
+    controller: osa           # none | osa | mem | osa-global | mem-global
+    target:
+      initial_state: [1000.0, -1000.0, -15.0, 15.0]   # x, y [m], vx, vy [m/s]
+      process_noise_diag: [10.0, 10.0, 3.0, 3.0]      # Q diagonal; truth uses the filter's own Q (choice)
+    filter:
+      initial_covariance_diag: [100.0, 100.0, 25.0, 25.0]  # P0; estimate starts at x0 + N(0, P0) (choice)
+    uav:
+      speed: 10.0                                    # V [m/s]
+      turn_limit: 0.5235987755982988                 # C [rad/step], 30 degrees (choice)
+      initial_x: [250.0, 200.0]                      # one entry per UAV [m]
+      initial_y: [250.0, 200.0]
+      initial_heading: [0.8726646259971648, 0.5235987755982988]   # 5*pi/18, pi/6 [rad]
+    measurement:
+      delay_variance: 80.0       # s_tau^2 [m^2] (bistatic range sum)
+      doppler_variance: 10.0     # s_f^2 [m^2/s^2] (bistatic range rate)
+    gradient:                    # the paper's projected first-order search (choices)
+      max_iterations: 20
+      max_backtracks: 8
+      tolerance: 1.0e-6          # stop when the projected step is below this [rad]
+    global_search:               # osa-global / mem-global (choices)
+      grid_points: 41            # per UAV, across [-C, C]
+      max_candidates: 20000      # beyond grid_points^N, a Sobol set of this size
+    metrics:
+      divergence_threshold: 1000.0   # a run diverged if its final position error exceeds this [m]
+    system:                      # how the ROS graph runs (ignored by the offline simulation)
+      mode: lockstep             # lockstep: sim time, a step closes when its loop has; realtime: wall-clock steps
+      rate: 1.0                  # realtime speed-up: a step lasts dt / rate wall seconds
+      deadline_fraction: 0.5     # realtime: the base updates at this fraction of a step with what has arrived

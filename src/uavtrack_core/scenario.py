@@ -1,0 +1,344 @@
+"""The scenario: one ROS 2 params file holds every default; this module reads and validates it.
+
+The file has the ROS 2 params-file shape ``{"/**": {"ros__parameters": {...}}}``;
+nested keys flatten with dots (``uav.speed``), exactly as rclpy names them, so the
+nodes and the offline simulation read the same file and the same names.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+DEFAULT_SCENARIO_FILE = Path(str(resources.files("uavtrack_core") / "data" / "paper_scenario.yaml"))
+CONTROLLER_NAMES = ("none", "osa", "mem", "osa-global", "mem-global")
+MODES = ("lockstep", "realtime")
+#: Keys ROS itself accepts in any node's parameters; the core ignores them.
+ROS_RESERVED_KEYS = frozenset({"use_sim_time", "start_type_description_service"})
+
+
+class ScenarioError(ValueError):
+    """A scenario parameter is missing, unknown, of the wrong type or out of range."""
+
+    def __init__(self, message: str, key: str | None = None):
+        super().__init__(message)
+        self.key = key
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """Type, range and meaning of one parameter; nodes turn it into a ParameterDescriptor."""
+
+    name: str
+    kind: str  # "double" | "integer" | "string" | "double_array"
+    description: str
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False  # True: the bound itself is not allowed
+    high_open: bool = False
+    choices: tuple[str, ...] = ()
+    length: int | str | None = None  # for arrays: an int, or "uavs" (one entry per UAV)
+
+    def allowed(self) -> str:
+        """Human-readable statement of the allowed values."""
+        if self.choices:
+            return "one of " + ", ".join(self.choices)
+        parts = []
+        if self.low is not None or self.high is not None:
+            lo = "(" if self.low_open else "["
+            hi = ")" if self.high_open else "]"
+            low = "-inf" if self.low is None else f"{self.low:g}"
+            high = "inf" if self.high is None else f"{self.high:g}"
+            parts.append(f"in {lo}{low}, {high}{hi}")
+        if self.length == "uavs":
+            parts.append("one entry per UAV")
+        elif isinstance(self.length, int):
+            parts.append(f"{self.length} entries")
+        return (self.kind + " " + ", ".join(parts)).strip()
+
+    def check_number(self, value: float) -> bool:
+        if not math.isfinite(value):
+            return False
+        if self.low is not None and (value < self.low or (self.low_open and value == self.low)):
+            return False
+        if self.high is not None and (value > self.high or (self.high_open and value == self.high)):
+            return False
+        return True
+
+
+PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec("dt", "double", "step length [s]", 0.0, None, low_open=True),
+    ParamSpec("steps", "integer", "steps per run", 1, None),
+    ParamSpec("seed", "integer", "seed from which every random stream is spawned", 0, 2**63 - 1),
+    ParamSpec("controller", "string", "heading controller", choices=CONTROLLER_NAMES),
+    ParamSpec("target.initial_state", "double_array", "target x, y [m], vx, vy [m/s] at step 0", length=4),
+    ParamSpec("target.process_noise_diag", "double_array", "diagonal of Q (truth and filter)", 0.0, None, length=4),
+    ParamSpec("filter.initial_covariance_diag", "double_array", "diagonal of P0", 0.0, None, low_open=True, length=4),
+    ParamSpec("uav.speed", "double", "UAV speed V [m/s]", 0.0, None, low_open=True),
+    ParamSpec("uav.turn_limit", "double", "turn limit C [rad per step]", 0.0, math.pi, low_open=True),
+    ParamSpec("uav.initial_x", "double_array", "UAV x at step 0 [m]", length="uavs"),
+    ParamSpec("uav.initial_y", "double_array", "UAV y at step 0 [m]", length="uavs"),
+    ParamSpec("uav.initial_heading", "double_array", "UAV heading at step 0 [rad, REP-103 yaw]", length="uavs"),
+    ParamSpec("measurement.delay_variance", "double", "s_tau^2 [m^2]", 0.0, None, low_open=True),
+    ParamSpec("measurement.doppler_variance", "double", "s_f^2 [m^2/s^2]", 0.0, None, low_open=True),
+    ParamSpec("gradient.max_iterations", "integer", "projected-gradient iterations per step", 1, 10000),
+    ParamSpec("gradient.max_backtracks", "integer", "step halvings tried per iteration", 0, 60),
+    ParamSpec("gradient.tolerance", "double", "stop when the projected step is below this [rad]", 0.0, None, low_open=True),
+    ParamSpec("global_search.grid_points", "integer", "grid points per UAV across [-C, C]", 2, 100000),
+    ParamSpec("global_search.max_candidates", "integer", "largest candidate set evaluated per step", 2, 10_000_000),
+    ParamSpec("metrics.divergence_threshold", "double", "final position error above which a run diverged [m]", 0.0, None, low_open=True),
+    ParamSpec("system.mode", "string", "lockstep (sim time, loop-closed steps) or realtime (wall-clock steps)", choices=MODES),
+    ParamSpec("system.rate", "double", "realtime speed-up factor: a step lasts dt / rate seconds", 0.0, 1000.0, low_open=True),
+    ParamSpec("system.deadline_fraction", "double", "realtime: fraction of a step after which the base updates with what arrived", 0.0, 1.0, low_open=True, high_open=True),
+)
+PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in PARAMETERS}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Every number a run needs. Arrays are float64; positions are (N, 2)."""
+
+    dt: float
+    steps: int
+    seed: int
+    controller: str
+    target_initial_state: np.ndarray
+    process_noise_diag: np.ndarray
+    initial_covariance_diag: np.ndarray
+    uav_speed: float
+    turn_limit: float
+    uav_initial_positions: np.ndarray
+    uav_initial_headings: np.ndarray
+    delay_variance: float
+    doppler_variance: float
+    gradient_max_iterations: int
+    gradient_max_backtracks: int
+    gradient_tolerance: float
+    global_grid_points: int
+    global_max_candidates: int
+    divergence_threshold: float
+    mode: str = "lockstep"
+    rate: float = 1.0
+    deadline_fraction: float = 0.5
+    parameters: dict = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def n_uavs(self) -> int:
+        return int(self.uav_initial_positions.shape[0])
+
+    @property
+    def transition(self) -> np.ndarray:
+        """A of the constant-velocity model."""
+        from .target import transition_matrix
+
+        return transition_matrix(self.dt)
+
+    @property
+    def process_noise(self) -> np.ndarray:
+        return np.diag(self.process_noise_diag)
+
+    @property
+    def initial_covariance(self) -> np.ndarray:
+        return np.diag(self.initial_covariance_diag)
+
+    @property
+    def measurement_variances(self) -> np.ndarray:
+        """diag(R) in the order [tau_1..tau_N, f_1..f_N]."""
+        n = self.n_uavs
+        return np.concatenate([np.full(n, self.delay_variance), np.full(n, self.doppler_variance)])
+
+    def with_parameters(self, **overrides: Any) -> "Scenario":
+        """A new validated scenario with some dotted parameters replaced."""
+        merged = dict(self.parameters)
+        merged.update({k.replace("__", "."): v for k, v in overrides.items()})
+        return scenario_from_parameters(merged)
+
+
+def flatten_parameters(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested mapping to dotted keys, the way rclpy names parameters from a params file."""
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(flatten_parameters(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def read_params_file(path: str | os.PathLike) -> dict[str, Any]:
+    """The flattened ``/**`` ros__parameters of a ROS 2 params file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario file {path}: {exc.strerror or exc}") from exc
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"scenario file {path} is not valid YAML: {exc}") from exc
+    if not isinstance(document, Mapping):
+        raise ScenarioError(f"scenario file {path}: expected a mapping like '/**: {{ros__parameters: ...}}'")
+    section = document.get("/**")
+    if not isinstance(section, Mapping) or not isinstance(section.get("ros__parameters"), Mapping):
+        raise ScenarioError(f"scenario file {path}: no '/**: ros__parameters:' section")
+    return flatten_parameters(section["ros__parameters"])
+
+
+def _coerce(spec: ParamSpec, value: Any, n_uavs: int | None) -> Any:
+    """Check one value against its spec; return it in canonical Python form."""
+    where = f"parameter '{spec.name}'"
+    if spec.kind == "string":
+        if not isinstance(value, str):
+            raise ScenarioError(f"{where} must be a string ({spec.allowed()}), got {value!r}", spec.name)
+        if spec.choices and value not in spec.choices:
+            raise ScenarioError(f"{where} is {value!r}; allowed: {spec.allowed()}", spec.name)
+        return value
+    if spec.kind == "integer":
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise ScenarioError(f"{where} must be an integer ({spec.allowed()}), got {value!r}", spec.name)
+        if not spec.check_number(float(value)):
+            raise ScenarioError(f"{where} is {value}; allowed: {spec.allowed()}", spec.name)
+        return int(value)
+    if spec.kind == "double":
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise ScenarioError(f"{where} must be a number ({spec.allowed()}), got {value!r}", spec.name)
+        if not spec.check_number(float(value)):
+            raise ScenarioError(f"{where} is {value}; allowed: {spec.allowed()}", spec.name)
+        return float(value)
+    # double_array
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        raise ScenarioError(f"{where} must be a list of numbers ({spec.allowed()}), got {value!r}", spec.name)
+    items = list(value)
+    if any(isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) for v in items):
+        raise ScenarioError(f"{where} must hold numbers only, got {value!r}", spec.name)
+    arr = np.asarray(items, dtype=float)
+    expected = n_uavs if spec.length == "uavs" else spec.length
+    if expected is not None and arr.shape != (expected,):
+        raise ScenarioError(f"{where} has {arr.size} entries; expected {expected} ({spec.allowed()})", spec.name)
+    bad = [float(v) for v in arr if not spec.check_number(float(v))]
+    if bad:
+        raise ScenarioError(f"{where} holds {bad[0]}; allowed: {spec.allowed()}", spec.name)
+    return arr
+
+
+def scenario_from_parameters(params: Mapping[str, Any]) -> Scenario:
+    """Validate a complete flat parameter mapping and build the Scenario."""
+    unknown = sorted(k for k in params if k not in PARAMETER_SPECS and k not in ROS_RESERVED_KEYS)
+    if unknown:
+        known = ", ".join(PARAMETER_SPECS)
+        raise ScenarioError(f"unknown parameter '{unknown[0]}' (known: {known})", unknown[0])
+    missing = [name for name in PARAMETER_SPECS if name not in params]
+    if missing:
+        raise ScenarioError(f"parameter '{missing[0]}' is missing", missing[0])
+    xs = params["uav.initial_x"]
+    n_uavs = len(xs) if hasattr(xs, "__len__") and not isinstance(xs, str) else None
+    if n_uavs is not None and n_uavs < 1:
+        raise ScenarioError("parameter 'uav.initial_x' must list at least 1 UAV (N >= 1)", "uav.initial_x")
+    v = {name: _coerce(spec, params[name], n_uavs) for name, spec in PARAMETER_SPECS.items()}
+    canonical = {k: (val.tolist() if isinstance(val, np.ndarray) else val) for k, val in v.items()}
+    return Scenario(
+        dt=v["dt"],
+        steps=v["steps"],
+        seed=v["seed"],
+        controller=v["controller"],
+        target_initial_state=v["target.initial_state"],
+        process_noise_diag=v["target.process_noise_diag"],
+        initial_covariance_diag=v["filter.initial_covariance_diag"],
+        uav_speed=v["uav.speed"],
+        turn_limit=v["uav.turn_limit"],
+        uav_initial_positions=np.column_stack([v["uav.initial_x"], v["uav.initial_y"]]),
+        uav_initial_headings=v["uav.initial_heading"],
+        delay_variance=v["measurement.delay_variance"],
+        doppler_variance=v["measurement.doppler_variance"],
+        gradient_max_iterations=v["gradient.max_iterations"],
+        gradient_max_backtracks=v["gradient.max_backtracks"],
+        gradient_tolerance=v["gradient.tolerance"],
+        global_grid_points=v["global_search.grid_points"],
+        global_max_candidates=v["global_search.max_candidates"],
+        divergence_threshold=v["metrics.divergence_threshold"],
+        mode=v["system.mode"],
+        rate=v["system.rate"],
+        deadline_fraction=v["system.deadline_fraction"],
+        parameters=canonical,
+    )
+
+
+def load_scenario(path: str | os.PathLike | None = None, **overrides: Any) -> Scenario:
+    """Defaults from the packaged paper scenario, then ``path``'s keys, then ``overrides``.
+
+    ``overrides`` use dotted names with ``__`` for the dot (``uav__speed=12``) or
+    may be passed as a dict via ``load_scenario(path, **{"uav.speed": 12})``.
+    """
+    params = read_params_file(DEFAULT_SCENARIO_FILE)
+    if path is not None:
+        given = read_params_file(path)
+        unknown = sorted(k for k in given if k not in PARAMETER_SPECS and k not in ROS_RESERVED_KEYS)
+        if unknown:
+            raise ScenarioError(f"{path}: unknown parameter '{unknown[0]}'", unknown[0])
+        params.update(given)
+    params.update({k.replace("__", "."): val for k, val in overrides.items()})
+    return scenario_from_parameters(params)
+
+
+def default_formation(n_uavs: int) -> tuple[np.ndarray, np.ndarray]:
+    """Initial positions (N, 2) and headings (N,) for N UAVs.
+
+    N = 2 is the paper's pair. Otherwise the UAVs start evenly spaced on a circle
+    of radius 300 m about the base, the first at 45 degrees, each heading
+    counter-clockwise along the circle (heading = bearing + pi/2).
+    """
+    if n_uavs < 1:
+        raise ScenarioError(f"the number of UAVs must be at least 1, got {n_uavs}", "uavs")
+    if n_uavs == 2:
+        return np.array([[250.0, 250.0], [200.0, 200.0]]), np.array([5 * np.pi / 18, np.pi / 6])
+    bearings = np.pi / 4 + 2 * np.pi * np.arange(n_uavs) / n_uavs
+    positions = 300.0 * np.column_stack([np.cos(bearings), np.sin(bearings)])
+    headings = np.mod(bearings + np.pi / 2 + np.pi, 2 * np.pi) - np.pi
+    return positions, headings
+
+
+def with_formation(scenario: Scenario, n_uavs: int) -> Scenario:
+    """The scenario flown by ``n_uavs`` UAVs in the default formation."""
+    positions, headings = default_formation(n_uavs)
+    return scenario.with_parameters(**{
+        "uav.initial_x": positions[:, 0].tolist(),
+        "uav.initial_y": positions[:, 1].tolist(),
+        "uav.initial_heading": headings.tolist(),
+    })
+
+
+def params_document(scenario: Scenario) -> dict:
+    """The scenario as a ROS 2 params-file document (``/**: ros__parameters:``), nested by dots."""
+    tree: dict[str, Any] = {}
+    for name, value in scenario.parameters.items():
+        node = tree
+        *parents, leaf = name.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return {"/**": {"ros__parameters": tree}}
+
+
+def write_params_file(scenario: Scenario, path: str | os.PathLike) -> Path:
+    """Write the scenario as a params file atomically (temp file + rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as handle:
+            yaml.safe_dump(params_document(scenario), handle, sort_keys=False)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
