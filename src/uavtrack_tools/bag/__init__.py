@@ -1,0 +1,19 @@
+"""Recording and reading ROS 2 bags in rosbag2's MCAP layout, without rosbag2.
+
+- ``BagRecorder``: record a live graph from inside an rclpy node.
+- ``BagWriter``: the bag directory writer it uses.
+- ``read_bag`` / ``iter_messages`` / ``iter_mcap_ros2_messages`` / ``iter_raw_messages``: read back.
+- ``reindex_bag``: rebuild metadata.yaml, and a cut MCAP, after a crash.
+"""
+
+from .metadata import BagSummary, NotABag, TopicRecord, read_metadata
+from .reader import BagMessage, iter_mcap_ros2_messages, iter_messages, iter_raw_messages, mcap_statistics, read_bag
+from .recorder import BagRecorder
+from .reindex import ReindexResult, reindex_bag
+from .writer import BagExists, BagWriter
+
+__all__ = [
+    "BagExists", "BagMessage", "BagRecorder", "BagSummary", "BagWriter", "NotABag", "ReindexResult",
+    "TopicRecord", "iter_mcap_ros2_messages", "iter_messages", "iter_raw_messages", "mcap_statistics",
+    "read_bag", "read_metadata", "reindex_bag",
+]

@@ -1,0 +1,100 @@
+"""``uavtrack bag ...`` subcommands. Add a new one by registering it in ``register_bag_commands``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from .metadata import NotABag
+
+
+def register_bag_commands(subparsers, common: argparse.ArgumentParser) -> None:
+    """Add ``record``, ``info`` and ``reindex`` to the ``bag`` subparsers (``common``: shared options)."""
+    record = subparsers.add_parser(
+        "record", parents=[common], help="record topics into a rosbag2 MCAP bag",
+        description="Record topics into a rosbag2-layout bag directory with one MCAP file, like "
+                    "'ros2 bag record'. SIGINT or SIGTERM finalises the bag.")
+    record.add_argument("topics", nargs="*", metavar="TOPIC", help="topics to record")
+    record.add_argument("-a", "--all", action="store_true", help="record every topic, including ones that appear later")
+    record.add_argument("-o", "--output", help="bag directory to create (default: rosbag2_YYYY_MM_DD-HH_MM_SS)")
+    record.add_argument("-e", "--exclude", metavar="REGEX", help="with -a: skip topics matching this regex")
+    record.add_argument("--include-hidden-topics", action="store_true", help="with -a: record hidden topics too")
+    record.add_argument("--use-sim-time", action="store_true", help="log times from /clock instead of the wall clock")
+    record.add_argument("--compression", choices=["zstd", "lz4", "none"], default="zstd", help="MCAP chunk compression")
+    record.add_argument("--flush-period", type=float, default=0.5, metavar="S",
+                        help="close the current chunk at least this often (bounds the loss on SIGKILL)")
+    record.add_argument("--max-duration", type=float, metavar="S", help="stop by itself after S seconds")
+    record.set_defaults(handler=_record)
+
+    info = subparsers.add_parser("info", parents=[common], help="summarise a bag",
+                                 description="Print a bag's files, size, duration, time range and topics.")
+    info.add_argument("bag", metavar="DIR", help="bag directory")
+    info.set_defaults(handler=_info)
+
+    reindex = subparsers.add_parser(
+        "reindex", parents=[common], help="rebuild metadata.yaml (and a cut-off MCAP) of a bag",
+        description="Rebuild metadata.yaml from the MCAP file. An MCAP cut off by a crash is rewritten "
+                    "with every complete chunk it holds; the original is kept as <file>.truncated.")
+    reindex.add_argument("bag", metavar="DIR", help="bag directory")
+    reindex.set_defaults(handler=_reindex)
+
+
+def _record(args, parser) -> int:
+    from ..introspection_session import RosSession
+    from .recorder import BagRecorder
+    from .writer import BagExists
+
+    if args.all == bool(args.topics):
+        parser.error("give either -a/--all or one or more topics")
+    if args.exclude and not args.all:
+        parser.error("--exclude applies to -a/--all only")
+    output = args.output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
+
+    def announce(topic, type_name, qos):
+        print(f"Subscribed to topic '{topic}' ({type_name}, {qos.reliability.name.lower()}, "
+              f"{qos.durability.name.lower()})", flush=True)
+
+    with RosSession("bag_recorder", use_sim_time=args.use_sim_time) as session:
+        recorder = BagRecorder(session.node, output, topics=None if args.all else args.topics,
+                               exclude=args.exclude, include_hidden=args.include_hidden_topics,
+                               flush_period=args.flush_period, compression=args.compression,
+                               on_subscribed=announce)
+        try:
+            recorder.start()
+        except (BagExists, ValueError) as error:
+            print(f"uavtrack bag record: {error}", file=sys.stderr, flush=True)
+            return 1
+        print(f"Recording to '{output}'...", flush=True)
+        try:
+            session.spin_for(float("inf") if args.max_duration is None else args.max_duration)
+        finally:
+            summary = recorder.stop()
+    print(f"Recorded {summary.message_count} messages on {len(summary.topics)} topics to '{output}'", flush=True)
+    return 0
+
+
+def _info(args, parser) -> int:
+    from .info import bag_info_text
+
+    try:
+        print(bag_info_text(args.bag))
+    except NotABag as error:
+        print(f"uavtrack bag info: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _reindex(args, parser) -> int:
+    from .reindex import reindex_bag
+
+    try:
+        result = reindex_bag(args.bag)
+    except NotABag as error:
+        print(f"uavtrack bag reindex: {error}", file=sys.stderr)
+        return 2
+    if result.rebuilt:
+        print(f"MCAP had no summary (cut off); rebuilt it from its complete chunks, "
+              f"original kept as '{result.truncated_copy.name}'")
+    print(f"Wrote metadata.yaml: {result.summary.message_count} messages on {len(result.summary.topics)} topics")
+    return 0

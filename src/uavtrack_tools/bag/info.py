@@ -1,0 +1,53 @@
+"""The text of ``uavtrack bag info``, laid out like ``ros2 bag info``."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from .metadata import read_metadata, storage_files
+
+
+def format_size(size: int) -> str:
+    value = float(size)
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if value < 1024 or unit == "GiB":
+            return f"{value:.0f} {unit}" if unit == "B" else f"{value:.1f} {unit}"
+        value /= 1024
+    return f"{value:.1f} TiB"
+
+
+def format_time(nanoseconds: int) -> str:
+    seconds, fraction = divmod(int(nanoseconds), 1_000_000_000)
+    wall = time.strftime("%b %e %Y %H:%M:%S", time.localtime(seconds))
+    return f"{wall}.{fraction:09d} ({seconds}.{fraction:09d})"
+
+
+def bag_info_text(bag_dir) -> str:
+    info = read_metadata(Path(bag_dir))
+    files = storage_files(bag_dir)
+    start = int(info["starting_time"]["nanoseconds_since_epoch"])
+    duration = int(info["duration"]["nanoseconds"])
+    indent = "\n" + " " * 19
+
+    def label(name: str) -> str:
+        return f"{name + ':':<19}"
+
+    lines = [
+        f"{label('Files')}{indent.join(p.name for p in files) or '(none)'}",
+        f"{label('Bag size')}{format_size(sum(p.stat().st_size for p in files))}",
+        f"{label('Storage id')}{info.get('storage_identifier', '')}",
+        f"{label('ROS Distro')}{info.get('ros_distro', '')}",
+        f"{label('Duration')}{duration / 1e9:.9f}s",
+        f"{label('Start')}{format_time(start)}",
+        f"{label('End')}{format_time(start + duration)}",
+        f"{label('Messages')}{info.get('message_count', 0)}",
+    ]
+    topics = info.get("topics_with_message_count") or []
+    entries = [
+        f"Topic: {t['topic_metadata']['name']} | Type: {t['topic_metadata']['type']} | "
+        f"Count: {t['message_count']} | Serialization Format: {t['topic_metadata']['serialization_format']}"
+        for t in topics
+    ]
+    lines.append(f"{label('Topic information')}{indent.join(entries)}")
+    return "\n".join(lines)

@@ -1,0 +1,139 @@
+"""Record topics of a running ROS 2 graph into a bag, from inside an existing rclpy node.
+
+Subscriptions are raw (CDR bytes are stored, never decoded). A timer polls the graph
+every ``discovery_period`` and subscribes to each new matching topic once it has a
+publisher, with reliability/durability adapted to the publishers' offers (so latched
+messages of transient_local publishers are captured). Log time is the node's clock at
+reception (sim time when the node has ``use_sim_time``); publish time is the DDS source
+timestamp from the message info, as rosbag2 records ``send_timestamp``.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from typing import Callable, Iterable
+
+from .msgdefs import UnknownMessageType, message_class
+from .qos import adapted_subscription_qos, profile_to_dict
+from .writer import BagWriter
+
+
+def _is_hidden(topic: str) -> bool:
+    return any(part.startswith("_") for part in topic.split("/") if part)
+
+
+class BagRecorder:
+    """Records ``topics`` (None: every topic) into ``output_dir`` using ``node``.
+
+    ``start()`` opens the bag and begins discovery; the node's executor must spin for
+    messages to arrive. ``stop()`` destroys the subscriptions and finalises the bag.
+    ``counts`` maps each subscribed topic to the number of messages written.
+    """
+
+    def __init__(self, node, output_dir, topics: Iterable[str] | None = None,
+                 exclude: str | None = None, include_hidden: bool = False,
+                 discovery_period: float = 0.1, flush_period: float = 0.5,
+                 compression: str = "zstd", chunk_size: int = 1024 * 1024, queue_depth: int = 1000,
+                 on_subscribed: Callable[[str, str, object], None] | None = None):
+        self.node = node
+        self.output_dir = output_dir
+        self.topics = None if topics is None else {self._absolute(t) for t in topics}
+        self.exclude = re.compile(exclude) if exclude else None
+        self.include_hidden = include_hidden
+        self.discovery_period = discovery_period
+        self.flush_period = flush_period
+        self.compression = compression
+        self.chunk_size = chunk_size
+        self.queue_depth = queue_depth
+        self.on_subscribed = on_subscribed
+        self.writer: BagWriter | None = None
+        self._subscriptions: dict[str, object] = {}
+        self._skipped: set[str] = set()
+        self._timer = None
+        self._last_flush = 0.0
+
+    def _absolute(self, topic: str) -> str:
+        return topic if topic.startswith("/") else f"/{topic}"
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written so far, per subscribed topic."""
+        if self.writer is None:
+            return {}
+        return {name: record.message_count for name, record in self.writer.topics.items()}
+
+    @property
+    def subscribed_topics(self) -> list[str]:
+        return sorted(self._subscriptions)
+
+    def start(self) -> "BagRecorder":
+        self.writer = BagWriter(self.output_dir, compression=self.compression, chunk_size=self.chunk_size)
+        self._last_flush = time.monotonic()
+        self.discover()
+        self._timer = self.node.create_timer(self.discovery_period, self._tick)
+        return self
+
+    def _wanted(self, topic: str) -> bool:
+        if self.topics is not None:
+            return topic in self.topics
+        if not self.include_hidden and _is_hidden(topic):
+            return False
+        return not (self.exclude and self.exclude.search(topic))
+
+    def _tick(self) -> None:
+        self.discover()
+        now = time.monotonic()
+        if now - self._last_flush >= self.flush_period:
+            self._last_flush = now
+            self.writer.flush()
+
+    def discover(self) -> None:
+        """Subscribe to every wanted topic that has appeared with a publisher since the last call."""
+        if self.writer is None or self.writer.closed:
+            return
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self._subscriptions or topic in self._skipped or not self._wanted(topic):
+                continue
+            if len(types) != 1:
+                self._skip(topic, f"it has {len(types)} types {types}")
+                continue
+            publishers = self.node.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue
+            self._subscribe(topic, types[0], publishers)
+
+    def _skip(self, topic: str, reason: str) -> None:
+        self._skipped.add(topic)
+        self.node.get_logger().warning(f"not recording '{topic}': {reason}")
+
+    def _subscribe(self, topic: str, type_name: str, publishers) -> None:
+        try:
+            msg_type = message_class(type_name)
+            offered = [profile_to_dict(p.qos_profile) for p in publishers]
+            type_hash = str(publishers[0].topic_type_hash)
+            self.writer.add_topic(topic, type_name, offered, "" if type_hash == "INVALID" else type_hash)
+        except UnknownMessageType as error:
+            self._skip(topic, str(error))
+            return
+        qos = adapted_subscription_qos([p.qos_profile for p in publishers], depth=self.queue_depth)
+        clock = self.node.get_clock()
+        writer = self.writer
+
+        def on_message(data, info):
+            source = info.get("source_timestamp") if isinstance(info, dict) else None
+            writer.write(topic, data, clock.now().nanoseconds, source or None)
+
+        self._subscriptions[topic] = self.node.create_subscription(msg_type, topic, on_message, qos, raw=True)
+        if self.on_subscribed is not None:
+            self.on_subscribed(topic, type_name, qos)
+
+    def stop(self):
+        """Stop recording and finalise the bag; returns its BagSummary (idempotent)."""
+        if self._timer is not None:
+            self.node.destroy_timer(self._timer)
+            self._timer = None
+        for subscription in self._subscriptions.values():
+            self.node.destroy_subscription(subscription)
+        self._subscriptions.clear()
+        return None if self.writer is None else self.writer.close()

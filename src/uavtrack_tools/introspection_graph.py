@@ -1,0 +1,98 @@
+"""Graph queries behind ``uavtrack topic list|info`` and ``uavtrack node list``."""
+
+from __future__ import annotations
+
+import time
+
+from .introspection_session import CommandFailed, RosSession
+
+
+def is_hidden_name(name: str) -> bool:
+    """ROS hides names with a segment starting with ``_``."""
+    return any(part.startswith("_") for part in name.split("/") if part)
+
+
+def settle(session: RosSession, snapshot, minimum: float, maximum: float, quiet: float = 0.3):
+    """Poll ``snapshot()`` until it has not changed for ``quiet`` s (after ``minimum``, before ``maximum``)."""
+    start = time.monotonic()
+    last, last_change = snapshot(), start
+    while not session.stopping:
+        now = time.monotonic()
+        if now - start >= maximum or (now - start >= minimum and now - last_change >= quiet):
+            break
+        session.spin_once(0.05)
+        current = snapshot()
+        if current != last:
+            last, last_change = current, time.monotonic()
+    return last
+
+
+def wait_for_topic(session: RosSession, topic: str, timeout: float, need_publisher: bool = False) -> list[str]:
+    """The types of ``topic`` once it appears (with a publisher if asked); CommandFailed after ``timeout``."""
+    node = session.node
+    found: list[str] = []
+
+    def present() -> bool:
+        found[:] = dict(node.get_topic_names_and_types()).get(topic, [])
+        return bool(found) and (not need_publisher or node.count_publishers(topic) > 0)
+
+    if not session.spin_until(present, timeout):
+        if session.stopping:
+            raise KeyboardInterrupt
+        what = "published" if found else "found"
+        raise CommandFailed(f"topic '{topic}' not {what} within {timeout:g} s (ROS_DOMAIN_ID={_domain()})")
+    return list(found)
+
+
+def _domain() -> str:
+    import os
+
+    return os.environ.get("ROS_DOMAIN_ID", "0")
+
+
+def absolute_topic(topic: str) -> str:
+    return topic if topic.startswith("/") else f"/{topic}"
+
+
+def topic_list(session: RosSession, show_types: bool, include_hidden: bool, spin_time: float) -> list[str]:
+    node = session.node
+    topics = settle(session, lambda: sorted((n, tuple(t)) for n, t in node.get_topic_names_and_types()),
+                    minimum=min(1.0, spin_time), maximum=spin_time)
+    lines = []
+    for name, types in topics:
+        if not include_hidden and is_hidden_name(name):
+            continue
+        lines.append(f"{name} [{', '.join(types)}]" if show_types else name)
+    return lines
+
+
+def node_list(session: RosSession, include_hidden: bool, spin_time: float) -> list[str]:
+    node = session.node
+    pairs = settle(session, lambda: sorted(node.get_node_names_and_namespaces()),
+                   minimum=min(1.0, spin_time), maximum=spin_time)
+    names = set()
+    for name, namespace in pairs:
+        full = f"{namespace.rstrip('/')}/{name}"
+        if include_hidden or not is_hidden_name(full):
+            names.add(full)
+    return sorted(names)
+
+
+def topic_info(session: RosSession, topic: str, verbose: bool, spin_time: float) -> list[str]:
+    node = session.node
+    types = wait_for_topic(session, topic, timeout=spin_time)
+    publishers, subscriptions = settle(
+        session,
+        lambda: (node.get_publishers_info_by_topic(topic), node.get_subscriptions_info_by_topic(topic)),
+        minimum=0.3, maximum=max(spin_time, 0.6))
+    subscriptions = [s for s in subscriptions if not (s.node_name == session.node.get_name())]
+    type_line = f"Type: {', '.join(types)}"
+    if not verbose:
+        return [type_line, f"Publisher count: {len(publishers)}", f"Subscription count: {len(subscriptions)}"]
+    lines = [type_line, "", f"Publisher count: {len(publishers)}", ""]
+    for endpoint in publishers:
+        lines += [str(endpoint), ""]
+    lines += [f"Subscription count: {len(subscriptions)}", ""]
+    for endpoint in subscriptions:
+        lines += [str(endpoint), ""]
+    return lines
