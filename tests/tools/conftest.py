@@ -1,0 +1,103 @@
+"""Process helpers for the tools' tests: every process started is stopped in teardown."""
+
+from __future__ import annotations
+
+import os
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from fastdds_shm import mapped_fastdds_files, remove_zombies
+
+HERE = Path(__file__).resolve().parent
+PUBLISHER = HERE / "publisher_process.py"
+UAVTRACK = [sys.executable, "-m", "uavtrack_tools.cli"]
+
+
+class Process:
+    """A child process whose stdout lines are collected by a reader thread."""
+
+    def __init__(self, args, env):
+        self.args = args
+        self.popen = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                      text=True, bufsize=1)
+        self.lines: list[str] = []
+        self._queue: queue.Queue = queue.Queue()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.popen.stdout:
+            self.lines.append(line.rstrip("\n"))
+            self._queue.put(line)
+
+    def wait_for(self, text: str, timeout: float = 10.0) -> None:
+        """Block until a line containing ``text`` has been printed (AssertionError on timeout/exit)."""
+        deadline = time.monotonic() + timeout
+        while not any(text in line for line in self.lines):
+            remaining = deadline - time.monotonic()
+            if remaining <= 0 or (self.popen.poll() is not None and self._queue.empty()):
+                time.sleep(0.1)
+                if any(text in line for line in self.lines):
+                    return
+                raise AssertionError(f"no {text!r} from {self.args} in {timeout} s; output:\n" + self.output)
+            try:
+                self._queue.get(timeout=min(remaining, 0.1))
+            except queue.Empty:
+                pass
+
+    @property
+    def output(self) -> str:
+        return "\n".join(self.lines)
+
+    def interrupt(self, signum=signal.SIGINT, timeout: float = 10.0) -> int:
+        if self.popen.poll() is None:
+            self.popen.send_signal(signum)
+        code = self.popen.wait(timeout=timeout)
+        self._reader.join(timeout=2)
+        return code
+
+    def kill(self) -> None:
+        """SIGKILL, then remove the Fast DDS shared-memory files it can no longer clean up."""
+        mapped = mapped_fastdds_files(self.popen.pid)
+        self.popen.kill()
+        self.popen.wait(timeout=10)
+        self._reader.join(timeout=2)
+        remove_zombies(mapped)
+
+
+@pytest.fixture
+def processes():
+    """Start processes with ``processes(args, env)``; all are stopped (SIGINT, then SIGKILL) at teardown."""
+    started: list[Process] = []
+
+    def start(args, env) -> Process:
+        process = Process([str(a) for a in args], env)
+        started.append(process)
+        return process
+
+    try:
+        yield start
+    finally:
+        for process in started:
+            if process.popen.poll() is None:
+                try:
+                    process.interrupt(timeout=5)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+
+
+def run_uavtrack(args, env, timeout: float = 30.0) -> subprocess.CompletedProcess:
+    """Run ``uavtrack ARGS`` to completion (it must exit by itself within ``timeout``)."""
+    return subprocess.run(UAVTRACK + [str(a) for a in args], env=env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def publisher_args(*options) -> list[str]:
+    return [sys.executable, str(PUBLISHER), *map(str, options)]

@@ -1,0 +1,48 @@
+"""Remove the Fast DDS shared-memory files a SIGKILLed process of ours left in /dev/shm.
+
+Fast DDS holds an ``flock`` on ``<segment>_el`` while a segment or port is alive. A file the
+killed process had mapped whose lock is now free is a zombie; other processes' live
+segments stay locked and are never touched.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+from pathlib import Path
+
+SHM = Path("/dev/shm")
+
+
+def mapped_fastdds_files(pid: int) -> set[Path]:
+    """The /dev/shm/fastrtps_* files process ``pid`` has mapped (call before killing it)."""
+    try:
+        maps = Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return set()
+    return {Path(line.split()[-1]) for line in maps.splitlines()
+            if line.split() and line.split()[-1].startswith(str(SHM / "fastrtps_"))}
+
+
+def remove_zombies(paths: set[Path]) -> list[Path]:
+    """Unlink each path (with its ``_el`` lock and ``sem.*_mutex``) whose lock nobody holds."""
+    removed = []
+    for path in paths:
+        lock_path = path.with_name(path.name + "_el")
+        if not lock_path.exists():
+            continue
+        fd = os.open(lock_path, os.O_RDWR)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                continue  # alive: somebody else owns it
+            for victim in (path, lock_path, SHM / f"sem.{path.name}_mutex"):
+                try:
+                    victim.unlink()
+                    removed.append(victim)
+                except FileNotFoundError:
+                    pass
+        finally:
+            os.close(fd)
+    return removed
