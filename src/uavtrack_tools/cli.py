@@ -32,7 +32,7 @@ def _register_topic_commands(subparsers, common) -> None:
                                     description="List the topics of the graph.")
     listing.add_argument("-t", "--show-types", action="store_true", help="show each topic's type")
     listing.add_argument("--include-hidden-topics", action="store_true", help="show hidden topics too")
-    listing.add_argument("--spin-time", type=float, default=2.0, metavar="S", help="discovery time limit")
+    listing.add_argument("--spin-time", type=float, default=3.0, metavar="S", help="discovery time limit")
     listing.set_defaults(handler=_topic_list)
 
     echo = subparsers.add_parser("echo", parents=[common], help="print messages of a topic",
@@ -57,7 +57,7 @@ def _register_topic_commands(subparsers, common) -> None:
                                  description="Print a topic's type and publisher/subscription counts.")
     info.add_argument("topic", help="topic name")
     info.add_argument("-v", "--verbose", action="store_true", help="list every endpoint with its QoS")
-    info.add_argument("--spin-time", type=float, default=2.0, metavar="S", help="discovery time limit")
+    info.add_argument("--spin-time", type=float, default=3.0, metavar="S", help="discovery time limit")
     info.set_defaults(handler=_topic_info)
 
 
@@ -65,7 +65,7 @@ def _register_node_commands(subparsers, common) -> None:
     listing = subparsers.add_parser("list", parents=[common], help="list nodes",
                                     description="List the fully qualified names of the graph's nodes.")
     listing.add_argument("-a", "--all", action="store_true", help="show hidden nodes too")
-    listing.add_argument("--spin-time", type=float, default=2.0, metavar="S", help="discovery time limit")
+    listing.add_argument("--spin-time", type=float, default=3.0, metavar="S", help="discovery time limit")
     listing.set_defaults(handler=_node_list)
 
 

@@ -12,7 +12,12 @@ def is_hidden_name(name: str) -> bool:
     return any(part.startswith("_") for part in name.split("/") if part)
 
 
-def settle(session: RosSession, snapshot, minimum: float, maximum: float, quiet: float = 0.3):
+#: Fast DDS usually discovers local participants within 0.2 s, but a lost initial announcement
+#: on a busy machine delays it to ~1.7 s (measured); listings wait at least this long.
+DISCOVERY_MINIMUM = 1.5
+
+
+def settle(session: RosSession, snapshot, minimum: float, maximum: float, quiet: float = 0.5):
     """Poll ``snapshot()`` until it has not changed for ``quiet`` s (after ``minimum``, before ``maximum``)."""
     start = time.monotonic()
     last, last_change = snapshot(), start
@@ -57,7 +62,7 @@ def absolute_topic(topic: str) -> str:
 def topic_list(session: RosSession, show_types: bool, include_hidden: bool, spin_time: float) -> list[str]:
     node = session.node
     topics = settle(session, lambda: sorted((n, tuple(t)) for n, t in node.get_topic_names_and_types()),
-                    minimum=min(1.0, spin_time), maximum=spin_time)
+                    minimum=min(DISCOVERY_MINIMUM, spin_time), maximum=spin_time)
     lines = []
     for name, types in topics:
         if not include_hidden and is_hidden_name(name):
@@ -69,7 +74,7 @@ def topic_list(session: RosSession, show_types: bool, include_hidden: bool, spin
 def node_list(session: RosSession, include_hidden: bool, spin_time: float) -> list[str]:
     node = session.node
     pairs = settle(session, lambda: sorted(node.get_node_names_and_namespaces()),
-                   minimum=min(1.0, spin_time), maximum=spin_time)
+                   minimum=min(DISCOVERY_MINIMUM, spin_time), maximum=spin_time)
     names = set()
     for name, namespace in pairs:
         full = f"{namespace.rstrip('/')}/{name}"

@@ -25,7 +25,7 @@ def register_bag_commands(subparsers, common: argparse.ArgumentParser) -> None:
     record.add_argument("--flush-period", type=float, default=0.5, metavar="S",
                         help="close the current chunk at least this often (bounds the loss on SIGKILL)")
     record.add_argument("--max-duration", type=float, metavar="S", help="stop by itself after S seconds")
-    record.set_defaults(handler=_record)
+    record.set_defaults(handler=_record, command_parser=record)
 
     info = subparsers.add_parser("info", parents=[common], help="summarise a bag",
                                  description="Print a bag's files, size, duration, time range and topics.")
@@ -41,6 +41,7 @@ def register_bag_commands(subparsers, common: argparse.ArgumentParser) -> None:
 
 
 def _record(args, parser) -> int:
+    parser = getattr(args, "command_parser", parser)
     from ..introspection_session import RosSession
     from .recorder import BagRecorder
     from .writer import BagExists

@@ -56,12 +56,14 @@ def iter_messages(bag_dir, topics: Iterable[str] | None = None) -> Iterator[BagM
 
 def iter_mcap_ros2_messages(bag_dir, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
     """Messages decoded by mcap_ros2 from the schemas stored in the file (no ROS install needed)."""
-    from mcap_ros2.reader import read_ros2_messages
+    from mcap_ros2.decoder import DecoderFactory
 
+    wanted = None if topics is None else list(topics)
     for path in _mcap_files(bag_dir):
-        for item in read_ros2_messages(str(path), topics=None if topics is None else list(topics)):
-            yield BagMessage(item.channel.topic, item.schema.name, item.ros_msg,
-                             item.log_time_ns, item.publish_time_ns)
+        with open(path, "rb") as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            for schema, channel, message, decoded in reader.iter_decoded_messages(topics=wanted):
+                yield BagMessage(channel.topic, schema.name, decoded, message.log_time, message.publish_time)
 
 
 def read_bag(bag_dir, topics: Iterable[str] | None = None, decoder: str = "rclpy") -> list[BagMessage]:
