@@ -6,6 +6,7 @@ directly, so both compute the same numbers for the same seed.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -57,12 +58,23 @@ class UavAgent:
         heading, clamped = limit_heading(self.heading, commanded_heading, self.turn_limit)
         self.clamped_commands += int(clamped)
         self.heading = heading
-        self.position, self.velocity = fly(self.position, heading, self.speed, self.dt)
+        # uav.fly in scalar arithmetic: p + V dt (cos, sin), velocity V (cos, sin)
+        c, s = math.cos(heading), math.sin(heading)
+        x, y = self.position.tolist()
+        step = self.speed * self.dt
+        self.position = np.array([x + step * c, y + step * s])
+        self.velocity = np.array([self.speed * c, self.speed * s])
         self.step_index += 1
 
     def measure(self, target_state: np.ndarray) -> np.ndarray:
-        """Noisy ``(tau, f)`` of the target from where the UAV is now."""
-        clean = bistatic.measure(target_state, self.position[None, :], self.velocity[None, :])
+        """Noisy ``(tau, f)`` of the target from where the UAV is now (``bistatic.measure`` for one receiver)."""
+        x, y, vx, vy = np.asarray(target_state, dtype=float).tolist()
+        px, py = self.position.tolist()
+        ux, uy = self.velocity.tolist()
+        r0 = math.sqrt(x * x + y * y)
+        dx, dy = x - px, y - py
+        ri = math.sqrt(dx * dx + dy * dy)
+        clean = np.array([r0 + ri, (vx * x + vy * y) / r0 + ((vx - ux) * dx + (vy - uy) * dy) / ri])
         return clean + self.noise_std * self.rng.standard_normal(2)
 
 

@@ -12,6 +12,8 @@ over leading dimensions of the receiver arrays (``(..., N, 2)``).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -77,3 +79,46 @@ def jacobian_heading_derivative(state: np.ndarray, rx_pos: np.ndarray, rx_vel: n
     dq = (ds - dse[..., None] * ei - se[..., None] * de) / ri[..., None] - qi * (dr / ri)[..., None]
     zeros = np.zeros_like(de)
     return np.concatenate([de, zeros], axis=-1), np.concatenate([dq, de], axis=-1)
+
+
+def measure_and_jacobian(state: np.ndarray, rx_pos: np.ndarray, rx_vel: np.ndarray):
+    """``(h(x), H)`` for receivers (N, 2) from one shared geometry (same formulas as ``measure``/``jacobian``)."""
+    x, y, vx, vy = state.tolist()
+    r0 = math.sqrt(x * x + y * y)
+    e0 = np.array([x / r0, y / r0])
+    v = state[2:4]
+    ve = vx * e0[0] + vy * e0[1]
+    d = state[:2] - rx_pos                                   # (N, 2)
+    ri = np.sqrt((d * d).sum(axis=1))
+    ei = d / ri[:, None]
+    s = v - rx_vel
+    se = (s * ei).sum(axis=1)
+    h = np.concatenate([r0 + ri, ve + se])
+    g = e0 + ei
+    q = (v - ve * e0) / r0 + (s - se[:, None] * ei) / ri[:, None]
+    n = rx_pos.shape[0]
+    big_h = np.zeros((2 * n, 4))
+    big_h[:n, :2] = g
+    big_h[n:, :2] = q
+    big_h[n:, 2:] = g
+    return h, big_h
+
+
+def jacobian_batch(states: np.ndarray, rx_pos: np.ndarray, rx_vel: np.ndarray) -> np.ndarray:
+    """``jacobian`` for a batch of target states (K, 4) with receivers (K, N, 2) each; shape (K, 2N, 4)."""
+    p = states[:, None, :2]                                   # (K, 1, 2)
+    v = states[:, None, 2:4]
+    r0 = np.sqrt(np.sum(p * p, axis=-1, keepdims=True))      # (K, 1, 1)
+    e0 = p / r0
+    d = p - rx_pos
+    ri = np.sqrt(np.sum(d * d, axis=-1, keepdims=True))      # (K, N, 1)
+    ei = d / ri
+    s = v - rx_vel
+    g = e0 + ei
+    q = (v - np.sum(v * e0, axis=-1, keepdims=True) * e0) / r0 + (s - np.sum(s * ei, axis=-1, keepdims=True) * ei) / ri
+    k, n = rx_pos.shape[0], rx_pos.shape[1]
+    big_h = np.zeros((k, 2 * n, 4))
+    big_h[:, :n, :2] = g
+    big_h[:, n:, :2] = q
+    big_h[:, n:, 2:] = g
+    return big_h

@@ -13,10 +13,15 @@ Every controller returns headings within the turn limit C of the previous ones.
   ``global_search.grid_points`` offsets per UAV (a scrambled Sobol set of
   ``global_search.max_candidates`` points when the grid would be larger), then the
   same gradient search from it. It tells how far the local search falls short.
+  The full grid's costs come from per-UAV terms of the information matrix
+  (``StepProblem.grid_costs``), which is exact and makes the grid cheap.
+  Default 21 points (3 degrees apart at C = 30 degrees): see paper_scenario.yaml for
+  the measured trade against 41 and 81 points.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,45 +48,65 @@ class SearchSettings:
     max_iterations: int = 20
     max_backtracks: int = 8
     tolerance: float = 1e-6
-    grid_points: int = 41
+    grid_points: int = 21
     max_candidates: int = 20000
 
 
 def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.ndarray,
                        settings: SearchSettings) -> tuple[np.ndarray, float, int]:
-    """Minimise ``problem`` over offsets in ``[-C, C]^N`` from ``start``; returns (offsets, cost, evaluations)."""
-    c = settings.turn_limit
-    delta = np.clip(start, -c, c)
-    cost, grad = problem.cost_and_gradient(previous + delta)
+    """Minimise ``problem`` over offsets in ``[-C, C]^N`` from ``start``; returns (offsets, cost, evaluations).
+
+    The backtracking ladder is tried in order and stops at the first accepted step,
+    which is the step the batch form "first j with Armijo decrease" selects. The
+    loop works on Python floats (N is small; numpy calls cost about a microsecond each).
+    """
+    c = float(settings.turn_limit)
+    prev = [float(p) for p in np.asarray(previous, dtype=float)]
+    delta = [min(c, max(-c, float(d))) for d in np.asarray(start, dtype=float)]
+    cost, grad_arr = problem.cost_and_gradient(np.add(prev, delta))
+    grad = grad_arr.tolist()
     evaluations = 1
-    ladder = 0.5 ** np.arange(settings.max_backtracks + 1)
+    scale0 = 2.0 * c
+    ladder = [0.5 ** j for j in range(settings.max_backtracks + 1)]
     for _ in range(settings.max_iterations):
-        steepest = np.max(np.abs(grad))
-        if not np.isfinite(steepest) or steepest == 0.0:
+        steepest = max(abs(g) for g in grad)
+        if not math.isfinite(steepest) or steepest == 0.0:
             break
-        trials = np.clip(delta - np.outer(ladder * (2.0 * c / steepest), grad), -c, c)
-        costs = problem.cost(previous + trials)
-        evaluations += len(trials)
-        decrease = (delta - trials) @ grad
-        accepted = np.flatnonzero((costs <= cost - ARMIJO * decrease) & (decrease > 0))
-        if accepted.size == 0:
+        direction = [g * (scale0 / steepest) for g in grad]
+        new = None
+        for factor in ladder:
+            trial = [min(c, max(-c, d - factor * u)) for d, u in zip(delta, direction)]
+            decrease = sum((d - t) * g for d, t, g in zip(delta, trial, grad))
+            if not decrease > 0.0:
+                continue
+            trial_cost = problem.cost_one([p + t for p, t in zip(prev, trial)])
+            evaluations += 1
+            if trial_cost <= cost - ARMIJO * decrease:
+                new = trial
+                break
+        if new is None:
             break
-        new = trials[accepted[0]]
-        step = np.max(np.abs(new - delta))
+        step = max(abs(t - d) for t, d in zip(new, delta))
         delta = new
         if step < settings.tolerance:
-            cost = float(costs[accepted[0]])
+            cost = trial_cost
             break
-        cost, grad = problem.cost_and_gradient(previous + delta)
+        cost, grad_arr = problem.cost_and_gradient(np.add(prev, delta))
+        grad = grad_arr.tolist()
         evaluations += 1
-    return delta, float(cost), evaluations
+    return np.array(delta), float(cost), evaluations
+
+
+def uses_full_grid(n_uavs: int, settings: SearchSettings) -> bool:
+    """Whether the global search evaluates the full grid (else a Sobol set)."""
+    return settings.grid_points ** n_uavs <= settings.max_candidates
 
 
 def candidate_offsets(n_uavs: int, settings: SearchSettings) -> np.ndarray:
-    """Offsets for the global search: the full grid, or a Sobol set if the grid is too large."""
+    """Offsets for the global search: the full grid (``meshgrid`` "ij" order), or a Sobol set if the grid is too large."""
     c = settings.turn_limit
     g = settings.grid_points
-    if g ** n_uavs <= settings.max_candidates:
+    if uses_full_grid(n_uavs, settings):
         axis = np.linspace(-c, c, g)
         return np.stack(np.meshgrid(*([axis] * n_uavs), indexing="ij"), axis=-1).reshape(-1, n_uavs)
     sobol = qmc.Sobol(d=n_uavs, scramble=True, seed=0)
@@ -118,9 +143,14 @@ class Controller:
         if self.is_global:
             n = prev_headings.size
             if n not in self._offsets:
-                self._offsets[n] = candidate_offsets(n, self.settings)
-            offsets = self._offsets[n]
-            costs = problem.cost(prev_headings + offsets)
+                c = self.settings.turn_limit
+                self._offsets[n] = (candidate_offsets(n, self.settings), np.linspace(-c, c, self.settings.grid_points))
+            offsets, axis = self._offsets[n]
+            if uses_full_grid(n, self.settings):
+                # separable per-UAV terms: the same costs as problem.cost(prev + offsets), to rounding
+                costs = problem.grid_costs(prev_headings, axis)
+            else:
+                costs = problem.cost(prev_headings + offsets)
             evaluations += len(offsets)
             start = offsets[int(np.argmin(costs))]
         delta, cost, used = projected_gradient(problem, prev_headings, start, self.settings)

@@ -13,6 +13,8 @@ import numpy as np
 
 from . import bistatic
 
+_EYE4 = np.eye(4)
+
 
 @dataclass(frozen=True)
 class Update:
@@ -48,22 +50,34 @@ def update(state_pred: np.ndarray, cov_pred: np.ndarray, measurement: np.ndarray
     With no UAV used, the prediction is returned unchanged (nis = 0).
     """
     n = rx_pos.shape[0]
-    used = np.arange(n) if used is None else np.asarray(used, dtype=int)
-    if used.size == 0:
-        return Update(state_pred, cov_pred, np.zeros(0), np.zeros((0, 0)), 0.0, used)
-    rows = measurement_rows(n, used)
-    pos, vel = rx_pos[used], rx_vel[used]
-    h = bistatic.measure(state_pred, pos, vel)
-    big_h = bistatic.jacobian(state_pred, pos, vel)
-    r = np.diag(measurement_variances[rows])
-    y = measurement[rows] - h
-    ph_t = cov_pred @ big_h.T
-    s = big_h @ ph_t + r
+    if used is None:
+        used = np.arange(n)
+        rows = np.arange(2 * n)
+        pos, vel, z, variances = rx_pos, rx_vel, measurement, measurement_variances
+    else:
+        used = np.asarray(used, dtype=int)
+        if used.size == 0:
+            return Update(state_pred, cov_pred, np.zeros(0), np.zeros((0, 0)), 0.0, used)
+        rows = measurement_rows(n, used)
+        pos, vel = rx_pos[used], rx_vel[used]
+        z, variances = measurement[rows], measurement_variances[rows]
+    h, big_h = bistatic.measure_and_jacobian(state_pred, pos, vel)
+    y = z - h
+    hp = big_h @ cov_pred                       # H P- = (P- H^T)^T
+    s = hp @ big_h.T
+    m = s.shape[0]
+    s.flat[:: m + 1] += variances               # + R (diagonal)
     s = 0.5 * (s + s.T)
-    gain = np.linalg.solve(s, ph_t.T).T
+    # one solve for the gain and the NIS: S^-1 [H P-, y]
+    rhs = np.empty((m, 5))
+    rhs[:, :4] = hp
+    rhs[:, 4] = y
+    sol = np.linalg.solve(s, rhs)
+    gain = sol[:, :4].T
     x = state_pred + gain @ y
-    i_kh = np.eye(4) - gain @ big_h
-    p = i_kh @ cov_pred @ i_kh.T + gain @ r @ gain.T
+    i_kh = _EYE4 - gain @ big_h
+    kr = gain * variances
+    p = i_kh @ cov_pred @ i_kh.T + kr @ gain.T
     p = 0.5 * (p + p.T)
-    nis = float(y @ np.linalg.solve(s, y))
+    nis = float(y @ sol[:, 4])
     return Update(x, p, y, s, nis, used)

@@ -64,13 +64,16 @@ def pcrlb(run, scenario=None) -> np.ndarray:
     vel = receiver_velocities(run, sc.uav_speed)
     steps = run.truth.shape[0] - 1
     out = np.empty(steps + 1)
+    # H_k^T R^-1 H_k of every step at once
+    h = bistatic.jacobian_batch(run.truth, run.uav_positions, vel)
+    info = np.einsum("kai,a,kaj->kij", h, w, h)
     j_inv = sc.initial_covariance.copy()          # J_0^-1 = P0
     out[0] = j_inv[0, 0] + j_inv[1, 1]
+    a_t = a.T
+    inv = np.linalg.inv
     for k in range(1, steps + 1):
-        prior = a @ j_inv @ a.T + q                # (J^-)^-1 = Q + A J_{k-1}^-1 A^T
-        h = bistatic.jacobian(run.truth[k], run.uav_positions[k], vel[k])
-        j = np.linalg.inv(prior) + h.T @ (w[:, None] * h)
-        j_inv = np.linalg.inv(0.5 * (j + j.T))
+        j = inv(a @ j_inv @ a_t + q) + info[k]    # (Q + A J_{k-1}^-1 A^T)^-1 + H^T R^-1 H
+        j_inv = inv(j)
         j_inv = 0.5 * (j_inv + j_inv.T)
         out[k] = j_inv[0, 0] + j_inv[1, 1]
     return out

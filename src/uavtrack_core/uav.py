@@ -32,10 +32,18 @@ def limit_heading(previous: float, commanded: float, turn_limit: float) -> tuple
     Returns ``(heading, clamped)``. A command within the limit passes through unchanged
     (no re-wrapping), so a controller that respects the limit is obeyed exactly.
     """
-    delta = float(wrap_angle(commanded - previous))
+    delta = _wrap(float(commanded) - float(previous))
     if abs(delta) <= turn_limit:
         return float(commanded), False
-    return float(wrap_angle(previous + math.copysign(turn_limit, delta))), True
+    return _wrap(float(previous) + math.copysign(turn_limit, delta)), True
+
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap(angle: float) -> float:
+    """``wrap_angle`` for one float (Python's float ``%`` is numpy's ``mod``: floored, same result)."""
+    return (angle + math.pi) % _TWO_PI - math.pi
 
 
 def candidate_receivers(previous_positions: np.ndarray, headings: np.ndarray, speed: float, dt: float):

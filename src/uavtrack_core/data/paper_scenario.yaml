@@ -28,7 +28,10 @@
       max_backtracks: 8
       tolerance: 1.0e-6          # stop when the projected step is below this [rad]
     global_search:               # osa-global / mem-global (choices)
-      grid_points: 41            # per UAV, across [-C, C]
+      grid_points: 21            # per UAV, across [-C, C] (3 deg spacing at C = 30 deg). Trade: on 4 seeds x 900
+                                 # steps of osa/mem states the polished optimum of 21 points matched an 81-point
+                                 # grid's to a mean relative 2e-10 (worst 2e-7, the same worst as 41 points) at a
+                                 # quarter of 41 points' cost; the gradient-vs-global gap is unchanged.
       max_candidates: 20000      # beyond grid_points^N, a Sobol set of this size
     metrics:
       divergence_threshold: 1000.0   # a run diverged if its final position error exceeds this [m]
