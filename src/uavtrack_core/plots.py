@@ -1,0 +1,110 @@
+"""Headless matplotlib figures of runs (Agg backend; matplotlib is imported only when plotting).
+
+* ``plot_run(run, out_dir)``: trajectories (target truth and estimate, UAV paths, base
+  at the origin, equal axes) and the position error against time.
+* ``plot_monte_carlo(summaries, out_dir)``: RMSE against time of each controller,
+  with the posterior Cramer-Rao bound ``sqrt(mean over seeds of tr([J_k^-1]_pos))``.
+
+PNGs are written atomically (temporary file in the same directory, then rename).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .metrics import position_errors
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, format="png", dpi=110)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    return path
+
+
+def plot_trajectories(run, path) -> Path:
+    """Target truth and estimate, every UAV's path, the base at the origin; equal axes; metres."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 6))
+    ax.plot(run.truth[:, 0], run.truth[:, 1], "k-", lw=1.5, label="target (truth)")
+    ax.plot(run.estimate[:, 0], run.estimate[:, 1], "r--", lw=1.0, label="target (estimate)")
+    for i in range(run.uav_positions.shape[1]):
+        ax.plot(run.uav_positions[:, i, 0], run.uav_positions[:, i, 1], lw=1.0, label=f"UAV {i + 1}")
+        ax.plot(*run.uav_positions[0, i], "o", ms=4, color=ax.lines[-1].get_color())
+    ax.plot(run.truth[0, 0], run.truth[0, 1], "ks", ms=5)
+    ax.plot(0.0, 0.0, "b^", ms=9, label="base (illuminator)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m] (east)")
+    ax.set_ylabel("y [m] (north)")
+    ax.set_title(f"{run.controller}, seed {run.seed}, {run.steps} steps")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    return _save(fig, path)
+
+
+def plot_errors(run, path) -> Path:
+    """Position error ``||(x, y) - (x^, y^)||`` and the filter's own ``sqrt(tr P_pos)`` against time."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    t = run.times
+    ax.semilogy(t, np.maximum(position_errors(run), 1e-3), lw=1.0, label="position error")
+    sigma = np.sqrt(run.covariance[:, 0, 0] + run.covariance[:, 1, 1])
+    ax.semilogy(t, sigma, lw=1.0, alpha=0.8, label="sqrt(tr P_pos) (filter)")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("[m]")
+    ax.set_title(f"estimation error, {run.controller}, seed {run.seed}")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    return _save(fig, path)
+
+
+def plot_run(run, out_dir, prefix: str | None = None) -> list[Path]:
+    """Trajectory and error plots of one run into ``out_dir``; returns the PNG paths."""
+    out_dir = Path(out_dir)
+    prefix = prefix or f"{run.controller}_seed{run.seed}"
+    return [plot_trajectories(run, out_dir / f"{prefix}_trajectory.png"),
+            plot_errors(run, out_dir / f"{prefix}_error.png")]
+
+
+def plot_monte_carlo(summaries: dict, out_dir, dt: float = 1.0, name: str = "monte_carlo_rmse.png") -> list[Path]:
+    """RMSE per step of each controller (``summaries[c]["rmse"]``) with its PCRLB (``["pcrlb"]``)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 5))
+    for controller, s in summaries.items():
+        rmse = np.asarray(s["rmse"])
+        t = dt * np.arange(rmse.size)
+        line, = ax.semilogy(t, rmse, lw=1.2, label=f"{controller} RMSE ({s.get('runs', '?')} runs)")
+        if "pcrlb" in s:
+            ax.semilogy(t, np.asarray(s["pcrlb"]), ls=":", lw=1.0, color=line.get_color(),
+                        label=f"{controller} PCRLB")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("position RMSE [m]")
+    ax.set_title("Monte-Carlo position RMSE and posterior Cramer-Rao bound")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="best", fontsize=7, ncol=2)
+    return [_save(fig, Path(out_dir) / name)]
