@@ -1,0 +1,166 @@
+"""Analytic derivatives against central finite differences: H, dH/dpsi, and both objectives' gradients."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import assume, given, settings, strategies as st
+
+from uavtrack_core import bistatic
+from uavtrack_core.objectives import PROBLEMS
+from uavtrack_core.target import transition_matrix
+from uavtrack_core.uav import candidate_receivers
+
+SPEED, DT = 10.0, 1.0
+VARIANCES = np.array([80.0, 80.0, 10.0, 10.0])
+Q = np.diag([10.0, 10.0, 3.0, 3.0])
+
+angles = st.floats(-np.pi, np.pi, allow_nan=False)
+# distances span "next to a receiver / the base" (0.5 m) to far field (20 km), log-uniform
+distances = st.floats(np.log(0.5), np.log(2.0e4)).map(np.exp)
+speeds = st.floats(0.0, 40.0)
+seeds = st.integers(0, 2**32 - 1)
+
+
+def _polar(r, a):
+    return np.array([r * np.cos(a), r * np.sin(a)])
+
+
+def _covariance(rng):
+    """A random SPD 4x4 with eigenvalues log-uniform in [1, 1e4]."""
+    q, _ = np.linalg.qr(rng.standard_normal((4, 4)))
+    return (q * np.exp(rng.uniform(0, np.log(1e4), 4))) @ q.T
+
+
+@st.composite
+def geometries(draw):
+    """A target state and two receivers (position, velocity); the target may sit near the base or a receiver."""
+    case = draw(st.sampled_from(["generic", "near_base", "near_receiver"]))
+    rx = np.stack([_polar(draw(distances), draw(angles)) for _ in range(2)])
+    if case == "near_base":
+        p = _polar(draw(st.floats(0.5, 5.0)), draw(angles))
+    elif case == "near_receiver":
+        p = rx[0] + _polar(draw(st.floats(0.5, 5.0)), draw(angles))
+    else:
+        p = _polar(draw(distances), draw(angles))
+    # exactly degenerate r = 0 is excluded; "near" means down to 0.4 m
+    assume(np.hypot(*p) >= 0.4 and np.min(np.linalg.norm(p - rx, axis=1)) >= 0.4)
+    v = _polar(draw(speeds), draw(angles))
+    u = np.stack([_polar(SPEED, draw(angles)) for _ in range(2)])
+    return np.concatenate([p, v]), rx, u
+
+
+def _fd_step(state, rx):
+    """Central-difference step well below every range in the problem."""
+    r = min(np.hypot(*state[:2]), np.min(np.linalg.norm(state[:2] - rx, axis=1)))
+    return 1e-6 * min(r, 1.0)
+
+
+@settings(max_examples=150, deadline=None)
+@given(geometries())
+def test_jacobian_matches_finite_differences(geometry):
+    state, rx, u = geometry
+    h = bistatic.jacobian(state, rx, u)
+    eps = _fd_step(state, rx)
+    fd = np.empty_like(h)
+    for j in range(4):
+        step = np.zeros(4)
+        step[j] = eps
+        fd[:, j] = (bistatic.measure(state + step, rx, u) - bistatic.measure(state - step, rx, u)) / (2 * eps)
+    scale = 1.0 + np.max(np.abs(h))
+    # roundoff of the difference quotient: ~1e-16 |h(x)| / eps
+    roundoff = 1e-15 * np.max(np.abs(bistatic.measure(state, rx, u))) / eps
+    np.testing.assert_allclose(fd, h, rtol=1e-6, atol=1e-7 * scale + roundoff)
+    # the shared-geometry form used by the EKF agrees with measure/jacobian
+    z, h2 = bistatic.measure_and_jacobian(state, rx, u)
+    np.testing.assert_allclose(z, bistatic.measure(state, rx, u), rtol=1e-13, atol=1e-12)
+    np.testing.assert_allclose(h2, h, rtol=1e-12, atol=1e-12 * scale)
+
+
+def test_jacobian_structure_and_batch():
+    """Doppler rows' velocity columns equal the delay rows' position columns (paper eqs. 21-22)."""
+    rng = np.random.default_rng(4)
+    states = np.column_stack([rng.uniform(-5e3, 5e3, (20, 2)), rng.uniform(-20, 20, (20, 2))])
+    rx = rng.uniform(-5e3, 5e3, (20, 3, 2))
+    u = rng.uniform(-10, 10, (20, 3, 2))
+    batch = bistatic.jacobian_batch(states, rx, u)
+    for k in range(20):
+        h = bistatic.jacobian(states[k], rx[k], u[k])
+        np.testing.assert_allclose(batch[k], h, rtol=1e-12, atol=1e-14)
+        np.testing.assert_array_equal(h[:3, 2:], 0.0)
+        np.testing.assert_allclose(h[3:, 2:], h[:3, :2], rtol=0, atol=1e-15)
+
+
+@settings(max_examples=150, deadline=None)
+@given(geometries(), st.lists(angles, min_size=2, max_size=2))
+def test_heading_derivative_of_jacobian(geometry, headings):
+    state, rx_prev, _ = geometry
+    headings = np.array(headings)
+    # put the target near where receiver 0 arrives for some draws (the geometry may already be near rx_prev[0])
+    pos, vel, dpos, dvel = candidate_receivers(rx_prev, headings, SPEED, DT)
+    if np.min(np.linalg.norm(state[:2] - pos, axis=1)) < 0.5 or np.hypot(*state[:2]) < 0.5:
+        state = state.copy()
+        state[:2] += 3.0
+    r = min(np.hypot(*state[:2]), np.min(np.linalg.norm(state[:2] - pos, axis=1)))
+    d_delay, d_doppler = bistatic.jacobian_heading_derivative(state, pos, vel, dpos, dvel)
+    eps = 1e-6 * min(1.0, r / (SPEED * DT))
+    n = 2
+    for i in range(n):
+        step = np.zeros(n)
+        step[i] = eps
+        hp = bistatic.jacobian(state, *candidate_receivers(rx_prev, headings + step, SPEED, DT)[:2])
+        hm = bistatic.jacobian(state, *candidate_receivers(rx_prev, headings - step, SPEED, DT)[:2])
+        fd = (hp - hm) / (2 * eps)
+        scale = 1.0 + np.max(np.abs(fd))
+        roundoff = 1e-15 * (1.0 + np.max(np.abs(hp))) / eps
+        np.testing.assert_allclose(fd[i], d_delay[i], rtol=1e-5, atol=1e-6 * scale + roundoff)
+        np.testing.assert_allclose(fd[n + i], d_doppler[i], rtol=1e-5, atol=1e-6 * scale + roundoff)
+        # rows of other receivers do not depend on psi_i
+        others = [j for j in range(2 * n) if j not in (i, n + i)]
+        np.testing.assert_array_equal(fd[others], 0.0)
+
+
+def _textbook_cost(kind, state, cov, prev, headings):
+    pos, vel, _, _ = candidate_receivers(prev, headings, SPEED, DT)
+    h = bistatic.jacobian(state, pos, vel)
+    a = transition_matrix(DT)
+    if kind == "osa":
+        b = np.linalg.inv(cov) + h.T @ np.diag(1 / VARIANCES) @ h
+        return np.trace(a @ np.linalg.inv(b) @ a.T) + np.trace(Q)
+    sign, logdet = np.linalg.slogdet(h @ cov @ h.T + np.diag(VARIANCES))
+    assert sign > 0
+    return -logdet
+
+
+@settings(max_examples=120, deadline=None)
+@given(st.sampled_from(["osa", "mem"]), geometries(), st.lists(angles, min_size=2, max_size=2), seeds)
+def test_objective_gradients(kind, geometry, headings, seed):
+    state, rx_prev, _ = geometry
+    headings = np.array(headings)
+    pos = candidate_receivers(rx_prev, headings, SPEED, DT)[0]
+    if np.min(np.linalg.norm(state[:2] - pos, axis=1)) < 0.5 or np.hypot(*state[:2]) < 0.5:
+        state = state.copy()
+        state[:2] += 3.0
+    r = min(np.hypot(*state[:2]), np.min(np.linalg.norm(state[:2] - pos, axis=1)))
+    cov = _covariance(np.random.default_rng(seed))
+    problem = PROBLEMS[kind](state, cov, rx_prev, SPEED, DT, VARIANCES, transition_matrix(DT), Q)
+
+    cost, grad = problem.cost_and_gradient(headings)
+    # the cost is the paper's objective, computed the textbook way
+    reference = _textbook_cost(kind, state, cov, rx_prev, headings)
+    np.testing.assert_allclose(cost, reference, rtol=1e-9, atol=1e-9)
+    # scalar kernel, batched numpy kernel and the batch cost agree
+    batch_cost, batch_grad = problem.evaluate(headings[None, :])
+    np.testing.assert_allclose(batch_cost[0], cost, rtol=1e-11, atol=1e-11)
+    np.testing.assert_allclose(problem.cost(headings[None, :])[0], cost, rtol=1e-11, atol=1e-11)
+    np.testing.assert_allclose(problem.cost_one(headings), cost, rtol=1e-11, atol=1e-11)
+    gscale = np.max(np.abs(grad)) + 1e-12 * (1 + abs(cost))
+    np.testing.assert_allclose(batch_grad[0], grad, rtol=1e-8, atol=1e-9 * gscale)
+
+    eps = 1e-6 * min(1.0, r / (SPEED * DT))
+    fd = np.empty(2)
+    for i in range(2):
+        step = np.zeros(2)
+        step[i] = eps
+        fd[i] = (problem.cost_one(headings + step) - problem.cost_one(headings - step)) / (2 * eps)
+    roundoff = 1e-14 * (1 + abs(cost)) / eps
+    np.testing.assert_allclose(grad, fd, rtol=1e-4, atol=1e-6 * np.max(np.abs(fd)) + roundoff)
