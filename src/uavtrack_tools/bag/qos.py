@@ -53,20 +53,24 @@ def profiles_from_yaml(text: str) -> list[dict]:
     return loaded if isinstance(loaded, list) else []
 
 
-def adapted_subscription_qos(publisher_profiles, depth: int = 1000):
+def adapted_subscription_qos(publisher_profiles, depth: int | None = 1000):
     """A subscription QoS that matches every publisher, as rosbag2 chooses it.
 
     Reliable only if all publishers are reliable, transient_local only if all are (so
-    latched messages are delivered); keep_last(``depth``) otherwise default.
+    latched messages are delivered). History keep_last(``depth``); ``depth=None`` asks
+    for keep_all when reliable, so a slow reader applies back-pressure instead of
+    overwriting its queue (what a lossless recorder needs).
     """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     profiles = list(publisher_profiles)
     all_reliable = bool(profiles) and all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
     all_latched = bool(profiles) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+    reliable = all_reliable or not profiles
+    keep_all = depth is None and reliable
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if all_reliable or not profiles else ReliabilityPolicy.BEST_EFFORT,
+        history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST,
+        depth=1000 if depth is None else depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if all_latched else DurabilityPolicy.VOLATILE,
     )

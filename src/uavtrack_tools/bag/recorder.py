@@ -29,12 +29,14 @@ class BagRecorder:
     ``start()`` opens the bag and begins discovery; the node's executor must spin for
     messages to arrive. ``stop()`` destroys the subscriptions and finalises the bag.
     ``counts`` maps each subscribed topic to the number of messages written.
+    ``queue_depth=None`` subscribes keep_all to reliable topics (lossless; a slow recorder
+    slows reliable publishers down) and keep_last(1000) to best-effort ones.
     """
 
     def __init__(self, node, output_dir, topics: Iterable[str] | None = None,
                  exclude: str | None = None, include_hidden: bool = False,
                  discovery_period: float = 0.1, flush_period: float = 0.5,
-                 compression: str = "zstd", chunk_size: int = 1024 * 1024, queue_depth: int = 1000,
+                 compression: str = "zstd", chunk_size: int = 1024 * 1024, queue_depth: int | None = None,
                  on_subscribed: Callable[[str, str, object], None] | None = None):
         self.node = node
         self.output_dir = output_dir
@@ -49,6 +51,7 @@ class BagRecorder:
         self.on_subscribed = on_subscribed
         self.writer: BagWriter | None = None
         self._subscriptions: dict[str, object] = {}
+        self._callbacks: dict[str, Callable] = {}
         self._skipped: set[str] = set()
         self._timer = None
         self._last_flush = 0.0
@@ -117,6 +120,13 @@ class BagRecorder:
             self._skip(topic, str(error))
             return
         qos = adapted_subscription_qos([p.qos_profile for p in publishers], depth=self.queue_depth)
+        on_message = self._writer_callback(topic)
+        self._subscriptions[topic] = self.node.create_subscription(msg_type, topic, on_message, qos, raw=True)
+        self._callbacks[topic] = on_message
+        if self.on_subscribed is not None:
+            self.on_subscribed(topic, type_name, qos)
+
+    def _writer_callback(self, topic: str):
         clock = self.node.get_clock()
         writer = self.writer
 
@@ -124,16 +134,27 @@ class BagRecorder:
             source = info.get("source_timestamp") if isinstance(info, dict) else None
             writer.write(topic, data, clock.now().nanoseconds, source or None)
 
-        self._subscriptions[topic] = self.node.create_subscription(msg_type, topic, on_message, qos, raw=True)
-        if self.on_subscribed is not None:
-            self.on_subscribed(topic, type_name, qos)
+        return on_message
+
+    def drain(self) -> int:
+        """Write every message already delivered to a subscription but not yet taken by the executor."""
+        taken = 0
+        for topic, subscription in self._subscriptions.items():
+            with subscription.handle:
+                while (item := subscription.handle.take_message(subscription.msg_type, True)) is not None:
+                    self._callbacks[topic](*item)
+                    taken += 1
+        return taken
 
     def stop(self):
-        """Stop recording and finalise the bag; returns its BagSummary (idempotent)."""
+        """Stop recording, record what is queued, finalise the bag; returns its BagSummary (idempotent)."""
         if self._timer is not None:
             self.node.destroy_timer(self._timer)
             self._timer = None
+        if self.writer is not None and not self.writer.closed:
+            self.drain()
         for subscription in self._subscriptions.values():
             self.node.destroy_subscription(subscription)
         self._subscriptions.clear()
+        self._callbacks.clear()
         return None if self.writer is None else self.writer.close()
