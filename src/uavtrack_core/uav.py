@@ -30,15 +30,20 @@ def limit_heading(previous: float, commanded: float, turn_limit: float) -> tuple
     ``turn_limit`` of ``previous`` (wrapped difference), else ``previous +- turn_limit``.
 
     Returns ``(heading, clamped)``. A command within the limit passes through unchanged
-    (no re-wrapping), so a controller that respects the limit is obeyed exactly.
+    (no re-wrapping), so a controller that respects the limit is obeyed exactly. "Within"
+    allows ``LIMIT_TOLERANCE`` (1e-12 rad) over C: a controller's turn of exactly C can
+    come back a few ulps larger from the wrap and the quaternion round trip of headings,
+    and must not count as a clamped command.
     """
     delta = _wrap(float(commanded) - float(previous))
-    if abs(delta) <= turn_limit:
+    if abs(delta) <= turn_limit + LIMIT_TOLERANCE:
         return float(commanded), False
     return _wrap(float(previous) + math.copysign(turn_limit, delta)), True
 
 
 _TWO_PI = 2.0 * math.pi
+#: Rounding allowance of the turn limit [rad] (see ``limit_heading``).
+LIMIT_TOLERANCE = 1e-12
 
 
 def _wrap(angle: float) -> float:

@@ -156,11 +156,14 @@ def test_objective_gradients(kind, geometry, headings, seed):
     gscale = np.max(np.abs(grad)) + 1e-12 * (1 + abs(cost))
     np.testing.assert_allclose(batch_grad[0], grad, rtol=1e-8, atol=1e-9 * gscale)
 
-    eps = 1e-6 * min(1.0, r / (SPEED * DT))
+    # five-point stencil (truncation O(eps^4)); the cost's own rounding grows with cond(B)
+    eps = 1e-4 * min(1.0, r / (SPEED * DT))
     fd = np.empty(2)
     for i in range(2):
-        step = np.zeros(2)
-        step[i] = eps
-        fd[i] = (problem.cost_one(headings + step) - problem.cost_one(headings - step)) / (2 * eps)
-    roundoff = 1e-14 * (1 + abs(cost)) / eps
-    np.testing.assert_allclose(grad, fd, rtol=1e-4, atol=1e-6 * np.max(np.abs(fd)) + roundoff)
+        e = np.zeros(2)
+        e[i] = eps
+        f = [problem.cost_one(headings + m * e) for m in (-2, -1, 1, 2)]
+        fd[i] = (f[0] - 8 * f[1] + 8 * f[2] - f[3]) / (12 * eps)
+    cond = np.linalg.cond(problem.information(headings))
+    roundoff = 1e-15 * cond * (1 + abs(cost)) / eps
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-6 * np.max(np.abs(fd)) + roundoff)
