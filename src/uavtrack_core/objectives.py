@@ -125,6 +125,38 @@ def _backward(diag, low, y):
     return np.stack([x0, x1, x2, x3]).transpose(2, 0, 1)
 
 
+_MODEL_CACHE: dict = {}
+_EYE4 = np.eye(4)
+
+
+def _model_constants(kind, speed, dt, variances, transition, process_noise) -> dict:
+    """Step-independent constants of a problem, cached by the model's values (a few bytes to hash)."""
+    variances = np.asarray(variances, dtype=float)
+    transition = np.asarray(transition, dtype=float)
+    process_noise = np.asarray(process_noise, dtype=float)
+    key = (kind, speed, dt, variances.tobytes(), transition.tobytes(), process_noise.tobytes())
+    found = _MODEL_CACHE.get(key)
+    if found is not None:
+        return found
+    n = variances.size // 2
+    weights = 1.0 / variances
+    w = weights.tolist()
+    ata = transition.T @ transition
+    model = {
+        "variances": variances, "weights": weights, "q_trace": float(np.trace(process_noise)),
+        "step_length": speed * dt, "sqrt_w_delay": np.sqrt(weights[:n]), "sqrt_w_doppler": np.sqrt(weights[n:]),
+        "_s_w": [(w[i], w[n + i]) for i in range(n)],
+        "a_t": np.ascontiguousarray(transition.T), "ata": ata,
+        # tr(B^-1 A^T A) over the upper triangle: off-diagonal entries count twice
+        "_s_ata": tuple(float(ata[i, j]) * (1.0 if i == j else 2.0) for i, j in _UPPER),
+        "log_det_r": float(np.sum(np.log(variances))),
+    }
+    if len(_MODEL_CACHE) > 64:
+        _MODEL_CACHE.clear()
+    _MODEL_CACHE[key] = model
+    return model
+
+
 class StepProblem:
     """The objective of one step as a function of the N headings (batched over leading axes)."""
 
@@ -135,29 +167,31 @@ class StepProblem:
         self.state = np.asarray(state_pred, dtype=float)
         self.cov = np.asarray(cov_pred, dtype=float)
         self.prev_positions = np.asarray(prev_positions, dtype=float)
+        self.n = n = self.prev_positions.shape[0]
         self.speed = float(speed)
         self.dt = float(dt)
-        self.variances = np.asarray(measurement_variances, dtype=float)
-        self.weights = 1.0 / self.variances
         self.transition = transition
-        self.q_trace = float(np.trace(process_noise))
-        self.n = self.prev_positions.shape[0]
-        n = self.n
-        # Target-only geometry, fixed for the step.
+        # constants of the model (same every step): computed once per distinct model
+        model = _model_constants(self.kind, self.speed, self.dt, measurement_variances, transition, process_noise)
+        self.__dict__.update(model)
+        # target-only geometry, fixed for the step
         x, y, vx, vy = self.state.tolist()
         r0 = math.hypot(x, y)
         e0x, e0y = x / r0, y / r0
         ve = vx * e0x + vy * e0y
+        q0x, q0y = (vx - ve * e0x) / r0, (vy - ve * e0y) / r0
         self.e0 = np.array([e0x, e0y])
-        self.q0 = np.array([(vx - ve * e0x) / r0, (vy - ve * e0y) / r0])
+        self.q0 = np.array([q0x, q0y])
         self.v = np.array([vx, vy])
         self.d0 = self.state[:2] - self.prev_positions          # p - p_prev, (N, 2)
-        self.step_length = self.speed * self.dt
-        self.sqrt_w_delay = np.sqrt(self.weights[:n])
-        self.sqrt_w_doppler = np.sqrt(self.weights[n:])
         info = np.linalg.inv(self.cov)
         self.info_pred = 0.5 * (info + info.T)
-        self._scalar_setup()
+        # Python floats for the scalar kernel (numpy calls cost ~1 us each)
+        i0 = self.info_pred.tolist()
+        self._s_info = (i0[0][0], i0[0][1], i0[0][2], i0[0][3], i0[1][1], i0[1][2], i0[1][3],
+                        i0[2][2], i0[2][3], i0[3][3])
+        self._s_const = (e0x, e0y, q0x, q0y, vx, vy, self.step_length, self.speed)
+        self._s_d0 = [tuple(row) for row in self.d0.tolist()]
 
     # --- geometry -------------------------------------------------------------------------
     def _rows(self, headings):
@@ -284,17 +318,6 @@ class StepProblem:
         return self._cost_from_information(total.reshape(4, 4, -1), False)[0]
 
     # --- one candidate, scalar arithmetic -----------------------------------------------------
-    def _scalar_setup(self):
-        """Python floats of the step's constants for the scalar kernel (numpy calls cost ~1 us each)."""
-        n = self.n
-        i0 = self.info_pred.tolist()
-        self._s_info = tuple(i0[i][j] for i, j in _UPPER)
-        e0, q0, v = self.e0.tolist(), self.q0.tolist(), self.v.tolist()
-        self._s_const = (e0[0], e0[1], q0[0], q0[1], v[0], v[1], self.step_length, self.speed)
-        self._s_d0 = [tuple(row) for row in self.d0.tolist()]
-        w = self.weights.tolist()
-        self._s_w = [(w[i], w[n + i]) for i in range(n)]
-
     def _scalar_information(self, headings, keep_rows=True):
         """B's upper triangle (10 floats) and each UAV's rows, for one heading set, in plain floats."""
         e0x, e0y, q0x, q0y, vx, vy, step, speed = self._s_const
@@ -378,13 +401,6 @@ class OneStepAheadProblem(StepProblem):
 
     kind = "osa"
 
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.a_t = np.ascontiguousarray(self.transition.T)
-        self.ata = self.transition.T @ self.transition
-        # tr(B^-1 A^T A) over the upper triangle: off-diagonal entries count twice
-        self._s_ata = tuple(float(self.ata[i, j]) * (1.0 if i == j else 2.0) for i, j in _UPPER)
-
     def _scalar_cost(self, b, want_z):
         inv, _ = _inverse_scalar(b)
         w = self._s_ata
@@ -420,8 +436,8 @@ class EntropyProblem(StepProblem):
         super().__init__(*args, **kwargs)
         # log det P- = -log det P-^-1, from the scalar Cholesky of the information
         _, logdet_info = _inverse_scalar(self._s_info)
-        self.log_offset = -logdet_info + float(np.sum(np.log(self.variances)))
-        self.eye = np.eye(4)
+        self.log_offset = -logdet_info + self.log_det_r
+        self.eye = _EYE4
 
     def _scalar_cost(self, b, want_z):
         inv, logdet = _inverse_scalar(b)
