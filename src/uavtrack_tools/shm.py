@@ -46,3 +46,17 @@ def remove_zombies(paths: set[Path]) -> list[Path]:
         finally:
             os.close(fd)
     return removed
+
+
+def fastdds_files() -> set[Path]:
+    """Every Fast DDS segment or port file in /dev/shm (not their ``_el`` locks or semaphores)."""
+    try:
+        return {p for p in SHM.iterdir()
+                if p.name.startswith("fastrtps_") and not p.name.endswith("_el")}
+    except OSError:
+        return set()
+
+
+def remove_orphans_since(before: set[Path]) -> list[Path]:
+    """Remove the Fast DDS files created since the snapshot ``before`` that no live process holds."""
+    return remove_zombies(fastdds_files() - before)

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import re
 import time
+
+from rclpy.clock import Clock, ClockType
 from typing import Callable, Iterable
 
 from .msgdefs import UnknownMessageType, message_class
@@ -74,7 +76,9 @@ class BagRecorder:
         self.writer = BagWriter(self.output_dir, compression=self.compression, chunk_size=self.chunk_size)
         self._last_flush = time.monotonic()
         self.discover()
-        self._timer = self.node.create_timer(self.discovery_period, self._tick)
+        # steady time: with use_sim_time a node-clock timer would not fire until /clock moves
+        self._timer = self.node.create_timer(self.discovery_period, self._tick,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
         return self
 
     def _wanted(self, topic: str) -> bool:

@@ -1,0 +1,1 @@
+"""uavtrack_base: the base station (EKF plus centralized heading controller)."""

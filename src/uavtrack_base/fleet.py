@@ -1,0 +1,62 @@
+"""What the base knows of each UAV: its last reported state, and the commands sent since.
+
+ROS-free. A UAV that has not reported for a step is placed by dead reckoning:
+from its last reported state, each command sent since is flown as the UAV would
+fly it (``limit_heading`` then ``fly``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from uavtrack_core.uav import fly, limit_heading
+
+
+class FleetView:
+    def __init__(self, n_uavs: int, speed: float, dt: float, turn_limit: float):
+        self.n = n_uavs
+        self.speed, self.dt, self.turn_limit = speed, dt, turn_limit
+        self.reports: list[dict[int, tuple[np.ndarray, float]]] = [{} for _ in range(n_uavs)]
+        self.last_step = [-1] * n_uavs
+        self.commands: dict[int, np.ndarray] = {}
+
+    def report(self, index: int, step: int, position: np.ndarray, heading: float) -> None:
+        """UAV ``index`` reported its state after ``step``."""
+        self.reports[index][step] = (position, heading)
+        if step > self.last_step[index]:
+            self.last_step[index] = step
+        for old in [s for s in self.reports[index] if s < self.last_step[index] - 2]:
+            del self.reports[index][old]
+
+    def reported(self, index: int, step: int) -> bool:
+        return step in self.reports[index]
+
+    def all_reported(self, step: int) -> bool:
+        return all(step in r for r in self.reports)
+
+    def sent(self, step: int, headings: np.ndarray) -> None:
+        """The base commanded ``headings`` for ``step``."""
+        self.commands[step] = np.asarray(headings, dtype=float)
+
+    def state_at(self, index: int, step: int) -> tuple[np.ndarray, float]:
+        """UAV ``index``'s position and heading after ``step``: reported, or dead-reckoned."""
+        if step in self.reports[index]:
+            return self.reports[index][step]
+        last = self.last_step[index]
+        if last < 0 or last > step:
+            raise LookupError(f"no state of UAV {index + 1} at or before step {step}")
+        position, heading = self.reports[index][last]
+        for s in range(last + 1, step + 1):
+            if s in self.commands:
+                heading, _ = limit_heading(heading, float(self.commands[s][index]), self.turn_limit)
+            position, _ = fly(position, heading, self.speed, self.dt)
+        return position, heading
+
+    def states_at(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """(positions (N, 2), headings (N,)) of every UAV after ``step``."""
+        states = [self.state_at(i, step) for i in range(self.n)]
+        return np.array([p for p, _ in states]), np.array([h for _, h in states])
+
+    def staleness(self, index: int, step: int) -> int:
+        """Steps since UAV ``index`` last reported (``step + 1`` if never)."""
+        return step - self.last_step[index]

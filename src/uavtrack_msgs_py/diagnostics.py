@@ -1,0 +1,74 @@
+"""The base station's per-step /diagnostics (diagnostic_msgs/DiagnosticArray).
+
+One array per step, stamped with the step. Status ``base_station: filter`` holds
+the filter's numbers as key/values; ``state_covariance`` is the full 4x4 P,
+row-major in state order (x, y, vx, vy), each float written with ``repr`` so it
+reads back exactly. Status ``base_station: uavN link`` per UAV: level STALE when
+the base has heard nothing from that UAV for ``STALE_STEPS`` steps or more.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+from .stamps import stamp_step, step_stamp
+
+FILTER_STATUS = "base_station: filter"
+HARDWARE_ID = "base_station"
+STALE_STEPS = 2
+OK, WARN, ERROR, STALE = (int.from_bytes(level, "little") for level in (
+    DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR, DiagnosticStatus.STALE))
+
+
+def link_status_name(index: int) -> str:
+    return f"base_station: uav{index + 1} link"
+
+
+def _text(value) -> str:
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, np.floating):
+        return repr(float(value))
+    return str(value)
+
+
+def status(name: str, level: int, message: str, values: Mapping[str, object]) -> DiagnosticStatus:
+    return DiagnosticStatus(level=bytes([level]), name=name, message=message, hardware_id=HARDWARE_ID,
+                            values=[KeyValue(key=k, value=_text(v)) for k, v in values.items()])
+
+
+def covariance_text(covariance: np.ndarray) -> str:
+    return ",".join(repr(float(v)) for v in np.asarray(covariance).ravel())
+
+
+def covariance_from_text(text: str) -> np.ndarray:
+    return np.array([float(v) for v in text.split(",")]).reshape(4, 4)
+
+
+def diagnostics_message(step: int, dt: float, statuses: list[DiagnosticStatus]) -> DiagnosticArray:
+    msg = DiagnosticArray()
+    msg.header.stamp = step_stamp(step, dt)
+    msg.status = statuses
+    return msg
+
+
+def status_values(msg: DiagnosticArray, name: str) -> dict[str, str] | None:
+    """Key/values of status ``name`` in ``msg`` (None if absent)."""
+    for st in msg.status:
+        if st.name == name:
+            return {kv.key: kv.value for kv in st.values}
+    return None
+
+
+def status_level(msg: DiagnosticArray, name: str) -> int | None:
+    for st in msg.status:
+        if st.name == name:
+            return st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
+    return None
+
+
+def step_of(msg: DiagnosticArray, dt: float) -> int:
+    return stamp_step(msg.header.stamp, dt)

@@ -1,0 +1,32 @@
+"""QoS of every topic, chosen on purpose.
+
+* The control loop (truth, UAV odometry and measurements, heading commands, the
+  estimate): reliable, transient-local, keep-last 100. One message per step, each
+  of which the filter, the lockstep handshake and the bag need; transient-local
+  means a node or recorder that matches a moment late still receives the recent
+  samples (no start-up race), and it stays compatible with volatile subscribers
+  such as ``topic echo``. The depth of 100 steps is the slack a slow reader (a
+  recorder under load) has before a keep-last writer would overwrite a sample it
+  has not acknowledged. At one message per step, reliability costs nothing.
+* ``/clock``: the same. rclpy's time source subscribes best-effort, volatile,
+  depth 1 (it wants only the newest time), which this writer serves; being
+  transient-local, the first ticks reach a recorder that matched a moment late.
+* ``/diagnostics``: reliable, transient-local, keep-last 100: it carries the full
+  covariance every step, which a late-matching recorder must not miss; volatile
+  subscribers (the ROS convention for /diagnostics) are still served.
+* ``/visualization``: reliable, transient-local, keep-last 100 (latched for a
+  viewer that opens late, which replays to the newest markers; a reliable writer
+  serves best-effort viewers too).
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+CONTROL_DEPTH = 100
+
+CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=CONTROL_DEPTH,
+                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CLOCK = CONTROL
+DIAGNOSTICS = CONTROL
+VISUALIZATION = CONTROL

@@ -1,0 +1,1 @@
+"""uavtrack_sim: the world node (target truth, illuminator, /clock)."""

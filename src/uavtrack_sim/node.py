@@ -1,0 +1,98 @@
+"""The ``sim`` node: the target's truth, the illuminator and the simulated clock.
+
+Lockstep: publishes step 0, then advances to step k+1 as soon as the base's
+estimate of step k arrives (the step's loop has closed). Realtime: once the base
+has published its initial estimate, advances every ``dt / rate`` wall seconds
+whatever the others do. It finishes after the base's estimate of the last step
+(lockstep) or one step after the last truth (realtime).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMsg
+from visualization_msgs.msg import MarkerArray
+
+from uavtrack_core.agents import TargetTruth
+from uavtrack_msgs_py import conversions, markers, qos, topics
+from uavtrack_msgs_py.parameters import declare_scenario_parameters
+from uavtrack_msgs_py.runtime import run_node
+from uavtrack_msgs_py.stamps import stamp_step
+
+
+class SimNode(Node):
+    def __init__(self):
+        super().__init__("sim")
+        self.scenario = declare_scenario_parameters(self)
+        sc = self.scenario
+        self.dt = sc.dt
+        self.truth = TargetTruth(sc, sc.seed)
+        self.done = Future()
+        self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK)
+        self.truth_pub = self.create_publisher(Odometry, topics.TARGET_TRUTH, qos.CONTROL)
+        self.viz_pub = self.create_publisher(MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
+        self.create_subscription(Odometry, topics.TARGET_ESTIMATE, self.on_estimate, qos.CONTROL)
+        self.started = False
+        self.timer = None
+        self.publish_step()
+        self.get_logger().info(
+            f"sim ready: {sc.steps} steps of {sc.dt} s, mode {sc.mode}"
+            + (f" at rate {sc.rate}" if sc.mode == "realtime" else "") + "; waiting for the base's initial estimate")
+
+    def publish_step(self) -> None:
+        k = self.truth.step_index
+        self.clock_pub.publish(conversions.clock_message(k, self.dt))
+        self.truth_pub.publish(conversions.truth_message(self.truth.state, k, self.dt))
+        self.viz_pub.publish(markers.target_markers(self.truth.state, k, self.dt))
+
+    def advance(self) -> None:
+        if self.truth.step_index >= self.scenario.steps:
+            return
+        self.truth.step()
+        self.publish_step()
+
+    def on_estimate(self, msg: Odometry) -> None:
+        k = stamp_step(msg.header.stamp, self.dt)
+        if self.scenario.mode == "lockstep":
+            if k == self.truth.step_index:
+                if k >= self.scenario.steps:
+                    self.finish()
+                else:
+                    self.advance()
+            return
+        if not self.started and k == 0:
+            self.started = True
+            period = self.dt / self.scenario.rate
+            self.timer = self.create_timer(period, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.get_logger().info(f"realtime: a step every {period:.4f} s")
+        if k >= self.scenario.steps:
+            self.finish()
+
+    def on_tick(self) -> None:
+        if self.truth.step_index < self.scenario.steps:
+            self.advance()
+        elif self.timer is not None:
+            # one more step for the base's last estimate to arrive; then stop regardless
+            self.timer.cancel()
+            self.timer = self.create_timer(self.dt / self.scenario.rate, self.finish,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def finish(self) -> None:
+        if not self.done.done():
+            self.truth_pub.wait_for_all_acked(rclpy.duration.Duration(seconds=1.0))
+            self.get_logger().info(f"sim finished after step {self.truth.step_index}")
+            self.done.set_result(0)
+
+
+def main(args=None) -> int:
+    return run_node(SimNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,148 @@
+"""The orchestrator's view of a run: a node that rebuilds the core's ``Run`` from the graph's messages.
+
+It subscribes to the truth, the estimate, the base's diagnostics (for the full
+covariance and NIS), every UAV's odometry, measurement and command, and fills
+per-step arrays shaped like ``uavtrack_core.simulation.Run``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+
+from uavtrack_core.simulation import Run
+from uavtrack_msgs_py import conversions, diagnostics, qos, topics
+
+READER_DEPTH = 1000
+
+
+def _reader_qos(writer_qos: QoSProfile) -> QoSProfile:
+    """Same reliability and durability as the writers, with a deep queue so a busy monitor loses nothing."""
+    return QoSProfile(history=writer_qos.history, depth=READER_DEPTH, reliability=writer_qos.reliability,
+                      durability=writer_qos.durability)
+
+
+class RunMonitor:
+    """Collects one run's messages on ``node``; ``run()`` returns them as a Run."""
+
+    def __init__(self, node: Node, scenario, controller: str, seed: int):
+        self.node = node
+        self.scenario = scenario
+        self.controller, self.seed = controller, seed
+        n, t = scenario.n_uavs, scenario.steps
+        self.dt = scenario.dt
+        self.truth = np.full((t + 1, 4), np.nan)
+        self.estimate = np.full((t + 1, 4), np.nan)
+        self.covariance = np.full((t + 1, 4, 4), np.nan)
+        self.positions = np.full((t + 1, n, 2), np.nan)
+        self.headings = np.full((t + 1, n), np.nan)
+        self.commands = np.full((t + 1, n), np.nan)
+        self.measurements = np.full((t + 1, 2 * n), np.nan)
+        self.nis = np.full(t + 1, np.nan)
+        self.plan_ms = np.full(t + 1, np.nan)
+        self.latency_ms = np.full(t + 1, np.nan)
+        self.last_filter_values: dict[str, str] = {}
+        self.last_diagnostics: DiagnosticArray | None = None
+        self.stale_seen: dict[int, int] = {}      # UAV index -> first step the base marked it stale
+        self.estimates_received = 0
+        self.last_estimate_step = -1
+        control = _reader_qos(qos.CONTROL)
+        self.estimate_subscription = None
+        node.create_subscription(Odometry, topics.TARGET_TRUTH, self.on_truth, control)
+        node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self.on_diagnostics, _reader_qos(qos.DIAGNOSTICS))
+        for i in range(n):
+            node.create_subscription(Odometry, topics.uav_topic(i, topics.UAV_ODOM),
+                                     lambda m, i=i: self.on_odometry(i, m), control)
+            node.create_subscription(Vector3Stamped, topics.uav_topic(i, topics.UAV_MEASUREMENT),
+                                     lambda m, i=i: self.on_measurement(i, m), control)
+            node.create_subscription(QuaternionStamped, topics.uav_topic(i, topics.UAV_CMD_HEADING),
+                                     lambda m, i=i: self.on_command(i, m), control)
+
+    def expected_publishers(self) -> dict[str, int]:
+        """Topic -> publishers the complete graph has (the sim and the base both draw markers)."""
+        expected = {name: 1 for name in topics.all_topics(self.scenario.n_uavs)}
+        expected[topics.VISUALIZATION] = 2
+        return expected
+
+    def graph_complete(self) -> list[str]:
+        """Topics still lacking publishers in this node's view of the graph (empty: complete)."""
+        return [name for name, count in self.expected_publishers().items()
+                if self.node.count_publishers(name) < count]
+
+    def open_gate(self) -> None:
+        """Subscribe to the estimate. The base waits for this subscriber before step 0, so the run
+        starts only once this node has discovered every publisher of the graph."""
+        if self.estimate_subscription is None:
+            self.estimate_subscription = self.node.create_subscription(
+                Odometry, topics.TARGET_ESTIMATE, self.on_estimate, _reader_qos(qos.CONTROL))
+
+    def _valid(self, k: int) -> bool:
+        return 0 <= k <= self.scenario.steps
+
+    def on_truth(self, msg):
+        state, k = conversions.truth_from_message(msg, self.dt)
+        if self._valid(k):
+            self.truth[k] = state
+
+    def on_estimate(self, msg):
+        state, _blocks, k = conversions.estimate_from_message(msg, self.dt)
+        if self._valid(k):
+            self.estimate[k] = state
+            self.estimates_received += 1
+            self.last_estimate_step = max(self.last_estimate_step, k)
+
+    def on_diagnostics(self, msg):
+        k = diagnostics.step_of(msg, self.dt)
+        values = diagnostics.status_values(msg, diagnostics.FILTER_STATUS)
+        if values is None or not self._valid(k):
+            return
+        self.covariance[k] = diagnostics.covariance_from_text(values["state_covariance"])
+        self.nis[k] = float(values["nis"]) if k > 0 else np.nan
+        self.plan_ms[k] = float(values.get("plan_ms", "nan"))
+        self.latency_ms[k] = float(values.get("measurement_to_estimate_ms", "nan"))
+        if k >= int(self.last_filter_values.get("step", -1)):
+            self.last_filter_values = values
+            self.last_diagnostics = msg
+        for i in range(self.scenario.n_uavs):
+            if diagnostics.status_level(msg, diagnostics.link_status_name(i)) == diagnostics.STALE:
+                self.stale_seen.setdefault(i, k)
+
+    def on_odometry(self, i, msg):
+        position, heading, k = conversions.uav_state_from_message(msg, self.dt)
+        if self._valid(k):
+            self.positions[k, i] = position
+            self.headings[k, i] = heading
+
+    def on_measurement(self, i, msg):
+        tau, doppler, k, _ = conversions.measurement_from_message(msg, self.dt)
+        if self._valid(k):
+            self.measurements[k, i] = tau
+            self.measurements[k, self.scenario.n_uavs + i] = doppler
+
+    def on_command(self, i, msg):
+        heading, k = conversions.command_from_message(msg, self.dt)
+        if self._valid(k):
+            self.commands[k, i] = heading
+
+    @property
+    def steps_completed(self) -> int:
+        """Last step k such that every estimate 0..k has arrived."""
+        have = ~np.isnan(self.estimate[:, 0])
+        missing = np.flatnonzero(~have)
+        return int(missing[0] - 1) if missing.size else self.scenario.steps
+
+    def run(self, steps: int | None = None) -> Run:
+        """The run up to ``steps`` (default: the steps completed), as the core's Run."""
+        t = self.steps_completed if steps is None else steps
+        sl = slice(0, t + 1)
+        return Run(controller=self.controller, seed=self.seed, dt=self.dt,
+                   truth=self.truth[sl].copy(), estimate=self.estimate[sl].copy(),
+                   covariance=self.covariance[sl].copy(), uav_positions=self.positions[sl].copy(),
+                   uav_headings=self.headings[sl].copy(), commands=self.commands[sl].copy(),
+                   measurements=self.measurements[sl].copy(), nis=self.nis[sl].copy(),
+                   cost=np.full(t + 1, np.nan), shadow_cost=np.full(t + 1, np.nan),
+                   step_seconds=self.plan_ms[sl] / 1e3)

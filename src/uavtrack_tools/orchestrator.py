@@ -1,0 +1,390 @@
+"""``run_system``: start the whole graph, one process per node, run it, stop it, summarise it.
+
+The launch package is not installable here; this is its replacement for uavtrack.
+It validates the configuration before any process starts (exit 2 on bad input),
+claims a ROS domain id of its own (localhost discovery unless told otherwise),
+writes the effective scenario as a params file into the run directory, starts
+``sim``, ``/uavN/uav`` and ``base_station``, watches them, records the run and
+rebuilds it from the messages for the summary and plots.
+
+Exit codes: 0 run complete; 1 a node died or the run stalled; 2 bad configuration
+or command line; 130 interrupted (SIGINT/SIGTERM; the summary is marked incomplete).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import os
+import signal
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from uavtrack_core.scenario import (CONTROLLER_NAMES, MODES, ScenarioError, load_scenario, with_formation,
+                                    write_params_file)
+
+from .domains import claim_domain_id, isolated_environment
+from .processes import Child, remove_orphan_segments, shm_snapshot, stop_all
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="run_system.py",
+        description="Run the uavtrack ROS 2 graph (sim, one UAV node per UAV, base station) on a scenario. "
+                    "With no arguments: the paper's scenario, controller osa, lockstep, 900 steps.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--config", type=Path, default=None,
+                   help="scenario params file (ROS 2 params-file format); its keys override the built-in "
+                        "paper scenario (default: the built-in scenario only)")
+    p.add_argument("--controller", choices=CONTROLLER_NAMES, default=None,
+                   help="heading controller (default: the scenario's, osa)")
+    p.add_argument("--seed", type=int, default=None, help="seed of every random stream (default: the scenario's, 0)")
+    p.add_argument("--steps", type=int, default=None, help="number of steps (default: the scenario's, 900)")
+    p.add_argument("--uavs", type=int, default=None,
+                   help="number of UAVs; other than the scenario's count, they start in the default formation: "
+                        "evenly spaced on a 300 m circle about the base, heading counter-clockwise (N=2 is the paper's pair)")
+    p.add_argument("--mode", choices=MODES, default=None,
+                   help="lockstep: simulated time, each step as soon as its loop has closed, deterministic; "
+                        "realtime: wall-clock steps of dt/rate, nobody waits (default: the scenario's, lockstep)")
+    p.add_argument("--rate", type=float, default=None,
+                   help="realtime speed-up factor: a step lasts dt/rate wall seconds (default: the scenario's, 1)")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS_DOMAIN_ID for the run (default: a free one claimed on this machine)")
+    p.add_argument("--discovery-range", choices=("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT"), default="LOCALHOST",
+                   help="ROS_AUTOMATIC_DISCOVERY_RANGE for the run's nodes")
+    p.add_argument("--out", type=Path, default=None,
+                   help="run directory (default: runs/<UTC time>_<controller>_seed<seed>/)")
+    p.add_argument("--no-record", action="store_true", help="do not record the run's topics into <run dir>/bag/")
+    p.add_argument("--no-plots", action="store_true", help="do not write the PNG plots")
+    p.add_argument("--startup-timeout", type=float, default=60.0,
+                   help="seconds to wait for the graph to become complete before step 1")
+    p.add_argument("--stall-timeout", type=float, default=30.0,
+                   help="seconds without a new estimate after which the run is declared stalled")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def configure(args) -> "Scenario":
+    """The validated scenario of the command line (raises ScenarioError)."""
+    overrides = {}
+    for key, value in (("controller", args.controller), ("seed", args.seed), ("steps", args.steps),
+                       ("system.mode", args.mode), ("system.rate", args.rate)):
+        if value is not None:
+            overrides[key] = value
+    scenario = load_scenario(args.config, **overrides)
+    if args.uavs is not None:
+        if args.uavs < 1:
+            raise ScenarioError(f"--uavs must be at least 1 (N >= 1), got {args.uavs}", "uavs")
+        if args.uavs != scenario.n_uavs:
+            scenario = with_formation(scenario, args.uavs)
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        raise ScenarioError(f"--domain-id must be in [0, 232], got {args.domain_id}", "domain-id")
+    for name in ("startup_timeout", "stall_timeout"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value > 0):
+            raise ScenarioError(f"--{name.replace('_', '-')} must be positive, got {value}", name)
+    return scenario
+
+
+def default_run_dir(scenario) -> Path:
+    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    return Path("runs") / f"{stamp}_{scenario.controller}_seed{scenario.seed}"
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as handle:
+            json.dump(data, handle, indent=2, sort_keys=False, allow_nan=True)
+            handle.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def node_commands(scenario, params_file: Path, run_dir: Path, expected_estimate_subscribers: int) -> list[Child]:
+    """The children of a run: sim, one uav per UAV, the base station."""
+    py = sys.executable
+    ros = ["--ros-args", "--params-file", str(params_file)]
+    logs = run_dir / "logs"
+    children = [Child("sim", [py, "-m", "uavtrack_sim.node", *ros], logs / "sim.log")]
+    for i in range(scenario.n_uavs):
+        children.append(Child(f"uav{i + 1}", [py, "-m", "uavtrack_uav.node", *ros, "-r", f"__ns:=/uav{i + 1}",
+                                              "-p", "use_sim_time:=true"], logs / f"uav{i + 1}.log"))
+    children.append(Child("base_station", [py, "-m", "uavtrack_base.node", *ros, "-p", "use_sim_time:=true",
+                                           "-p", f"min_estimate_subscribers:={expected_estimate_subscribers}"],
+                          logs / "base_station.log"))
+    return children
+
+
+class Progress:
+    """A one-line progress bar on stderr (a line per 10% when stderr is not a terminal)."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.total, self.enabled = total, enabled
+        self.tty = sys.stderr.isatty()
+        self.last_decile = -1
+        self.last_draw = 0.0
+
+    def show(self, done: int, started: float) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        frac = done / self.total if self.total else 1.0
+        if self.tty:
+            if now - self.last_draw < 0.1 and done < self.total:
+                return
+            self.last_draw = now
+            width = 30
+            bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
+            rate = done / max(now - started, 1e-9)
+            sys.stderr.write(f"\r[{bar}] {done}/{self.total} steps  {rate:7.1f} steps/s")
+            sys.stderr.flush()
+        elif int(frac * 10) > self.last_decile:
+            self.last_decile = int(frac * 10)
+            sys.stderr.write(f"progress: {done}/{self.total} steps\n")
+
+    def close(self) -> None:
+        if self.enabled and self.tty:
+            sys.stderr.write("\n")
+
+
+class Interrupted(Exception):
+    pass
+
+
+def run(args) -> int:
+    t_start = time.monotonic()
+    try:
+        scenario = configure(args)
+    except ScenarioError as exc:
+        print(f"run_system: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    run_dir = args.out or default_run_dir(scenario)
+    if run_dir.exists() and any(run_dir.iterdir()):
+        print(f"run_system: error: run directory {run_dir} exists and is not empty", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        claim = claim_domain_id(args.domain_id)
+    except RuntimeError as exc:
+        print(f"run_system: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    run_dir.mkdir(parents=True, exist_ok=True)
+    params_file = write_params_file(scenario, run_dir / "params.yaml")
+    env = isolated_environment(claim.domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = args.discovery_range
+    os.environ.update({"ROS_DOMAIN_ID": env["ROS_DOMAIN_ID"],
+                       "ROS_AUTOMATIC_DISCOVERY_RANGE": env["ROS_AUTOMATIC_DISCOVERY_RANGE"]})
+
+    def on_signal(signum, _frame):
+        raise Interrupted(signal.Signals(signum).name)
+
+    old_handlers = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    import rclpy  # after the environment is set: rclpy reads it at init
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from .monitor import RunMonitor
+
+    shm_before = shm_snapshot()
+    children: list[Child] = []
+    outcome = {"complete": False, "reason": "", "failed_node": None}
+    node = executor = recorder = None
+    monitor = None
+    progress = Progress(scenario.steps, enabled=not args.quiet)
+    run_started = None
+    try:
+        rclpy.init(args=[], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        node = Node("run_system", parameter_overrides=[Parameter("use_sim_time", value=True)])
+        monitor = RunMonitor(node, scenario, scenario.controller, scenario.seed)
+        if not args.no_record:
+            from .bag import BagRecorder
+            recorder = BagRecorder(node, run_dir / "bag")
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        expected = 2 + (1 if recorder is not None else 0)
+        children = node_commands(scenario, params_file, run_dir, expected)
+        for child in children:
+            child.start(env)
+        last_progress, last_done = time.monotonic(), -1
+        gate_open = False
+        while True:
+            executor.spin_once(timeout_sec=0.02)
+            if not gate_open and not monitor.graph_complete():
+                # every publisher is visible from here: record, then let the base start
+                if recorder is not None:
+                    recorder.start()
+                monitor.open_gate()
+                gate_open = True
+            done = monitor.steps_completed
+            now = time.monotonic()
+            if done != last_done:
+                if done >= 0 and run_started is None:
+                    run_started = now
+                last_done, last_progress = done, now
+                if done >= 0:
+                    progress.show(done, run_started)
+            if done >= scenario.steps:
+                outcome["complete"] = True
+                break
+            for child in children:
+                code = child.poll()
+                if code is not None and code != 0:
+                    outcome.update(reason=f"node {child.name} (pid {child.pid}) exited with code {code}",
+                                   failed_node=child.name)
+                    raise RuntimeError(outcome["reason"])
+            if done < 0 and now - t_start > args.startup_timeout:
+                lacking = monitor.graph_complete()
+                outcome["reason"] = (f"the graph did not become complete within {args.startup_timeout:g} s "
+                                     f"(no publisher seen on: {', '.join(lacking) or 'none'}; the base waits "
+                                     f"for every UAV's initial odometry); see {run_dir / 'logs'}")
+                raise RuntimeError(outcome["reason"])
+            if done >= 0 and now - last_progress > args.stall_timeout:
+                outcome["reason"] = f"no new estimate for {args.stall_timeout:g} s after step {done}"
+                raise RuntimeError(outcome["reason"])
+        # let the nodes finish on their own (they exit after the last step), then stop stragglers
+        deadline = time.monotonic() + 3.0
+        while any(c.alive() for c in children) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+        progress.close()
+        code = EXIT_OK
+    except Interrupted as exc:
+        progress.close()
+        outcome["reason"] = f"interrupted by {exc}"
+        code = EXIT_INTERRUPTED
+    except RuntimeError as exc:
+        progress.close()
+        outcome["reason"] = outcome["reason"] or str(exc)
+        code = EXIT_FAILED
+    finally:
+        # from here on, a second Ctrl-C must not cut the clean-up short
+        for sig in old_handlers:
+            signal.signal(sig, signal.SIG_IGN)
+        stop_all(children)
+        bag_summary = None
+        if recorder is not None and recorder.writer is not None:
+            try:
+                bag_summary = recorder.stop()
+            except Exception as exc:  # keep going: the summary must still be written
+                print(f"run_system: warning: finishing the bag failed: {exc}", file=sys.stderr)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        removed = remove_orphan_segments(shm_before)
+        claim.release()
+        for sig, handler in old_handlers.items():
+            signal.signal(sig, handler)
+
+    wall = time.monotonic() - t_start
+    summary = summarise(scenario, monitor, outcome, wall, children, claim.domain_id, run_dir,
+                        recorder is not None, removed, bag_summary)
+    if monitor is not None and monitor.steps_completed >= 1 and not args.no_plots:
+        try:
+            from uavtrack_core.plots import plot_run
+            summary["plots"] = [str(p.relative_to(run_dir)) for p in plot_run(monitor.run(), run_dir)]
+        except Exception as exc:
+            print(f"run_system: warning: plotting failed: {exc}", file=sys.stderr)
+    write_json_atomic(run_dir / "summary.json", summary)
+    print_summary(summary, run_dir)
+    if code == EXIT_FAILED:
+        print(f"run_system: error: {outcome['reason']}", file=sys.stderr)
+    return code
+
+
+def summarise(scenario, monitor, outcome, wall, children, domain_id, run_dir, recorded, removed, bag_summary):
+    """summary.json: the run's figures (core metrics on the run rebuilt from messages) and how it ended."""
+    from uavtrack_core.metrics import run_summary
+
+    steps_completed = max(monitor.steps_completed, 0) if monitor is not None else 0
+    summary = {
+        "complete": bool(outcome["complete"]),
+        "reason": outcome["reason"],
+        "steps": scenario.steps,
+        "steps_completed": steps_completed,
+        "controller": scenario.controller,
+        "seed": scenario.seed,
+        "uavs": scenario.n_uavs,
+        "mode": scenario.mode,
+        "rate": scenario.rate,
+        "dt": scenario.dt,
+        "domain_id": domain_id,
+        "position_rmse": None,
+        "final_position_error": None,
+        "nees_mean": None,
+        "pcrlb_mean": None,
+        "wall_s": wall,
+        "real_time_factor": steps_completed * scenario.dt / wall if wall > 0 else None,
+        "nodes": {c.name: {"pid": c.pid, "exit_code": c.poll(), "killed": c.killed} for c in children},
+        "failed_node": outcome["failed_node"],
+        "removed_shm_segments": removed,
+        "params_file": "params.yaml",
+        "logs": "logs/",
+        "bag": "bag/" if recorded else None,
+    }
+    if monitor is not None and steps_completed >= 1:
+        figures = run_summary(monitor.run(steps_completed), scenario)
+        for key in ("position_rmse", "final_position_error", "nees_mean", "pcrlb_mean", "diverged"):
+            summary[key] = figures[key]
+        values = monitor.last_filter_values
+        summary["missing_measurements"] = int(values.get("missing_total", 0))
+        summary["late_measurements"] = int(values.get("late_total", 0))
+        latency = monitor.latency_ms[1:steps_completed + 1]
+        latency = latency[latency > 0]
+        if latency.size:
+            import numpy as np
+            summary["measurement_to_estimate_ms_p50"] = float(np.percentile(latency, 50))
+            summary["measurement_to_estimate_ms_p99"] = float(np.percentile(latency, 99))
+        summary["stale_uavs"] = {f"uav{i + 1}": k for i, k in sorted(monitor.stale_seen.items())}
+    if bag_summary is not None:
+        counts = getattr(bag_summary, "counts", None)
+        if counts is not None:
+            summary["bag_message_counts"] = dict(counts)
+    return summary
+
+
+def print_summary(summary: dict, run_dir: Path) -> None:
+    def fmt(value, unit="", digits=2):
+        if value is None:
+            return "-"
+        if isinstance(value, float):
+            return f"{value:.{digits}f}{unit}"
+        return f"{value}{unit}"
+
+    rows = [
+        ("complete", "yes" if summary["complete"] else f"no ({summary['reason']})"),
+        ("controller / seed / UAVs", f"{summary['controller']} / {summary['seed']} / {summary['uavs']}"),
+        ("mode", summary["mode"] + (f" x{summary['rate']:g}" if summary["mode"] == "realtime" else "")),
+        ("steps completed", f"{summary['steps_completed']} of {summary['steps']}"),
+        ("position RMSE", fmt(summary["position_rmse"], " m")),
+        ("final position error", fmt(summary["final_position_error"], " m")),
+        ("mean NEES (4 dof)", fmt(summary["nees_mean"])),
+        ("PCRLB (time-avg)", fmt(summary["pcrlb_mean"], " m")),
+        ("wall time", fmt(summary["wall_s"], " s")),
+        ("real-time factor", fmt(summary["real_time_factor"], "x", 1)),
+    ]
+    if summary["mode"] == "realtime" and "missing_measurements" in summary:
+        rows.append(("missing / late measurements",
+                     f"{summary['missing_measurements']} / {summary['late_measurements']}"))
+    width = max(len(k) for k, _ in rows)
+    print(f"uavtrack run: {run_dir}")
+    for key, value in rows:
+        print(f"  {key:<{width}}  {value}")
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    return run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

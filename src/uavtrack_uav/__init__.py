@@ -1,0 +1,1 @@
+"""uavtrack_uav: one node per UAV (namespace /uavN)."""
