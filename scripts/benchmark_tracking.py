@@ -54,12 +54,24 @@ def _task(args):
     return controller, seed, metrics.run_metrics(run, _SCENARIO), shadow_pair
 
 
+def _finite(value):
+    """NaN/inf become null (strict JSON)."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def write_json_atomic(document: dict, path: Path) -> None:
+    document = _finite(document)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as handle:
-            json.dump(document, handle, indent=2)
+            json.dump(document, handle, indent=2, allow_nan=False)
             handle.write("\n")
         os.replace(tmp, path)
     except BaseException:
@@ -83,6 +95,8 @@ def cost_gap(pairs, relative: bool) -> dict:
         "p95": float(np.percentile(excess, 95)),
         "max": float(np.max(excess)),
         "fraction_gradient_worse": float(np.mean(excess > 1e-9)),
+        # beyond the search tolerance's own noise (gradient.tolerance = 1e-6 rad)
+        "fraction_gradient_worse_1e-6": float(np.mean(excess > 1e-6)),
         "fraction_gradient_better": float(np.mean(excess < -1e-9)),
     }
 
@@ -161,6 +175,7 @@ def main(argv=None) -> int:
         "mem_nees_in_3.5_4.5": 3.5 <= mem["nees_mean"] <= 4.5,
         "none_rmse_ge_20x_osa": none["rmse_mean"] >= 20.0 * osa["rmse_mean"],
         "none_over_osa_rmse": none["rmse_mean"] / osa["rmse_mean"],
+        "osa_over_mem_rmse": osa["rmse_mean"] / mem["rmse_mean"],
         "wall_le_60s": wall <= 60.0,
     }
     write_json_atomic(document, args.json)
@@ -178,11 +193,13 @@ def main(argv=None) -> int:
     if gap["cost"]["osa_relative_excess"]:
         g = gap["cost"]["osa_relative_excess"]
         print(f"osa cost excess over global (relative): median {g['median']:.3e} mean {g['mean']:.3e} "
-              f"p95 {g['p95']:.3e} worse on {100 * g['fraction_gradient_worse']:.1f}% of steps ({g['seeds']} seeds)")
+              f"p95 {g['p95']:.3e} worse on {100 * g['fraction_gradient_worse']:.1f}% of steps "
+              f"(by > 1e-6: {100 * g['fraction_gradient_worse_1e-6']:.2f}%; {g['seeds']} seeds)")
     if gap["cost"]["mem_neglogdet_excess_nats"]:
         g = gap["cost"]["mem_neglogdet_excess_nats"]
         print(f"mem -logdet excess over global [nats]: median {g['median']:.3e} mean {g['mean']:.3e} "
-              f"p95 {g['p95']:.3e} worse on {100 * g['fraction_gradient_worse']:.1f}% of steps ({g['seeds']} seeds)")
+              f"p95 {g['p95']:.3e} worse on {100 * g['fraction_gradient_worse']:.1f}% of steps "
+              f"(by > 1e-6: {100 * g['fraction_gradient_worse_1e-6']:.2f}%; {g['seeds']} seeds)")
     print(f"wrote {args.json}")
 
     if args.plots is not None:

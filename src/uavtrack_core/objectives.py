@@ -384,10 +384,44 @@ class StepProblem:
     def _scalar_cost(self, b, want_z):
         raise NotImplementedError
 
+    def _scalar_b(self, headings):
+        """B's upper triangle for one heading set: ``_scalar_information`` without the rows (the hot path)."""
+        e0x, e0y, q0x, q0y, vx, vy, step, speed = self._s_const
+        b00, b01, b02, b03, b11, b12, b13, b22, b23, b33 = self._s_info
+        cos, sin, sqrt = math.cos, math.sin, math.sqrt
+        for (d0x, d0y), (wt, wf), psi in zip(self._s_d0, self._s_w, headings):
+            c = cos(psi)
+            s = sin(psi)
+            dx = d0x - step * c
+            dy = d0y - step * s
+            ir = 1.0 / sqrt(dx * dx + dy * dy)
+            ex = dx * ir
+            ey = dy * ir
+            sx = vx - speed * c
+            sy = vy - speed * s
+            se = sx * ex + sy * ey
+            gx = e0x + ex
+            gy = e0y + ey
+            qx = q0x + (sx - se * ex) * ir
+            qy = q0y + (sy - se * ey) * ir
+            wqx = wf * qx
+            wqy = wf * qy
+            wgx = wf * gx
+            b00 += wt * gx * gx + wqx * qx
+            b01 += wt * gx * gy + wqx * qy
+            b02 += wqx * gx
+            b03 += wqx * gy
+            b11 += wt * gy * gy + wqy * qy
+            b12 += wqy * gx
+            b13 += wqy * gy
+            b22 += wgx * gx
+            b23 += wgx * gy
+            b33 += wf * gy * gy
+        return b00, b01, b02, b03, b11, b12, b13, b22, b23, b33
+
     def cost_one(self, headings) -> float:
         """Cost of one heading set (N,) by the scalar kernel."""
-        b, _ = self._scalar_information(headings, False)
-        return self._scalar_cost(b, False)[0]
+        return self._scalar_cost(self._scalar_b(headings), False)[0]
 
     def cost_and_gradient(self, headings) -> tuple[float, np.ndarray]:
         """Cost and gradient (N,) at one heading set (N,), by the scalar kernel."""
@@ -442,6 +476,22 @@ class EntropyProblem(StepProblem):
     def _scalar_cost(self, b, want_z):
         inv, logdet = _inverse_scalar(b)
         return -logdet - self.log_offset, (inv if want_z else None)
+
+    def cost_one(self, headings) -> float:
+        """``-log det S`` of one heading set from the Cholesky diagonal of B only."""
+        b00, b01, b02, b03, b11, b12, b13, b22, b23, b33 = self._scalar_b(headings)
+        sqrt = math.sqrt
+        l00 = sqrt(b00)
+        l10 = b01 / l00
+        l20 = b02 / l00
+        l30 = b03 / l00
+        l11 = sqrt(b11 - l10 * l10)
+        l21 = (b12 - l20 * l10) / l11
+        l31 = (b13 - l30 * l10) / l11
+        l22 = sqrt(b22 - l20 * l20 - l21 * l21)
+        l32 = (b23 - l30 * l20 - l31 * l21) / l22
+        l33 = sqrt(b33 - l30 * l30 - l31 * l31 - l32 * l32)
+        return -2.0 * math.log(l00 * l11 * l22 * l33) - self.log_offset
 
     def _cost_from_information(self, b, want_z):
         diag, low = _cholesky4(b)
