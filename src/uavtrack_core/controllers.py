@@ -25,7 +25,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import qmc
 
 from .angles import wrap_angle
 from .objectives import PROBLEMS, StepProblem
@@ -109,6 +108,8 @@ def candidate_offsets(n_uavs: int, settings: SearchSettings) -> np.ndarray:
     if uses_full_grid(n_uavs, settings):
         axis = np.linspace(-c, c, g)
         return np.stack(np.meshgrid(*([axis] * n_uavs), indexing="ij"), axis=-1).reshape(-1, n_uavs)
+    from scipy.stats import qmc   # imported only when needed: scipy.stats takes ~0.3 s to import
+
     sobol = qmc.Sobol(d=n_uavs, scramble=True, seed=0)
     points = sobol.random(settings.max_candidates)
     return np.vstack([np.zeros(n_uavs), (2.0 * points - 1.0) * c])
