@@ -1,8 +1,11 @@
-"""The orchestrator's view of a run: a node that rebuilds the core's ``Run`` from the graph's messages.
+"""A run rebuilt from its messages: ``RunCollector`` (messages in, the core's ``Run`` out)
+and ``RunMonitor`` (the orchestrator's subscriptions that feed it live).
 
-It subscribes to the truth, the estimate, the base's diagnostics (for the full
-covariance and NIS), every UAV's odometry, measurement and command, and fills
-per-step arrays shaped like ``uavtrack_core.simulation.Run``.
+The collector takes the truth, the estimate, the base's diagnostics (full
+covariance, NIS, latency), every UAV's odometry, measurement and command, and
+fills per-step arrays shaped like ``uavtrack_core.simulation.Run``. The same
+collector rebuilds a run from a bag (``feed(topic, message)``), so a bag's
+analysis and the live summary compute the same numbers.
 """
 
 from __future__ import annotations
@@ -26,11 +29,10 @@ def _reader_qos(writer_qos: QoSProfile) -> QoSProfile:
                       durability=writer_qos.durability)
 
 
-class RunMonitor:
-    """Collects one run's messages on ``node``; ``run()`` returns them as a Run."""
+class RunCollector:
+    """Per-step arrays of one run, filled message by message; ``run()`` returns them as a Run."""
 
-    def __init__(self, node: Node, scenario, controller: str, seed: int):
-        self.node = node
+    def __init__(self, scenario, controller: str, seed: int):
         self.scenario = scenario
         self.controller, self.seed = controller, seed
         n, t = scenario.n_uavs, scenario.steps
@@ -50,35 +52,18 @@ class RunMonitor:
         self.stale_seen: dict[int, int] = {}      # UAV index -> first step the base marked it stale
         self.estimates_received = 0
         self.last_estimate_step = -1
-        control = _reader_qos(qos.CONTROL)
-        self.estimate_subscription = None
-        node.create_subscription(Odometry, topics.TARGET_TRUTH, self.on_truth, control)
-        node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self.on_diagnostics, _reader_qos(qos.DIAGNOSTICS))
+        self.handlers = {topics.TARGET_TRUTH: self.on_truth, topics.TARGET_ESTIMATE: self.on_estimate,
+                         topics.DIAGNOSTICS: self.on_diagnostics}
         for i in range(n):
-            node.create_subscription(Odometry, topics.uav_topic(i, topics.UAV_ODOM),
-                                     lambda m, i=i: self.on_odometry(i, m), control)
-            node.create_subscription(Vector3Stamped, topics.uav_topic(i, topics.UAV_MEASUREMENT),
-                                     lambda m, i=i: self.on_measurement(i, m), control)
-            node.create_subscription(QuaternionStamped, topics.uav_topic(i, topics.UAV_CMD_HEADING),
-                                     lambda m, i=i: self.on_command(i, m), control)
+            self.handlers[topics.uav_topic(i, topics.UAV_ODOM)] = lambda m, i=i: self.on_odometry(i, m)
+            self.handlers[topics.uav_topic(i, topics.UAV_MEASUREMENT)] = lambda m, i=i: self.on_measurement(i, m)
+            self.handlers[topics.uav_topic(i, topics.UAV_CMD_HEADING)] = lambda m, i=i: self.on_command(i, m)
 
-    def expected_publishers(self) -> dict[str, int]:
-        """Topic -> publishers the complete graph has (the sim and the base both draw markers)."""
-        expected = {name: 1 for name in topics.all_topics(self.scenario.n_uavs)}
-        expected[topics.VISUALIZATION] = 2
-        return expected
-
-    def graph_complete(self) -> list[str]:
-        """Topics still lacking publishers in this node's view of the graph (empty: complete)."""
-        return [name for name, count in self.expected_publishers().items()
-                if self.node.count_publishers(name) < count]
-
-    def open_gate(self) -> None:
-        """Subscribe to the estimate. The base waits for this subscriber before step 0, so the run
-        starts only once this node has discovered every publisher of the graph."""
-        if self.estimate_subscription is None:
-            self.estimate_subscription = self.node.create_subscription(
-                Odometry, topics.TARGET_ESTIMATE, self.on_estimate, _reader_qos(qos.CONTROL))
+    def feed(self, topic: str, message) -> None:
+        """Take one message of ``topic`` (messages of other topics are ignored)."""
+        handler = self.handlers.get(topic)
+        if handler is not None:
+            handler(message)
 
     def _valid(self, k: int) -> bool:
         return 0 <= k <= self.scenario.steps
@@ -146,3 +131,37 @@ class RunMonitor:
                    measurements=self.measurements[sl].copy(), nis=self.nis[sl].copy(),
                    cost=np.full(t + 1, np.nan), shadow_cost=np.full(t + 1, np.nan),
                    step_seconds=self.plan_ms[sl] / 1e3)
+
+
+class RunMonitor:
+    """The orchestrator's subscriptions on ``node``, feeding a RunCollector as messages arrive."""
+
+    def __init__(self, node: Node, collector: RunCollector):
+        self.node = node
+        self.collector = collector
+        self.estimate_subscription = None
+        types = {topics.TARGET_TRUTH: Odometry, topics.DIAGNOSTICS: DiagnosticArray}
+        for i in range(collector.scenario.n_uavs):
+            types[topics.uav_topic(i, topics.UAV_ODOM)] = Odometry
+            types[topics.uav_topic(i, topics.UAV_MEASUREMENT)] = Vector3Stamped
+            types[topics.uav_topic(i, topics.UAV_CMD_HEADING)] = QuaternionStamped
+        for name, msg_type in types.items():
+            node.create_subscription(msg_type, name, collector.handlers[name], _reader_qos(qos.CONTROL))
+
+    def expected_publishers(self) -> dict[str, int]:
+        """Topic -> publishers the complete graph has (the sim and the base both draw markers)."""
+        expected = {name: 1 for name in topics.all_topics(self.collector.scenario.n_uavs)}
+        expected[topics.VISUALIZATION] = 2
+        return expected
+
+    def lacking_publishers(self) -> list[str]:
+        """Topics still lacking publishers in this node's view of the graph (empty: complete)."""
+        return [name for name, count in self.expected_publishers().items()
+                if self.node.count_publishers(name) < count]
+
+    def open_gate(self) -> None:
+        """Subscribe to the estimate. The base waits for this subscriber before step 0, so the run
+        starts only once this node has discovered every publisher of the graph."""
+        if self.estimate_subscription is None:
+            self.estimate_subscription = self.node.create_subscription(
+                Odometry, topics.TARGET_ESTIMATE, self.collector.on_estimate, _reader_qos(qos.CONTROL))

@@ -70,7 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def configure(args) -> "Scenario":
+def configure(args):
     """The validated scenario of the command line (raises ScenarioError)."""
     overrides = {}
     for key, value in (("controller", args.controller), ("seed", args.seed), ("steps", args.steps),
@@ -194,19 +194,20 @@ def run(args) -> int:
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
-    from .monitor import RunMonitor
+    from .monitor import RunCollector, RunMonitor
 
     shm_before = shm_snapshot()
     children: list[Child] = []
     outcome = {"complete": False, "reason": "", "failed_node": None}
     node = executor = recorder = None
-    monitor = None
+    monitor = collector = None
     progress = Progress(scenario.steps, enabled=not args.quiet)
     run_started = None
     try:
         rclpy.init(args=[], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         node = Node("run_system", parameter_overrides=[Parameter("use_sim_time", value=True)])
-        monitor = RunMonitor(node, scenario, scenario.controller, scenario.seed)
+        collector = RunCollector(scenario, scenario.controller, scenario.seed)
+        monitor = RunMonitor(node, collector)
         if not args.no_record:
             from .bag import BagRecorder
             recorder = BagRecorder(node, run_dir / "bag")
@@ -220,13 +221,13 @@ def run(args) -> int:
         gate_open = False
         while True:
             executor.spin_once(timeout_sec=0.02)
-            if not gate_open and not monitor.graph_complete():
+            if not gate_open and not monitor.lacking_publishers():
                 # every publisher is visible from here: record, then let the base start
                 if recorder is not None:
                     recorder.start()
                 monitor.open_gate()
                 gate_open = True
-            done = monitor.steps_completed
+            done = collector.steps_completed
             now = time.monotonic()
             if done != last_done:
                 if done >= 0 and run_started is None:
@@ -244,7 +245,7 @@ def run(args) -> int:
                                    failed_node=child.name)
                     raise RuntimeError(outcome["reason"])
             if done < 0 and now - t_start > args.startup_timeout:
-                lacking = monitor.graph_complete()
+                lacking = monitor.lacking_publishers()
                 outcome["reason"] = (f"the graph did not become complete within {args.startup_timeout:g} s "
                                      f"(no publisher seen on: {', '.join(lacking) or 'none'}; the base waits "
                                      f"for every UAV's initial odometry); see {run_dir / 'logs'}")
@@ -286,12 +287,12 @@ def run(args) -> int:
             signal.signal(sig, handler)
 
     wall = time.monotonic() - t_start
-    summary = summarise(scenario, monitor, outcome, wall, children, claim.domain_id, run_dir,
+    summary = summarise(scenario, collector, outcome, wall, children, claim.domain_id, run_dir,
                         recorder is not None, removed, bag_summary)
-    if monitor is not None and monitor.steps_completed >= 1 and not args.no_plots:
+    if collector is not None and collector.steps_completed >= 1 and not args.no_plots:
         try:
             from uavtrack_core.plots import plot_run
-            summary["plots"] = [str(p.relative_to(run_dir)) for p in plot_run(monitor.run(), run_dir)]
+            summary["plots"] = [str(p.relative_to(run_dir)) for p in plot_run(collector.run(), run_dir)]
         except Exception as exc:
             print(f"run_system: warning: plotting failed: {exc}", file=sys.stderr)
     write_json_atomic(run_dir / "summary.json", summary)
@@ -301,11 +302,36 @@ def run(args) -> int:
     return code
 
 
-def summarise(scenario, monitor, outcome, wall, children, domain_id, run_dir, recorded, removed, bag_summary):
-    """summary.json: the run's figures (core metrics on the run rebuilt from messages) and how it ended."""
+def run_figures(scenario, collector) -> dict:
+    """The figures of a run rebuilt from its messages (live or from a bag): core metrics plus the
+    base's counters. ``uavtrack bag analyze`` calls this too, so both give the same numbers."""
+    import numpy as np
+
     from uavtrack_core.metrics import run_summary
 
-    steps_completed = max(monitor.steps_completed, 0) if monitor is not None else 0
+    steps_completed = max(collector.steps_completed, 0)
+    figures = {"steps_completed": steps_completed, "position_rmse": None, "final_position_error": None,
+               "nees_mean": None, "pcrlb_mean": None}
+    if steps_completed < 1:
+        return figures
+    core = run_summary(collector.run(steps_completed), scenario)
+    for key in ("position_rmse", "final_position_error", "nees_mean", "pcrlb_mean", "diverged"):
+        figures[key] = core[key]
+    values = collector.last_filter_values
+    figures["missing_measurements"] = int(values.get("missing_total", 0))
+    figures["late_measurements"] = int(values.get("late_total", 0))
+    latency = collector.latency_ms[1:steps_completed + 1]
+    latency = latency[latency > 0]
+    if latency.size:
+        figures["measurement_to_estimate_ms_p50"] = float(np.percentile(latency, 50))
+        figures["measurement_to_estimate_ms_p99"] = float(np.percentile(latency, 99))
+    figures["stale_uavs"] = {f"uav{i + 1}": k for i, k in sorted(collector.stale_seen.items())}
+    return figures
+
+
+def summarise(scenario, collector, outcome, wall, children, domain_id, run_dir, recorded, removed, bag_summary):
+    """summary.json: the run's figures and how it ended."""
+    steps_completed = max(collector.steps_completed, 0) if collector is not None else 0
     summary = {
         "complete": bool(outcome["complete"]),
         "reason": outcome["reason"],
@@ -331,20 +357,8 @@ def summarise(scenario, monitor, outcome, wall, children, domain_id, run_dir, re
         "logs": "logs/",
         "bag": "bag/" if recorded else None,
     }
-    if monitor is not None and steps_completed >= 1:
-        figures = run_summary(monitor.run(steps_completed), scenario)
-        for key in ("position_rmse", "final_position_error", "nees_mean", "pcrlb_mean", "diverged"):
-            summary[key] = figures[key]
-        values = monitor.last_filter_values
-        summary["missing_measurements"] = int(values.get("missing_total", 0))
-        summary["late_measurements"] = int(values.get("late_total", 0))
-        latency = monitor.latency_ms[1:steps_completed + 1]
-        latency = latency[latency > 0]
-        if latency.size:
-            import numpy as np
-            summary["measurement_to_estimate_ms_p50"] = float(np.percentile(latency, 50))
-            summary["measurement_to_estimate_ms_p99"] = float(np.percentile(latency, 99))
-        summary["stale_uavs"] = {f"uav{i + 1}": k for i, k in sorted(monitor.stale_seen.items())}
+    if collector is not None:
+        summary.update(run_figures(scenario, collector))
     if bag_summary is not None:
         counts = getattr(bag_summary, "counts", None)
         if counts is not None:
