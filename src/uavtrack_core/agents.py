@@ -11,10 +11,11 @@ import time
 
 import numpy as np
 
-from . import bistatic, ekf, random_streams
+from . import ekf, random_streams
 from .controllers import Decision, make_controller
 from .target import propagate_truth
-from .uav import fly, heading_vector, limit_heading
+from .uav import fly as uav_fly
+from .uav import heading_vector, limit_heading
 
 
 class TargetTruth:
@@ -58,12 +59,8 @@ class UavAgent:
         heading, clamped = limit_heading(self.heading, commanded_heading, self.turn_limit)
         self.clamped_commands += int(clamped)
         self.heading = heading
-        # uav.fly in scalar arithmetic: p + V dt (cos, sin), velocity V (cos, sin)
-        c, s = math.cos(heading), math.sin(heading)
-        x, y = self.position.tolist()
-        step = self.speed * self.dt
-        self.position = np.array([x + step * c, y + step * s])
-        self.velocity = np.array([self.speed * c, self.speed * s])
+        # uav.fly itself, so that anyone replaying the flight with it gets these numbers bit for bit
+        self.position, self.velocity = uav_fly(self.position, heading, self.speed, self.dt)
         self.step_index += 1
 
     def measure(self, target_state: np.ndarray) -> np.ndarray:

@@ -11,6 +11,12 @@ estimate; every time average below is over steps ``1..T``. With ``e_k`` the
   ``J_0 = P0^-1``, ``J_k = (Q + A J_{k-1}^-1 A^T)^-1 + H_k^T R^-1 H_k`` with ``H_k``
   evaluated at the true target state and the true receiver positions/velocities of
   step k; the bound on the position MSE is ``tr([J_k^-1]_{pos})``.
+
+The bound is taken along the realised truth and UAV paths of each run. A controller
+chooses the paths from the measurements, so for controlled runs it is the bound of
+the paths flown, not a strict bound over the closed loop; an efficient filter's
+RMSE sits at it within Monte-Carlo error (osa/mem: RMSE / bound = 1.00 +- ~0.02 at
+50 seeds), and the filter's own ``tr P_pos`` tracks it (tests/core/test_ekf.py).
 """
 
 from __future__ import annotations

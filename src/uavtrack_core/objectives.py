@@ -14,11 +14,15 @@ moving at ``V c(psi_i)``; ``H(Psi)`` is the Jacobian there, at ``x-_k``. With
 ``dB_i = dH_i^T W H + H^T W dH_i``, and ``dH_i`` is non-zero only in rows i (delay)
 and N+i (Doppler), so ``tr(Z dB_i) = 2 sum_{a in {i, N+i}} w_a dh_a^T Z h_a``.
 
-Both objectives are evaluated from one Cholesky factor ``B = L L^T`` written out
-element-wise over a batch of K candidates (``np.linalg`` costs about 0.5 us per
-4 x 4 matrix; the element-wise form costs a few numpy calls for the whole batch):
-``tr(A B^-1 A^T) = ||L^-1 A^T||_F^2``, ``log det B = 2 sum log L_jj``. This is
-the same mathematics as the textbook forms, equal to them to rounding.
+Both objectives are evaluated from the Cholesky factor ``B = L L^T`` (``B^-1 = L^-T L^-1``,
+``log det B = 2 sum log L_jj``), written out by hand in two kernels that agree to rounding
+with each other and with the textbook forms (tests/core/test_derivatives.py):
+
+* scalar (``cost_one``, ``cost_and_gradient``): plain Python floats for one heading set,
+  used by the gradient search (a few microseconds; numpy costs ~1 us per call on 4 x 4s);
+* batched (``cost``, ``evaluate``, ``grid_costs``): element-wise numpy over K candidates
+  (``np.linalg`` would cost ~0.5 us per 4 x 4 matrix), used by the global grid, where
+  ``grid_costs`` sums per-UAV terms of B computed once per grid value.
 """
 
 from __future__ import annotations
@@ -167,7 +171,7 @@ class StepProblem:
         self.state = np.asarray(state_pred, dtype=float)
         self.cov = np.asarray(cov_pred, dtype=float)
         self.prev_positions = np.asarray(prev_positions, dtype=float)
-        self.n = n = self.prev_positions.shape[0]
+        self.n = self.prev_positions.shape[0]
         self.speed = float(speed)
         self.dt = float(dt)
         self.transition = transition

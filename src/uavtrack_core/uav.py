@@ -10,7 +10,6 @@ import math
 
 import numpy as np
 
-from .angles import wrap_angle
 
 
 def heading_vector(heading):
