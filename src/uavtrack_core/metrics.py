@@ -15,8 +15,8 @@ estimate; every time average below is over steps ``1..T``. With ``e_k`` the
 The bound is taken along the realised truth and UAV paths of each run. A controller
 chooses the paths from the measurements, so for controlled runs it is the bound of
 the paths flown, not a strict bound over the closed loop; an efficient filter's
-RMSE sits at it within Monte-Carlo error (osa/mem: RMSE / bound = 1.00 +- ~0.02 at
-50 seeds), and the filter's own ``tr P_pos`` tracks it (tests/core/test_ekf.py).
+RMSE sits at it within Monte-Carlo error (osa: RMSE / bound = 0.997, bootstrap sd 0.007 over
+50 seeds x 900 steps), and the filter's own ``tr P_pos`` tracks it (tests/core/test_ekf.py).
 """
 
 from __future__ import annotations
