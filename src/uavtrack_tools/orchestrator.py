@@ -210,7 +210,9 @@ def run(args) -> int:
         monitor = RunMonitor(node, collector)
         if not args.no_record:
             from .bag import BagRecorder
-            recorder = BagRecorder(node, run_dir / "bag")
+            recorder = BagRecorder(node, run_dir / "bag", custom_data={  # the bag alone suffices for analysis
+                "uavtrack.scenario": params_file.read_text(), "uavtrack.controller": scenario.controller,
+                "uavtrack.seed": str(scenario.seed)})
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         expected = 2 + (1 if recorder is not None else 0)

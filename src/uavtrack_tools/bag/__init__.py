@@ -7,13 +7,14 @@
 """
 
 from .metadata import BagSummary, NotABag, TopicRecord, read_metadata
-from .reader import BagMessage, iter_mcap_ros2_messages, iter_messages, iter_raw_messages, mcap_statistics, read_bag
+from .reader import (BagMessage, iter_mcap_ros2_messages, iter_messages, iter_raw_messages, mcap_statistics, read_bag,
+                     read_custom_data)
 from .recorder import BagRecorder
 from .reindex import ReindexResult, reindex_bag
-from .writer import BagExists, BagWriter
+from .writer import CUSTOM_DATA_RECORD, BagExists, BagWriter
 
 __all__ = [
-    "BagExists", "BagMessage", "BagRecorder", "BagSummary", "BagWriter", "NotABag", "ReindexResult",
+    "CUSTOM_DATA_RECORD", "BagExists", "BagMessage", "BagRecorder", "BagSummary", "BagWriter", "NotABag", "ReindexResult",
     "TopicRecord", "iter_mcap_ros2_messages", "iter_messages", "iter_raw_messages", "mcap_statistics",
-    "read_bag", "read_metadata", "reindex_bag",
+    "read_bag", "read_custom_data", "read_metadata", "reindex_bag",
 ]

@@ -72,7 +72,19 @@ class BagSummary:
         }}
 
     def to_yaml(self) -> str:
-        return yaml.safe_dump(self.to_dict(), default_flow_style=False, sort_keys=False)
+        return yaml.dump(self.to_dict(), Dumper=_MetadataDumper, default_flow_style=False, sort_keys=False)
+
+
+class _MetadataDumper(yaml.SafeDumper):
+    """SafeDumper writing multi-line strings (custom_data such as a params file) as ``|`` blocks."""
+
+
+def _represent_str(dumper: yaml.SafeDumper, value: str):
+    style = "|" if "\n" in value else None
+    return dumper.represent_scalar("tag:yaml.org,2002:str", value, style=style)
+
+
+_MetadataDumper.add_representer(str, _represent_str)
 
 
 def write_metadata(bag_dir: Path, summary: BagSummary) -> Path:

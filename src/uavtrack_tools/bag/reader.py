@@ -79,3 +79,44 @@ def mcap_statistics(bag_dir):
     with open(_mcap_files(bag_dir)[0], "rb") as stream:
         summary = make_reader(stream).get_summary()
         return None if summary is None else summary.statistics
+
+
+def read_custom_data(bag_dir) -> dict[str, str]:
+    """The bag's custom data: metadata.yaml's ``custom_data``, else the MCAP's custom data record
+    (which a cut file keeps); ``{}`` if it has none. Raises NotABag for a non-bag directory."""
+    from .metadata import read_metadata
+    from .writer import CUSTOM_DATA_RECORD
+
+    custom = read_metadata(bag_dir).get("custom_data")
+    if isinstance(custom, dict) and custom:
+        return {str(k): str(v) for k, v in custom.items()}
+    for path in _mcap_files(bag_dir):
+        record = _custom_data_record(path, CUSTOM_DATA_RECORD)
+        if record is not None:
+            return record
+    return {}
+
+
+def _custom_data_record(path: Path, name: str) -> dict[str, str] | None:
+    """The Metadata record ``name`` of one MCAP: from the summary's index if the file is finished,
+    else by reading the records before the first message (where BagWriter puts it)."""
+    from mcap.records import Chunk, DataEnd, Message, Metadata
+    from mcap.stream_reader import StreamReader
+
+    with open(path, "rb") as stream:
+        try:
+            if make_reader(stream).get_summary() is not None:
+                stream.seek(0)
+                return next((dict(r.metadata) for r in make_reader(stream).iter_metadata() if r.name == name), None)
+        except Exception:  # no summary or footer: a cut file, scanned below
+            pass
+        stream.seek(0)
+        try:
+            for record in StreamReader(stream, emit_chunks=True).records:
+                if isinstance(record, Metadata) and record.name == name:
+                    return dict(record.metadata)
+                if isinstance(record, (Chunk, Message, DataEnd)):
+                    break
+        except Exception:  # cut inside the first records
+            pass
+    return None

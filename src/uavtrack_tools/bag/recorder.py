@@ -33,14 +33,17 @@ class BagRecorder:
     ``counts`` maps each subscribed topic to the number of messages written.
     ``queue_depth=None`` subscribes keep_all to reliable topics (lossless; a slow recorder
     slows reliable publishers down) and keep_last(1000) to best-effort ones.
+    ``custom_data`` (str -> str) is stored in the bag (metadata.yaml and an MCAP Metadata record).
     """
 
     def __init__(self, node, output_dir, topics: Iterable[str] | None = None,
                  exclude: str | None = None, include_hidden: bool = False,
                  discovery_period: float = 0.1, flush_period: float = 0.5,
                  compression: str = "zstd", chunk_size: int = 1024 * 1024, queue_depth: int | None = None,
-                 on_subscribed: Callable[[str, str, object], None] | None = None):
+                 on_subscribed: Callable[[str, str, object], None] | None = None,
+                 custom_data: dict[str, str] | None = None):
         self.node = node
+        self.custom_data = custom_data
         self.output_dir = output_dir
         self.topics = None if topics is None else {self._absolute(t) for t in topics}
         self.exclude = re.compile(exclude) if exclude else None
@@ -73,7 +76,8 @@ class BagRecorder:
         return sorted(self._subscriptions)
 
     def start(self) -> "BagRecorder":
-        self.writer = BagWriter(self.output_dir, compression=self.compression, chunk_size=self.chunk_size)
+        self.writer = BagWriter(self.output_dir, compression=self.compression, chunk_size=self.chunk_size,
+                                custom_data=self.custom_data)
         self._last_flush = time.monotonic()
         self.discover()
         # steady time: with use_sim_time a node-clock timer would not fire until /clock moves

@@ -4,6 +4,7 @@ A recorder killed with SIGKILL leaves an MCAP without summary or footer. Reading
 sequentially recovers every complete record up to the cut: the schemas, channels and
 messages of each chunk that was fully written. ``reindex_bag`` copies those into a new,
 finished MCAP (the cut original is kept as ``<name>.truncated``) and writes metadata.yaml.
+The custom data record (``CUSTOM_DATA_RECORD``, written first) is kept in both.
 """
 
 from __future__ import annotations
@@ -13,12 +14,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mcap.reader import make_reader
-from mcap.records import Channel, Footer, Header, Message, Schema
+from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from .metadata import BagSummary, NotABag, TopicRecord, write_metadata
 from .qos import profiles_from_yaml
+from .writer import CUSTOM_DATA_RECORD
 
 
 @dataclass
@@ -39,8 +41,8 @@ def _has_footer(path: Path) -> bool:
 
 
 def _scan(path: Path):
-    """Header, schemas, channels and messages readable from the start of ``path``."""
-    header, schemas, channels, messages = None, {}, {}, []
+    """Header, schemas, channels, messages and metadata records readable from the start of ``path``."""
+    header, schemas, channels, messages, metadata = None, {}, {}, [], []
     with open(path, "rb") as stream:
         try:
             for record in StreamReader(stream, validate_crcs=True).records:
@@ -52,18 +54,22 @@ def _scan(path: Path):
                     channels[record.id] = record
                 elif isinstance(record, Message):
                     messages.append(record)
+                elif isinstance(record, Metadata):
+                    metadata.append(record)
                 elif isinstance(record, Footer):
                     break
         except Exception:  # the cut: a partial record, chunk or CRC mismatch at the tail
             pass
-    return header, schemas, channels, messages
+    return header, schemas, channels, messages, metadata
 
 
-def _rebuild(path: Path, header, schemas, channels, messages) -> None:
+def _rebuild(path: Path, header, schemas, channels, messages, metadata) -> None:
     temporary = path.with_name(f".{path.name}.reindex.tmp")
     with open(temporary, "wb") as stream:
         writer = Writer(stream, compression=CompressionType.ZSTD)
         writer.start(profile=header.profile if header else "ros2", library=header.library if header else "")
+        for record in metadata:
+            writer.add_metadata(record.name, dict(record.metadata))
         schema_ids = {sid: writer.register_schema(s.name, s.encoding, s.data) for sid, s in schemas.items()}
         channel_ids = {}
         for cid, c in channels.items():
@@ -78,7 +84,7 @@ def _rebuild(path: Path, header, schemas, channels, messages) -> None:
     os.replace(temporary, path)
 
 
-def _summary(path: Path, schemas, channels, messages) -> BagSummary:
+def _summary(path: Path, schemas, channels, messages, metadata) -> BagSummary:
     counts: dict[int, int] = {}
     for m in messages:
         counts[m.channel_id] = counts.get(m.channel_id, 0) + 1
@@ -91,8 +97,9 @@ def _summary(path: Path, schemas, channels, messages) -> BagSummary:
     ) for cid, c in channels.items()]
     times = [m.log_time for m in messages]
     first = min(times) if times else 0
+    custom = next((dict(r.metadata) for r in metadata if r.name == CUSTOM_DATA_RECORD), None)
     return BagSummary(file_name=path.name, topics=topics, starting_time_ns=first,
-                      duration_ns=(max(times) - first) if times else 0)
+                      duration_ns=(max(times) - first) if times else 0, custom_data=custom or None)
 
 
 def reindex_bag(bag_dir) -> ReindexResult:
@@ -106,7 +113,7 @@ def reindex_bag(bag_dir) -> ReindexResult:
     if len(files) > 1:
         raise NotABag(f"'{bag_dir}' has {len(files)} .mcap files; only single-file bags are supported")
     path = files[0]
-    header, schemas, channels, messages = _scan(path)
+    header, schemas, channels, messages, metadata = _scan(path)
     if header is None:
         raise NotABag(f"{path} does not start with an MCAP header")
     rebuilt, copy = False, None
@@ -114,8 +121,8 @@ def reindex_bag(bag_dir) -> ReindexResult:
         copy = path.with_name(path.name + ".truncated")
         if not copy.exists():
             os.link(path, copy)
-        _rebuild(path, header, schemas, channels, messages)
+        _rebuild(path, header, schemas, channels, messages, metadata)
         rebuilt = True
-    summary = _summary(path, schemas, channels, messages)
+    summary = _summary(path, schemas, channels, messages, metadata)
     write_metadata(bag_dir, summary)
     return ReindexResult(summary, rebuilt, copy)

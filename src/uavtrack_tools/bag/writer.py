@@ -4,6 +4,10 @@ Chunks are zstd-compressed and closed when they exceed ``chunk_size`` or when ``
 is called (the recorder does so every ``flush_period``), so a killed writer loses only
 the chunk in progress. ``metadata.yaml`` is written at open, whenever a topic is added,
 and atomically at ``close()``.
+
+``custom_data`` (string keys and values, e.g. the scenario a run was recorded with) goes
+into metadata.yaml's rosbag2 ``custom_data`` field and into an MCAP Metadata record named
+``CUSTOM_DATA_RECORD``, written right after the header so that even a cut file keeps it.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from .metadata import ROS_DISTRO, BagSummary, TopicRecord, write_metadata
 from .msgdefs import full_type_name, schema_text
 from .qos import profiles_to_yaml
 
+CUSTOM_DATA_RECORD = "uavtrack"
 COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 
 
@@ -30,6 +35,19 @@ def _library_string() -> str:
     return f"uavtrack-bag {known('uavtrack')}; mcap-python {known('mcap')}"
 
 
+def _checked_custom_data(custom_data) -> dict[str, str]:
+    """``custom_data`` as a plain dict of strings (rosbag2's map<string, string>), or ValueError."""
+    if custom_data is None:
+        return {}
+    if not isinstance(custom_data, dict):
+        raise ValueError(f"custom_data must be a dict of strings, not {type(custom_data).__name__}")
+    for key, value in custom_data.items():
+        if not isinstance(key, str) or not key or not isinstance(value, str):
+            raise ValueError(f"custom_data entries must be non-empty string keys with string values; "
+                             f"got {key!r}: {type(value).__name__}")
+    return dict(custom_data)
+
+
 class BagExists(FileExistsError):
     """The output directory exists and is not empty."""
 
@@ -37,8 +55,10 @@ class BagExists(FileExistsError):
 class BagWriter:
     """Writes serialized (CDR) messages of named topics into ``<dir>/<dirname>_0.mcap``."""
 
-    def __init__(self, bag_dir, compression: str = "zstd", chunk_size: int = 1024 * 1024):
+    def __init__(self, bag_dir, compression: str = "zstd", chunk_size: int = 1024 * 1024,
+                 custom_data: dict[str, str] | None = None):
         self.bag_dir = Path(bag_dir)
+        self.custom_data = _checked_custom_data(custom_data)
         if self.bag_dir.exists() and (not self.bag_dir.is_dir() or any(self.bag_dir.iterdir())):
             raise BagExists(f"output '{self.bag_dir}' already exists; choose a new bag directory")
         if compression not in COMPRESSIONS:
@@ -50,6 +70,8 @@ class BagWriter:
         self._stream = open(self.path, "wb")
         self._mcap = Writer(self._stream, chunk_size=chunk_size, compression=COMPRESSIONS[compression])
         self._mcap.start(profile="ros2", library=_library_string())
+        if self.custom_data:
+            self._mcap.add_metadata(CUSTOM_DATA_RECORD, dict(self.custom_data))
         self._stream.flush()
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -112,6 +134,7 @@ class BagWriter:
                     for t in self._topics.values()],
             starting_time_ns=first,
             duration_ns=(self._last_ns - first) if self._last_ns is not None else 0,
+            custom_data=dict(self.custom_data) if self.custom_data else None,
         )
 
     def summary(self) -> BagSummary:
