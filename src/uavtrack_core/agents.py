@@ -86,7 +86,9 @@ class Tracker:
     """The base station's mathematics: EKF plus the centralized heading controller.
 
     Per step k: ``plan`` predicts ``x-_k, P-_k`` and chooses ``Psi_k`` from the
-    receivers' states at k-1; ``update`` folds in ``z_k`` of the UAVs that reported.
+    receivers' states at k-1; ``update`` folds in ``z_k`` of the UAVs that reported
+    and pass the NIS gate (``gating``: per UAV pair, ``filter.gate_probability``),
+    then guards P (symmetric positive definite; repairs counted).
     """
 
     def __init__(self, scenario, controller: str, seed: int):
@@ -99,6 +101,11 @@ class Tracker:
         self.step_index = 0
         self.last_decision: Decision | None = None
         self.plan_seconds = 0.0
+        self.gate = gating.gate_threshold(getattr(scenario, "gate_probability", 1.0))
+        self.last_gated = np.zeros(0, dtype=int)   # UAVs the gate rejected in the last update
+        self.last_pair_nis = np.zeros(0)           # their pair NIS, in the order of the UAVs offered
+        self.gated_total = 0
+        self.covariance_repairs = 0
 
     def plan(self, prev_positions: np.ndarray, prev_headings: np.ndarray) -> Decision:
         """Predict to step k+1 and choose its headings."""
@@ -117,8 +124,24 @@ class Tracker:
         if self.state_pred is None:
             raise RuntimeError("update() before plan(): the step has no prediction")
         velocities = self.speed * heading_vector(np.asarray(headings, dtype=float))
-        result = ekf.update(self.state_pred, self.cov_pred, np.asarray(measurement, dtype=float),
-                            np.asarray(positions, dtype=float), velocities, self.variances, used)
+        measurement = np.asarray(measurement, dtype=float)
+        positions = np.asarray(positions, dtype=float)
+        self.last_gated = np.zeros(0, dtype=int)
+        if self.gate < np.inf:
+            offered = np.arange(positions.shape[0]) if used is None else np.asarray(used, dtype=int)
+            self.last_pair_nis = gating.pair_nis(self.state_pred, self.cov_pred, measurement, positions,
+                                                 velocities, self.variances, offered)
+            accepted, self.last_gated = gating.split_by_gate(offered, self.last_pair_nis, self.gate)
+            if self.last_gated.size:
+                used = accepted
+                self.gated_total += int(self.last_gated.size)
+        result = ekf.update(self.state_pred, self.cov_pred, measurement, positions, velocities,
+                            self.variances, used)
+        covariance, repaired = gating.guard_covariance(result.covariance)
+        if repaired:
+            self.covariance_repairs += 1
+            result = ekf.Update(result.state, covariance, result.innovation, result.innovation_covariance,
+                                result.nis, result.used)
         self.state, self.covariance = result.state, result.covariance
         self.state_pred = self.cov_pred = None
         self.step_index += 1

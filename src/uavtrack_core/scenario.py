@@ -98,6 +98,19 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("system.mode", "string", "lockstep (sim time, loop-closed steps) or realtime (wall-clock steps)", choices=MODES),
     ParamSpec("system.rate", "double", "realtime speed-up factor: a step lasts dt / rate seconds", 0.0, 1000.0, low_open=True),
     ParamSpec("system.deadline_fraction", "double", "realtime: fraction of a step after which the base updates with what arrived", 0.0, 1.0, low_open=True, high_open=True),
+    ParamSpec("system.step_timeout", "double", "lockstep: wall seconds the base waits for a live UAV before closing a step without it", 0.0, 3600.0, low_open=True),
+    ParamSpec("system.future_steps", "integer", "the base drops a measurement stamped more than this many steps after the step it collects", 0, 1000),
+    ParamSpec("filter.gate_probability", "double", "chi-square (2 dof) NIS gate per UAV measurement pair; 1 disables the gate", 0.0, 1.0, low_open=True),
+    ParamSpec("filter.nis_window", "integer", "steps over which the NIS is summed to detect divergence", 1, 100000),
+    ParamSpec("filter.divergence_probability", "double", "the filter is diverging when the windowed NIS sum exceeds this chi-square quantile", 0.0, 1.0, low_open=True, high_open=True),
+    ParamSpec("measurement.max_target_speed", "double", "speed bound of the target [m/s]: |f| <= 2 max_target_speed + V", 0.0, None, low_open=True),
+    ParamSpec("uav.failsafe_steps", "integer", "realtime: steps flown without a command after which a UAV orbits (command-loss failsafe)", 1, 100000),
+    ParamSpec("faults.outlier_probability", "double", "injected: probability per step that a UAV's (tau, f) is an outlier", 0.0, 1.0),
+    ParamSpec("faults.outlier_sigmas", "double", "injected: outlier size in standard deviations (each of tau and f, random sign)", 0.0, None),
+    ParamSpec("faults.dropout_probability", "double", "injected: probability per step that a UAV does not publish its measurement", 0.0, 1.0),
+    ParamSpec("faults.nan_probability", "double", "injected: probability per step that a UAV publishes NaN as its measurement", 0.0, 1.0),
+    ParamSpec("faults.delay_bias", "double", "injected: bias added to every tau [m]"),
+    ParamSpec("faults.doppler_bias", "double", "injected: bias added to every f [m/s]"),
 )
 PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in PARAMETERS}
 
@@ -128,6 +141,14 @@ class Scenario:
     mode: str = "lockstep"
     rate: float = 1.0
     deadline_fraction: float = 0.5
+    step_timeout: float = 5.0
+    future_steps: int = 1
+    gate_probability: float = 0.9999
+    nis_window: int = 20
+    divergence_probability: float = 0.999
+    max_target_speed: float = 100.0
+    failsafe_steps: int = 3
+    faults: dict = field(default_factory=dict, compare=False)  # "outlier_probability", ... (faults.* without the prefix)
     parameters: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -268,6 +289,14 @@ def scenario_from_parameters(params: Mapping[str, Any]) -> Scenario:
         mode=v["system.mode"],
         rate=v["system.rate"],
         deadline_fraction=v["system.deadline_fraction"],
+        step_timeout=v["system.step_timeout"],
+        future_steps=v["system.future_steps"],
+        gate_probability=v["filter.gate_probability"],
+        nis_window=v["filter.nis_window"],
+        divergence_probability=v["filter.divergence_probability"],
+        max_target_speed=v["measurement.max_target_speed"],
+        failsafe_steps=v["uav.failsafe_steps"],
+        faults={k[len("faults."):]: val for k, val in v.items() if k.startswith("faults.")},
         parameters=canonical,
     )
 

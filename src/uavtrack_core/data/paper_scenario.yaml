@@ -14,15 +14,20 @@
       process_noise_diag: [10.0, 10.0, 3.0, 3.0]      # Q diagonal; truth uses the filter's own Q (choice)
     filter:
       initial_covariance_diag: [100.0, 100.0, 25.0, 25.0]  # P0; estimate starts at x0 + N(0, P0) (choice)
+      gate_probability: 0.9999   # NIS gate per UAV (tau, f) pair: rejected if NIS_i > chi2_2 quantile (18.42); 1 = off (choice)
+      nis_window: 20             # divergence: NIS summed over the last 20 steps ... (choice)
+      divergence_probability: 0.999   # ... above the chi2 quantile of its total dof (choice)
     uav:
       speed: 10.0                                    # V [m/s]
       turn_limit: 0.5235987755982988                 # C [rad/step], 30 degrees (choice)
       initial_x: [250.0, 200.0]                      # one entry per UAV [m]
       initial_y: [250.0, 200.0]
       initial_heading: [0.8726646259971648, 0.5235987755982988]   # 5*pi/18, pi/6 [rad]
+      failsafe_steps: 3          # realtime: after 3 steps without a command a UAV orbits at its turn limit (choice)
     measurement:
       delay_variance: 80.0       # s_tau^2 [m^2] (bistatic range sum)
       doppler_variance: 10.0     # s_f^2 [m^2/s^2] (bistatic range rate)
+      max_target_speed: 100.0    # validity: |f| <= 2 * 100 + V [m/s]; tau >= |p_i| always (choice)
     gradient:                    # the paper's projected first-order search (choices)
       max_iterations: 20
       max_backtracks: 8
@@ -39,3 +44,12 @@
       mode: lockstep             # lockstep: sim time, a step closes when its loop has; realtime: wall-clock steps
       rate: 1.0                  # realtime speed-up: a step lasts dt / rate wall seconds
       deadline_fraction: 0.5     # realtime: the base updates at this fraction of a step with what has arrived
+      step_timeout: 5.0          # lockstep: wall seconds the base waits for a live UAV, then closes the step without it
+      future_steps: 1            # the base drops measurements stamped beyond the collected step + 1
+    faults:                      # fault injection by every UAV node (stream FAULTS, index i); all off by default
+      outlier_probability: 0.0
+      outlier_sigmas: 50.0
+      dropout_probability: 0.0   # (lockstep: each dropped measurement costs one step_timeout)
+      nan_probability: 0.0
+      delay_bias: 0.0            # [m]
+      doppler_bias: 0.0          # [m/s]
