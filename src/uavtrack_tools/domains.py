@@ -49,12 +49,14 @@ def _try_lock(domain_id: int):
 
 
 def claim_domain_id(preferred: int | None = None) -> DomainClaim:
-    """Claim ``preferred`` (error if taken) or the first free id in CLAIMABLE."""
+    """Claim the first free id in CLAIMABLE, or take ``preferred`` as given.
+
+    An explicit id is the caller's choice (as ROS_DOMAIN_ID is): it is held when
+    free, so automatic claims avoid it, and used all the same when a parent (a
+    test, a script) already holds it.
+    """
     if preferred is not None:
-        handle = _try_lock(preferred)
-        if handle is None:
-            raise RuntimeError(f"ROS_DOMAIN_ID {preferred} is in use by another uavtrack run on this machine")
-        return DomainClaim(preferred, handle)
+        return DomainClaim(preferred, _try_lock(preferred))
     start = os.getpid() % len(CLAIMABLE)
     for offset in range(len(CLAIMABLE)):
         domain_id = CLAIMABLE[(start + offset) % len(CLAIMABLE)]

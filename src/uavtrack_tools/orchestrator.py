@@ -55,7 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=None,
                    help="realtime speed-up factor: a step lasts dt/rate wall seconds (default: the scenario's, 1)")
     p.add_argument("--domain-id", type=int, default=None,
-                   help="ROS_DOMAIN_ID for the run (default: a free one claimed on this machine)")
+                   help="ROS_DOMAIN_ID for the run, used as given (default: a free one in 1..100, claimed "
+                        "on this machine so concurrent runs never share one)")
     p.add_argument("--discovery-range", choices=("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT"), default="LOCALHOST",
                    help="ROS_AUTOMATIC_DISCOVERY_RANGE for the run's nodes")
     p.add_argument("--out", type=Path, default=None,
