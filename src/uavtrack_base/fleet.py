@@ -2,7 +2,8 @@
 
 ROS-free. A UAV that has not reported for a step is placed by dead reckoning:
 from its last reported state, each command sent since is flown as the UAV would
-fly it (``limit_heading`` then ``fly``).
+fly it (``limit_heading`` then ``fly``). ``live`` names the UAVs a lockstep
+step waits for (a UAV that missed the previous step is not waited for).
 """
 
 from __future__ import annotations
@@ -43,8 +44,13 @@ class FleetView:
         if step in self.reports[index]:
             return self.reports[index][step]
         last = self.last_step[index]
-        if last < 0 or last > step:
+        if last < 0:
             raise LookupError(f"no state of UAV {index + 1} at or before step {step}")
+        if last > step:  # reported later steps too: the newest kept report at or before step
+            earlier = [s for s in self.reports[index] if s <= step]
+            if not earlier:
+                raise LookupError(f"no state of UAV {index + 1} at or before step {step}")
+            last = max(earlier)
         position, heading = self.reports[index][last]
         for s in range(last + 1, step + 1):
             if s in self.commands:
@@ -56,6 +62,11 @@ class FleetView:
         """(positions (N, 2), headings (N,)) of every UAV after ``step``."""
         states = [self.state_at(i, step) for i in range(self.n)]
         return np.array([p for p, _ in states]), np.array([h for _, h in states])
+
+    def live(self, step: int) -> list[int]:
+        """UAVs the base waits for at ``step`` (lockstep): those that reported step - 1 or later.
+        A UAV that missed a step is waited for no longer until it reports again."""
+        return [i for i in range(self.n) if self.last_step[i] >= step - 1]
 
     def staleness(self, index: int, step: int) -> int:
         """Steps since UAV ``index`` last reported (``step + 1`` if never)."""

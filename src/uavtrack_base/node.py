@@ -7,6 +7,16 @@ step k are in (lockstep), or at ``system.deadline_fraction`` of the step in
 realtime with whatever arrived (missing ones counted; later arrivals counted
 late). Closing a step: EKF update with the UAVs that reported, publish the
 estimate, diagnostics and markers, then predict and command step k+1.
+
+Faults (issue 5). Lockstep waits only for the *live* UAVs (``FleetView.live``:
+those that reported the previous step) and at most ``system.step_timeout`` wall
+seconds; then the step closes with the UAVs that reported, so a dead UAV costs
+one timeout and is marked STALE in /diagnostics two steps after its last report.
+Measurements are checked at the boundary (``validation``: non-finite, wrong
+frame, past or future stamp, physically impossible range) and dropped with a
+counted reason; the Tracker's NIS gate rejects outliers per UAV; P is guarded;
+divergence is the windowed NIS test (``health``). Every count is in the
+``base_station: filter`` status; every fault is also a logger warning.
 """
 
 from __future__ import annotations
@@ -26,7 +36,9 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from visualization_msgs.msg import MarkerArray
 
+from uavtrack_base import validation
 from uavtrack_base.fleet import FleetView
+from uavtrack_base.health import NisWindow
 from uavtrack_core.agents import Tracker
 from uavtrack_msgs_py import conversions, diagnostics, markers, qos, topics
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
@@ -52,9 +64,16 @@ class BaseStationNode(Node):
         self.fleet = FleetView(self.n, sc.uav_speed, sc.dt, sc.turn_limit)
         self.done = Future()
         self.step = 0               # the step being collected (0: not started)
-        self.measurements: list[dict[int, tuple[float, float, int]]] = [{} for _ in range(self.n)]
+        # step -> (tau, f, source ns), or None: arrived but dropped at the boundary
+        self.measurements: list[dict[int, tuple[float, float, int] | None]] = [{} for _ in range(self.n)]
         self.deadline_timer = None
-        self.counts = {"missing": 0, "late": 0}
+        self.counts = {"missing": 0, "late": 0, "timeouts": 0}
+        self.rejected = {reason: 0 for reason in validation.REASONS}
+        self.rejected_step: list[str] = []      # "uavN:reason" of the step being collected
+        self.nis_window = NisWindow(sc.nis_window, sc.divergence_probability)
+        self.diverging = False
+        self.stale = [False] * self.n
+        self.noise_std = (float(np.sqrt(sc.delay_variance)), float(np.sqrt(sc.doppler_variance)))
         self.clock_step = 0
 
         self.estimate_pub = self.create_publisher(Odometry, topics.TARGET_ESTIMATE, qos.CONTROL)
@@ -76,6 +95,9 @@ class BaseStationNode(Node):
     # ---------------------------------------------------------------- inputs
     def on_odometry(self, i: int, msg: Odometry) -> None:
         position, heading, k = conversions.uav_state_from_message(msg, self.dt)
+        if not (np.all(np.isfinite(position)) and np.isfinite(heading)):
+            self.reject(i, k, "nonfinite", "odometry")
+            return
         self.fleet.report(i, k, position, heading)
         if self.step == 0:
             self.try_start()
@@ -83,14 +105,33 @@ class BaseStationNode(Node):
             self.try_close()
 
     def on_measurement(self, i: int, msg: Vector3Stamped, info) -> None:
-        tau, doppler, k, _frame = conversions.measurement_from_message(msg, self.dt)
-        if k < self.step:
-            self.counts["late"] += 1
+        tau, doppler, k, frame = conversions.measurement_from_message(msg, self.dt)
+        reason = validation.check_arrival(tau, doppler, frame, k, topics.uav_frame(i), max(self.step, 1),
+                                          self.scenario.future_steps)
+        if reason is not None:
+            self.reject(i, k, reason, "measurement", frame)
+            if reason in ("nonfinite", "frame") and self.step <= k <= self.step + self.scenario.future_steps:
+                self.measurements[i][k] = None     # it came: lockstep need not wait for it
+                if k == self.step:
+                    self.try_close()
             return
         source_ns = int(info.get("source_timestamp", 0)) if isinstance(info, dict) else 0
         self.measurements[i][k] = (tau, doppler, source_ns)
         if k == self.step:
             self.try_close()
+
+    def reject(self, i: int, k: int, reason: str, what: str, frame: str = "") -> None:
+        """Drop a message at the boundary: count it by reason, log it (the first 10 of a reason, then every 100th)."""
+        self.rejected[reason] += 1
+        if reason == "past":
+            self.counts["late"] += 1
+        if k == self.step or reason in ("past", "future"):
+            self.rejected_step.append(f"uav{i + 1}:{reason}")
+        n = self.rejected[reason]
+        if n <= 10 or n % 100 == 0:
+            extra = f" (frame '{frame}', expected '{topics.uav_frame(i)}')" if reason == "frame" else ""
+            self.get_logger().warn(f"dropped UAV {i + 1}'s {what} stamped step {k} while collecting step "
+                                   f"{self.step}: {reason}{extra} [{n} {reason} so far]")
 
     def on_clock(self, msg: ClockMsg) -> None:
         self.clock_step = max(self.clock_step, stamp_step(msg.clock, self.dt))
@@ -126,28 +167,65 @@ class BaseStationNode(Node):
         self.command_next(0)
 
     def try_close(self) -> None:
+        """Close step k once the measurement (or its rejection) and odometry of every UAV it waits for are
+        in: the live ones in lockstep (none live: the step timeout closes it), all of them in realtime."""
         k = self.step
-        if all(k in self.measurements[i] and self.fleet.reported(i, k) for i in range(self.n)):
+        if k == 0:
+            return
+        expected = self.fleet.live(k) if self.scenario.mode == "lockstep" else range(self.n)
+        if expected and all(k in self.measurements[i] and self.fleet.reported(i, k) for i in expected):
+            self.close_step(k)
+
+    def on_step_timeout(self) -> None:
+        self.cancel_deadline()
+        if self.step > 0 and not self.done.done():
+            k = self.step
+            waiting = [i + 1 for i in self.fleet.live(k)
+                       if not (k in self.measurements[i] and self.fleet.reported(i, k))]
+            self.counts["timeouts"] += 1
+            self.get_logger().warn(f"step {k}: no data from UAV(s) {waiting} within "
+                                   f"{self.scenario.step_timeout:g} s; closing the step without them")
             self.close_step(k)
 
     def close_step(self, k: int) -> None:
         self.cancel_deadline()
-        used = [i for i in range(self.n) if k in self.measurements[i] and self.fleet.reported(i, k)]
-        missing = self.n - len(used)
-        self.counts["missing"] += missing
+        arrived = [i for i in range(self.n) if self.measurements[i].get(k) is not None and self.fleet.reported(i, k)]
         z = np.full(2 * self.n, np.nan)
         positions = np.zeros((self.n, 2))
         headings = np.zeros(self.n)
         newest_source_ns = 0
-        for i in used:
-            tau, doppler, source_ns = self.measurements[i].pop(k)
-            z[i], z[self.n + i] = tau, doppler
+        used = []
+        for i in arrived:
+            tau, doppler, source_ns = self.measurements[i][k]
             positions[i], headings[i] = self.fleet.state_at(i, k)
+            if validation.check_range(tau, doppler, positions[i], *self.noise_std, self.scenario.max_target_speed,
+                                      self.scenario.uav_speed) is not None:
+                self.reject(i, k, "range", "measurement")
+                continue
+            z[i], z[self.n + i] = tau, doppler
+            used.append(i)
             newest_source_ns = max(newest_source_ns, source_ns)
+        self.counts["missing"] += self.n - len(used)
         for i in range(self.n):
             self.measurements[i] = {s: m for s, m in self.measurements[i].items() if s > k}
+        repairs = self.tracker.covariance_repairs
         result = self.tracker.update(z, positions, headings, np.array(used, dtype=int))
-        self.publish_step_outputs(k, result, used, newest_source_ns)
+        gated = self.tracker.last_gated.tolist()
+        if gated:
+            self.get_logger().warn(f"step {k}: NIS gate rejected UAV(s) {[g + 1 for g in gated]} "
+                                   f"[{self.tracker.gated_total} gated so far]")
+        if self.tracker.covariance_repairs > repairs:
+            self.get_logger().warn(f"step {k}: covariance was not positive definite; repaired "
+                                   f"[{self.tracker.covariance_repairs} so far]")
+        self.nis_window.push(result.nis, 2 * len(result.used))
+        diverging = self.nis_window.diverging()
+        if diverging != self.diverging:
+            self.diverging = diverging
+            (self.get_logger().error if diverging else self.get_logger().info)(
+                f"step {k}: filter {'DIVERGING' if diverging else 'consistent again'}: NIS over the last "
+                f"{self.nis_window.window} steps {self.nis_window.total:.1f} vs threshold {self.nis_window.threshold():.1f}")
+        self.publish_step_outputs(k, result, [int(i) for i in result.used], newest_source_ns)
+        self.rejected_step = []
         if k >= self.scenario.steps:
             self.finish()
         else:
@@ -163,6 +241,10 @@ class BaseStationNode(Node):
         self.step = k + 1
         if self.scenario.mode == "realtime":
             self.arm_deadline()
+        else:
+            self.deadline_timer = self.create_timer(self.scenario.step_timeout, self.on_step_timeout,
+                                                    clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.try_close()   # data of step k+1 may already be in, and dead UAVs are not waited for
 
     def publish_step_outputs(self, k: int, result, used, newest_source_ns: int = 0) -> None:
         tr = self.tracker
@@ -177,16 +259,32 @@ class BaseStationNode(Node):
             "missing_this_step": (self.n - len(used)) if result is not None else 0,
             "missing_total": self.counts["missing"],
             "late_total": self.counts["late"],
+            "timeouts_total": self.counts["timeouts"],
+            "gated_uavs": ",".join(str(i + 1) for i in (self.tracker.last_gated.tolist() if result is not None else [])),
+            "gated_total": tr.gated_total,
+            "rejected_this_step": ",".join(self.rejected_step) if result is not None else "",
+            **{f"rejected_{reason}_total": count for reason, count in self.rejected.items()},
+            "covariance_repairs_total": tr.covariance_repairs,
+            "nis_window_normalised": self.nis_window.mean_normalised,
+            "diverging": int(self.diverging),
             "measurement_to_estimate_ms": (now_ns - newest_source_ns) / 1e6 if newest_source_ns else 0.0,
             "plan_ms": tr.plan_seconds * 1e3,
             "state_covariance": diagnostics.covariance_text(tr.covariance),
         }
         level = diagnostics.OK if (result is None or len(used) == self.n) else diagnostics.WARN
-        statuses = [diagnostics.status(diagnostics.FILTER_STATUS, level,
-                                       f"step {k}: {len(used)}/{self.n} UAVs" if result is not None else "initial",
-                                       values)]
+        message = f"step {k}: {len(used)}/{self.n} UAVs" if result is not None else "initial"
+        if self.diverging:
+            level, message = diagnostics.ERROR, message + ", diverging"
+        statuses = [diagnostics.status(diagnostics.FILTER_STATUS, level, message, values)]
         for i in range(self.n):
             stale = self.fleet.staleness(i, k)
+            if (stale >= diagnostics.STALE_STEPS) != self.stale[i]:
+                self.stale[i] = not self.stale[i]
+                if self.stale[i]:
+                    self.get_logger().warn(f"step {k}: UAV {i + 1} is stale (last report step "
+                                           f"{self.fleet.last_step[i]}); tracking with the others")
+                else:
+                    self.get_logger().info(f"step {k}: UAV {i + 1} reports again; its measurements are used")
             statuses.append(diagnostics.status(
                 diagnostics.link_status_name(i),
                 diagnostics.STALE if stale >= diagnostics.STALE_STEPS else diagnostics.OK,
@@ -199,8 +297,11 @@ class BaseStationNode(Node):
     def finish(self) -> None:
         if not self.done.done():
             self.estimate_pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
+            rejected = ", ".join(f"{n} {reason}" for reason, n in self.rejected.items())
             self.get_logger().info(f"base station finished: {self.step} steps, "
-                                   f"{self.counts['missing']} missing, {self.counts['late']} late")
+                                   f"{self.counts['missing']} missing, {self.counts['late']} late, "
+                                   f"{self.counts['timeouts']} step timeouts, {self.tracker.gated_total} gated, "
+                                   f"dropped: {rejected}, {self.tracker.covariance_repairs} covariance repairs")
             self.done.set_result(0)
 
 

@@ -5,6 +5,10 @@ the filter's numbers as key/values; ``state_covariance`` is the full 4x4 P,
 row-major in state order (x, y, vx, vy), each float written with ``repr`` so it
 reads back exactly. Status ``base_station: uavN link`` per UAV: level STALE when
 the base has heard nothing from that UAV for ``STALE_STEPS`` steps or more.
+Fault counters of the filter status: ``gated_total`` (NIS gate), ``rejected_<reason>_total``
+(dropped at the boundary), ``timeouts_total``, ``covariance_repairs_total``, ``diverging``.
+UAV nodes publish status ``uavN: flight`` (hardware id ``uavN``) when their own counters
+(clamped / ignored / late commands, failsafe, injected faults) change.
 """
 
 from __future__ import annotations
@@ -27,6 +31,11 @@ def link_status_name(index: int) -> str:
     return f"base_station: uav{index + 1} link"
 
 
+def uav_status_name(index: int) -> str:
+    """Status a UAV node publishes on /diagnostics when one of its fault counters changes."""
+    return f"uav{index + 1}: flight"
+
+
 def _text(value) -> str:
     if isinstance(value, float):
         return repr(value)
@@ -35,8 +44,9 @@ def _text(value) -> str:
     return str(value)
 
 
-def status(name: str, level: int, message: str, values: Mapping[str, object]) -> DiagnosticStatus:
-    return DiagnosticStatus(level=bytes([level]), name=name, message=message, hardware_id=HARDWARE_ID,
+def status(name: str, level: int, message: str, values: Mapping[str, object],
+           hardware_id: str = HARDWARE_ID) -> DiagnosticStatus:
+    return DiagnosticStatus(level=bytes([level]), name=name, message=message, hardware_id=hardware_id,
                             values=[KeyValue(key=k, value=_text(v)) for k, v in values.items()])
 
 

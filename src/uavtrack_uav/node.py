@@ -7,6 +7,16 @@ the target truth from its new position and publishes it with its odometry.
 Lockstep: step k is flown once both the truth of step k and the command stamped
 k have arrived. Realtime: step k is flown when its truth arrives, with the newest
 command received; if that is not the command for step k it counts as late.
+
+Faults (issue 5): a non-finite command is ignored (the UAV holds its heading for
+that step); an out-of-limit one is clamped; after ``uav.failsafe_steps`` steps
+without a command the UAV orbits (``failsafe``). Faults are injected from stream
+FAULTS (``faults``). Respawn: parameters ``resume_step`` R > 0 and
+``resume_x/resume_y/resume_heading`` (its last published odometry) start the node
+at step R with its noise and fault streams advanced past steps 1..R, so it
+continues exactly where it left off; it then catches up from the transient-local
+history of truth and commands. The counters are logged at exit and published,
+when they change, as status ``uavN: flight`` on /diagnostics.
 """
 
 from __future__ import annotations
@@ -14,23 +24,32 @@ from __future__ import annotations
 import math
 import sys
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from rclpy.task import Future
 
+import numpy as np
+
 from uavtrack_core.agents import UavAgent
+from uavtrack_core.uav import heading_vector
 from uavtrack_core.scenario import ScenarioError
-from uavtrack_msgs_py import conversions, qos, topics
+from uavtrack_msgs_py import conversions, diagnostics, qos, topics
+from uavtrack_uav.failsafe import HOLD, step_heading
+from uavtrack_uav.faults import FaultInjector
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
 from uavtrack_msgs_py.runtime import run_node
+
+
+RESUME_PARAMETERS = ("resume_step", "resume_x", "resume_y", "resume_heading")
 
 
 class UavNode(Node):
     def __init__(self):
         super().__init__("uav")
-        self.scenario = declare_scenario_parameters(self, extra_known=("uav_id",))
+        self.scenario = declare_scenario_parameters(self, extra_known=("uav_id",) + RESUME_PARAMETERS)
         sc = self.scenario
         from_ns = topics.uav_index_from_namespace(self.get_namespace())
         uav_id = declare_checked(self, "uav_id", (from_ns + 1) if from_ns is not None else 1, ParameterDescriptor(
@@ -42,13 +61,27 @@ class UavNode(Node):
         self.index = uav_id - 1
         self.dt = sc.dt
         self.agent = UavAgent(sc, self.index, sc.seed)
+        self.faults = FaultInjector(sc.faults, self.agent.noise_std, sc.seed, self.index)
+        resume = self.declare_resume()
+        if resume is not None:
+            step, x, y, heading = resume
+            a = self.agent
+            a.position, a.heading, a.step_index = np.array([x, y]), heading, step
+            a.velocity = a.speed * heading_vector(heading)
+            a.rng.standard_normal(2 * step)       # the noise draws of steps 1..R
+            self.faults.skip(step)
         self.done = Future()
         self.truths: dict[int, object] = {}
-        self.commands: dict[int, float] = {}
+        self.commands: dict[int, float | None] = {}
         self.latest_command: tuple[int, float] | None = None
         self.late_commands = 0
         self.ignored_commands = 0
+        self.missed_commands = 0          # consecutive steps flown without a command
+        self.failsafe_steps_flown = 0
+        self.failsafe_engagements = 0
+        self.reported_counts: dict | None = None
 
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
         self.odom_pub = self.create_publisher(Odometry, topics.UAV_ODOM, qos.CONTROL)
         self.meas_pub = self.create_publisher(Vector3Stamped, topics.UAV_MEASUREMENT, qos.CONTROL)
         self.create_subscription(Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL)
@@ -56,7 +89,29 @@ class UavNode(Node):
         self.publish_odometry()
         self.get_logger().info(
             f"UAV {uav_id} of {sc.n_uavs} at ({self.agent.position[0]:.1f}, {self.agent.position[1]:.1f}) m, "
-            f"heading {math.degrees(self.agent.heading):.1f} deg, mode {sc.mode}")
+            f"heading {math.degrees(self.agent.heading):.1f} deg, mode {sc.mode}"
+            + (f", resuming after step {self.agent.step_index}" if resume is not None else "")
+            + (f", injecting faults {sc.faults}" if self.faults.active else ""))
+
+    def declare_resume(self):
+        """``(R, x, y, heading)`` from the resume_* parameters, or None (R = 0: a fresh start)."""
+        step = declare_checked(self, "resume_step", 0, ParameterDescriptor(
+            name="resume_step", read_only=True, additional_constraints=f"integer in [0, {self.scenario.steps}]",
+            description="respawn: the last step this UAV flew before it died (0: a fresh start)",
+            integer_range=[IntegerRange(from_value=0, to_value=self.scenario.steps, step=1)]))
+        values = []
+        for name in RESUME_PARAMETERS[1:]:
+            values.append(declare_checked(self, name, float("nan"), ParameterDescriptor(
+                name=name, type=ParameterType.PARAMETER_DOUBLE, read_only=True,
+                additional_constraints="finite double, required when resume_step > 0",
+                description="respawn: the UAV's state after resume_step (its last published odometry)")))
+        if step == 0:
+            return None
+        for name, value in zip(RESUME_PARAMETERS[1:], values):
+            if not math.isfinite(value):
+                raise ScenarioError(f"parameter '{name}' must be a finite double when resume_step > 0, got {value}",
+                                    name)
+        return (step, *values)
 
     def publish_odometry(self) -> None:
         a = self.agent
@@ -72,15 +127,17 @@ class UavNode(Node):
 
     def on_command(self, msg: QuaternionStamped) -> None:
         heading, k = conversions.command_from_message(msg, self.dt)
-        if not math.isfinite(heading):
-            self.ignored_commands += 1
-            self.get_logger().warn(f"ignored a non-finite heading command for step {k}")
-            return
         if k <= self.agent.step_index:
             return  # its step was flown without it (realtime) and counted late then
-        self.commands[k] = heading
-        if self.latest_command is None or k >= self.latest_command[0]:
-            self.latest_command = (k, heading)
+        if not math.isfinite(heading):
+            self.ignored_commands += 1
+            self.get_logger().warn(f"ignored a non-finite heading command for step {k}: holding the heading "
+                                   f"[{self.ignored_commands} ignored so far]")
+            self.commands[k] = HOLD
+        else:
+            self.commands[k] = heading
+            if self.latest_command is None or k >= self.latest_command[0]:
+                self.latest_command = (k, heading)
         self.try_fly()
 
     def try_fly(self) -> None:
@@ -88,33 +145,73 @@ class UavNode(Node):
             k = self.agent.step_index + 1
             if k not in self.truths:
                 return
-            if k in self.commands:
-                heading = self.commands[k]
-            elif self.scenario.mode == "realtime":
-                heading = self.latest_command[1] if self.latest_command else self.agent.heading
-                self.late_commands += 1
-            else:
+            has = k in self.commands
+            if not has and self.scenario.mode != "realtime":
                 return
-            self.fly_step(k, heading)
+            latest = self.latest_command[1] if self.latest_command else None
+            heading, self.missed_commands, mode = step_heading(
+                self.agent.heading, self.commands.get(k), has, latest, self.missed_commands,
+                self.scenario.failsafe_steps, self.agent.turn_limit)
+            if mode == "late":
+                self.late_commands += 1
+            elif mode == "failsafe":
+                self.failsafe_steps_flown += 1
+                if self.missed_commands == self.scenario.failsafe_steps:
+                    self.failsafe_engagements += 1
+                    self.get_logger().warn(f"step {k}: no command for {self.missed_commands} steps: command-loss "
+                                           f"failsafe engaged, orbiting at the turn limit")
+            elif self.failsafe_steps_flown and self.missed_commands == 0 and mode in ("command", "hold") \
+                    and self.reported_counts and self.reported_counts.get("failsafe_active"):
+                self.get_logger().info(f"step {k}: commands are back; failsafe released")
+            self.fly_step(k, heading, mode == "failsafe")
 
-    def fly_step(self, k: int, heading: float) -> None:
+    def fly_step(self, k: int, heading: float, failsafe: bool = False) -> None:
         truth = self.truths.pop(k)
         self.commands = {s: h for s, h in self.commands.items() if s > k}
         self.truths = {s: t for s, t in self.truths.items() if s > k}
+        clamped = self.agent.clamped_commands
         self.agent.fly(heading)
+        if self.agent.clamped_commands > clamped and self.agent.clamped_commands <= 10:
+            self.get_logger().warn(f"step {k}: command beyond the turn limit, clamped "
+                                   f"[{self.agent.clamped_commands} so far]")
         tau, doppler = self.agent.measure(truth)
+        tau, doppler, fault = self.faults.apply(tau, doppler)
         self.publish_odometry()
-        self.meas_pub.publish(conversions.measurement_message(self.index, tau, doppler, k, self.dt))
+        if fault != "dropout":
+            self.meas_pub.publish(conversions.measurement_message(self.index, tau, doppler, k, self.dt))
+        self.publish_counts(k, failsafe)
         if k >= self.scenario.steps:
             self.finish()
+
+    def counts(self, failsafe: bool) -> dict:
+        return {"clamped_commands": self.agent.clamped_commands, "ignored_commands": self.ignored_commands,
+                "late_commands": self.late_commands, "failsafe_active": int(failsafe),
+                "failsafe_engagements": self.failsafe_engagements,
+                "failsafe_steps_flown": self.failsafe_steps_flown,
+                **{f"injected_{kind}": n for kind, n in self.faults.counts.items()}}
+
+    def publish_counts(self, k: int, failsafe: bool) -> None:
+        """Status ``uavN: flight`` on /diagnostics, stamped k, whenever a counter changed."""
+        counts = self.counts(failsafe)
+        if counts == self.reported_counts:
+            return
+        self.reported_counts = counts
+        level = diagnostics.ERROR if failsafe else diagnostics.WARN
+        message = "command-loss failsafe: orbiting" if failsafe else "faults handled"
+        self.diag_pub.publish(diagnostics.diagnostics_message(k, self.dt, [diagnostics.status(
+            diagnostics.uav_status_name(self.index), level, message, {"step": k, **counts},
+            hardware_id=f"uav{self.index + 1}")]))
 
     def finish(self) -> None:
         if not self.done.done():
             import rclpy.duration
             self.meas_pub.wait_for_all_acked(rclpy.duration.Duration(seconds=1.0))
             self.odom_pub.wait_for_all_acked(rclpy.duration.Duration(seconds=1.0))
+            counts = self.counts(False)
             self.get_logger().info(f"UAV {self.index + 1} finished: {self.agent.step_index} steps, "
-                                   f"{self.agent.clamped_commands} commands clamped, {self.late_commands} late")
+                                   f"{self.agent.clamped_commands} commands clamped, {self.late_commands} late, "
+                                   f"{self.ignored_commands} non-finite ignored, {self.failsafe_steps_flown} steps "
+                                   f"in failsafe; injected {self.faults.counts}; all counts {counts}")
             self.done.set_result(0)
 
 
