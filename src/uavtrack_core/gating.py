@@ -40,19 +40,16 @@ def pair_nis(state_pred: np.ndarray, cov_pred: np.ndarray, measurement: np.ndarr
         return np.zeros(0)
     h, big_h = bistatic.measure_and_jacobian(state_pred, rx_pos[used], rx_vel[used])
     m = used.size
-    out = np.empty(m)
-    for j, i in enumerate(used.tolist()):
-        rows = [j, m + j]
-        hi = big_h[rows]
-        s = hi @ cov_pred @ hi.T
-        s[0, 0] += measurement_variances[i]
-        s[1, 1] += measurement_variances[n + i]
-        y = np.array([measurement[i] - h[j], measurement[n + i] - h[m + j]])
-        if not np.all(np.isfinite(y)):
-            out[j] = math.nan
-            continue
-        out[j] = float(y @ np.linalg.solve(s, y))
-    return out
+    # every UAV's 2x2 block of S = H P- H^T + R at once; NIS by the closed-form 2x2 inverse
+    hp = big_h @ cov_pred
+    s_diag = np.einsum("ai,ai->a", hp, big_h)
+    s00 = s_diag[:m] + measurement_variances[used]
+    s11 = s_diag[m:] + measurement_variances[n + used]
+    s01 = np.einsum("ai,ai->a", hp[:m], big_h[m:])
+    y0 = measurement[used] - h[:m]
+    y1 = measurement[n + used] - h[m:]
+    with np.errstate(invalid="ignore"):
+        return (s11 * y0 * y0 - 2.0 * s01 * y0 * y1 + s00 * y1 * y1) / (s00 * s11 - s01 * s01)
 
 
 def split_by_gate(used, nis: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
