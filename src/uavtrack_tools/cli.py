@@ -77,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name, help_text, register in (
         ("topic", "topics: list, echo, hz, info", _register_topic_commands),
         ("node", "nodes: list", _register_node_commands),
-        ("bag", "bags: record, info, reindex", register_bag_commands),
+        ("bag", "bags: record, info, reindex, analyze", register_bag_commands),
     ):
         group = groups.add_parser(name, parents=[common], help=help_text, description=help_text)
         register(group.add_subparsers(dest="command", metavar="COMMAND", required=True), common)

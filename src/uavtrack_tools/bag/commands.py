@@ -10,7 +10,7 @@ from .metadata import NotABag
 
 
 def register_bag_commands(subparsers, common: argparse.ArgumentParser) -> None:
-    """Add ``record``, ``info`` and ``reindex`` to the ``bag`` subparsers (``common``: shared options)."""
+    """Add ``record``, ``info``, ``reindex`` and ``analyze`` to the ``bag`` subparsers (``common``: shared options)."""
     record = subparsers.add_parser(
         "record", parents=[common], help="record topics into a rosbag2 MCAP bag",
         description="Record topics into a rosbag2-layout bag directory with one MCAP file, like "
@@ -25,6 +25,8 @@ def register_bag_commands(subparsers, common: argparse.ArgumentParser) -> None:
     record.add_argument("--flush-period", type=float, default=0.5, metavar="S",
                         help="close the current chunk at least this often (bounds the loss on SIGKILL)")
     record.add_argument("--max-duration", type=float, metavar="S", help="stop by itself after S seconds")
+    record.add_argument("--custom-data", action="append", metavar="KEY=VALUE", default=[],
+                        help="store this string in the bag (metadata.yaml custom_data and MCAP metadata); repeatable")
     record.set_defaults(handler=_record, command_parser=record)
 
     info = subparsers.add_parser("info", parents=[common], help="summarise a bag",
@@ -39,6 +41,16 @@ def register_bag_commands(subparsers, common: argparse.ArgumentParser) -> None:
     reindex.add_argument("bag", metavar="DIR", help="bag directory")
     reindex.set_defaults(handler=_reindex)
 
+    analyze = subparsers.add_parser(
+        "analyze", parents=[common], help="rebuild a run_system run's figures and plots from its bag",
+        description="Read a bag recorded by scripts/run_system.py, rebuild the run from its messages and the "
+                    "scenario stored in the bag, print its figures (those of summary.json) and write the plots.")
+    analyze.add_argument("bag", metavar="DIR", help="bag directory (e.g. runs/<run>/bag)")
+    analyze.add_argument("--out", metavar="DIR2", help="directory for the plots (default: DIR_analysis beside DIR)")
+    analyze.add_argument("--no-plots", action="store_true", help="do not write the plots")
+    analyze.add_argument("--json", metavar="FILE", help="also write the figures as JSON (atomically)")
+    analyze.set_defaults(handler=_analyze)
+
 
 def _record(args, parser) -> int:
     parser = getattr(args, "command_parser", parser)
@@ -50,6 +62,12 @@ def _record(args, parser) -> int:
         parser.error("give either -a/--all or one or more topics")
     if args.exclude and not args.all:
         parser.error("--exclude applies to -a/--all only")
+    custom_data = {}
+    for item in args.custom_data:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            parser.error(f"--custom-data takes KEY=VALUE pairs, not {item!r}")
+        custom_data[key] = value
     output = args.output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
 
     def announce(topic, type_name, qos):
@@ -60,7 +78,7 @@ def _record(args, parser) -> int:
         recorder = BagRecorder(session.node, output, topics=None if args.all else args.topics,
                                exclude=args.exclude, include_hidden=args.include_hidden_topics,
                                flush_period=args.flush_period, compression=args.compression,
-                               on_subscribed=announce)
+                               on_subscribed=announce, custom_data=custom_data or None)
         try:
             recorder.start()
         except (BagExists, ValueError) as error:
@@ -98,4 +116,22 @@ def _reindex(args, parser) -> int:
         print(f"MCAP had no summary (cut off); rebuilt it from its complete chunks, "
               f"original kept as '{result.truncated_copy.name}'")
     print(f"Wrote metadata.yaml: {result.summary.message_count} messages on {len(result.summary.topics)} topics")
+    return 0
+
+
+def _analyze(args, parser) -> int:
+    from pathlib import Path
+
+    from .analyze import analysis_text, analyze_bag, write_json_atomic
+
+    bag = Path(args.bag)
+    plots_dir = None if args.no_plots else Path(args.out) if args.out else bag.parent / f"{bag.resolve().name}_analysis"
+    try:
+        analysis = analyze_bag(bag, plots_dir)
+    except NotABag as error:
+        print(f"uavtrack bag analyze: {error}", file=sys.stderr)
+        return 2
+    print(analysis_text(analysis))
+    if args.json:
+        print(f"  wrote {write_json_atomic(args.json, analysis.document())}")
     return 0

@@ -112,6 +112,8 @@ def read_metadata(bag_dir: Path) -> dict:
         raise NotABag(f"'{bag_dir}' is not a directory (a rosbag2 bag is a directory)")
     path = bag_dir / METADATA_FILE
     if not path.is_file():
+        if (bag_dir / "bag" / METADATA_FILE).is_file():  # a run directory of run_system.py
+            raise NotABag(f"'{bag_dir}' is not a bag directory (no {METADATA_FILE}); the run's bag is '{bag_dir / 'bag'}'")
         raise NotABag(f"'{bag_dir}' has no {METADATA_FILE}; rebuild it with: uavtrack bag reindex {bag_dir}")
     try:
         document = yaml.safe_load(path.read_text())
