@@ -7,8 +7,10 @@ writes the effective scenario as a params file into the run directory, starts
 ``sim``, ``/uavN/uav`` and ``base_station``, watches them, records the run and
 rebuilds it from the messages for the summary and plots.
 
-Exit codes: 0 run complete; 1 a node died or the run stalled; 2 bad configuration
-or command line; 130 interrupted (SIGINT/SIGTERM; the summary is marked incomplete).
+Exit codes: 0 run complete (also when a UAV node died: the run goes on without it,
+or respawned with ``--respawn``; the fault is in summary.json's ``faults``); 1 the sim
+or the base station died, or the run stalled; 2 bad configuration or command line;
+130 interrupted (SIGINT/SIGTERM; the summary is marked incomplete). See ``supervision``.
 """
 
 from __future__ import annotations
@@ -68,6 +70,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stall-timeout", type=float, default=30.0,
                    help="seconds without a new estimate after which the run is declared stalled")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--respawn", action="store_true",
+                   help="restart a UAV node that dies; it resumes from its last odometry the orchestrator saw "
+                        "(resume_step/resume_x/resume_y/resume_heading) and rejoins the run")
+    p.add_argument("--kill", action="append", default=[], metavar="NODE@STEP",
+                   help="fault injection: SIGKILL NODE (sim, base_station, uavK) once STEP steps are complete; "
+                        "repeatable")
     return p
 
 
@@ -90,6 +98,11 @@ def configure(args):
         value = getattr(args, name)
         if not (math.isfinite(value) and value > 0):
             raise ScenarioError(f"--{name.replace('_', '-')} must be positive, got {value}", name)
+    from .supervision import parse_kill
+    try:
+        args.kills = [parse_kill(spec, scenario.n_uavs, scenario.steps) for spec in args.kill]
+    except ValueError as exc:
+        raise ScenarioError(str(exc), "kill") from exc
     return scenario
 
 
@@ -195,13 +208,20 @@ def run(args) -> int:
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
-    from .monitor import RunCollector, RunMonitor
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from uavtrack_msgs_py import qos as ros_qos
+    from uavtrack_msgs_py import topics as ros_topics
+
+    from .faultlog import FaultLog
+    from .monitor import RunCollector, RunMonitor, _reader_qos
+    from .supervision import FatalNodeDeath, Supervisor
 
     shm_before = shm_snapshot()
     children: list[Child] = []
     outcome = {"complete": False, "reason": "", "failed_node": None}
     node = executor = recorder = None
-    monitor = collector = None
+    monitor = collector = faultlog = None
     progress = Progress(scenario.steps, enabled=not args.quiet)
     run_started = None
     try:
@@ -209,6 +229,11 @@ def run(args) -> int:
         node = Node("run_system", parameter_overrides=[Parameter("use_sim_time", value=True)])
         collector = RunCollector(scenario, scenario.controller, scenario.seed)
         monitor = RunMonitor(node, collector)
+        faultlog = FaultLog(scenario.n_uavs, scenario.dt)
+        node.create_subscription(DiagnosticArray, ros_topics.DIAGNOSTICS, faultlog.on_diagnostics,
+                                 _reader_qos(ros_qos.DIAGNOSTICS))
+        supervisor = Supervisor(scenario, faultlog, env, args.respawn, getattr(args, "kills", []),
+                                lambda text: print(text, file=sys.stderr))
         if not args.no_record:
             from .bag import BagRecorder
             recorder = BagRecorder(node, run_dir / "bag", custom_data={  # the bag alone suffices for analysis
@@ -241,12 +266,19 @@ def run(args) -> int:
             if done >= scenario.steps:
                 outcome["complete"] = True
                 break
-            for child in children:
-                code = child.poll()
-                if code is not None and code != 0:
-                    outcome.update(reason=f"node {child.name} (pid {child.pid}) exited with code {code}",
-                                   failed_node=child.name)
+            supervisor.inject(children, done)
+            try:
+                supervisor.check(children, done, collector)
+            except FatalNodeDeath as exc:
+                outcome.update(reason=str(exc), failed_node=exc.node)
+                raise RuntimeError(outcome["reason"]) from exc
+            if supervisor.base_dead is not None:
+                sim = next(c for c in children if c.name == "sim")
+                if not sim.alive():  # realtime: the sim went on to its end without the base
+                    outcome.update(reason=supervisor.base_dead + "; the sim finished without it (run incomplete)",
+                                   failed_node="base_station")
                     raise RuntimeError(outcome["reason"])
+                continue
             if done < 0 and now - t_start > args.startup_timeout:
                 lacking = monitor.lacking_publishers()
                 outcome["reason"] = (f"the graph did not become complete within {args.startup_timeout:g} s "
@@ -292,6 +324,12 @@ def run(args) -> int:
     wall = time.monotonic() - t_start
     summary = summarise(scenario, collector, outcome, wall, children, claim.domain_id, run_dir,
                         recorder is not None, removed, bag_summary)
+    if faultlog is not None:
+        summary.update(faultlog.summary())
+        for child in children:
+            if child.extra.get("previous"):
+                summary["nodes"][child.name]["previous_processes"] = child.extra["previous"]
+                summary["nodes"][child.name]["restarts"] = child.restarts
     if collector is not None and collector.steps_completed >= 1 and not args.no_plots:
         try:
             from uavtrack_core.plots import plot_run
@@ -392,6 +430,12 @@ def print_summary(summary: dict, run_dir: Path) -> None:
     if summary["mode"] == "realtime" and "missing_measurements" in summary:
         rows.append(("missing / late measurements",
                      f"{summary['missing_measurements']} / {summary['late_measurements']}"))
+    if summary.get("fault_counts"):
+        rows.append(("faults", ", ".join(f"{n} {kind}" for kind, n in summary["fault_counts"].items())))
+        died = [f"{f['node']} after step {f['step']} (exit {f.get('exit_code')}): {f['action']}"
+                for f in summary.get("faults", []) if f["kind"] == "node_died"]
+        for line in died:
+            rows.append(("node died", line))
     width = max(len(k) for k, _ in rows)
     print(f"uavtrack run: {run_dir}")
     for key, value in rows:
