@@ -82,26 +82,26 @@ def jacobian_heading_derivative(state: np.ndarray, rx_pos: np.ndarray, rx_vel: n
 
 
 def measure_and_jacobian(state: np.ndarray, rx_pos: np.ndarray, rx_vel: np.ndarray):
-    """``(h(x), H)`` for receivers (N, 2) from one shared geometry (same formulas as ``measure``/``jacobian``)."""
-    x, y, vx, vy = state.tolist()
+    """``(h(x), H)`` for receivers (N, 2), the formulas of ``measure``/``jacobian`` in scalar arithmetic
+    (the EKF calls this every step for a handful of receivers; numpy costs ~1 us per call)."""
+    x, y, vx, vy = np.asarray(state, dtype=float).tolist()
     r0 = math.sqrt(x * x + y * y)
-    e0 = np.array([x / r0, y / r0])
-    v = state[2:4]
-    ve = vx * e0[0] + vy * e0[1]
-    d = state[:2] - rx_pos                                   # (N, 2)
-    ri = np.sqrt((d * d).sum(axis=1))
-    ei = d / ri[:, None]
-    s = v - rx_vel
-    se = (s * ei).sum(axis=1)
-    h = np.concatenate([r0 + ri, ve + se])
-    g = e0 + ei
-    q = (v - ve * e0) / r0 + (s - se[:, None] * ei) / ri[:, None]
-    n = rx_pos.shape[0]
-    big_h = np.zeros((2 * n, 4))
-    big_h[:n, :2] = g
-    big_h[n:, :2] = q
-    big_h[n:, 2:] = g
-    return h, big_h
+    e0x, e0y = x / r0, y / r0
+    ve = vx * e0x + vy * e0y
+    q0x, q0y = (vx - ve * e0x) / r0, (vy - ve * e0y) / r0
+    taus, fs, delay_rows, doppler_rows = [], [], [], []
+    for (px, py), (ux, uy) in zip(np.asarray(rx_pos, dtype=float).tolist(), np.asarray(rx_vel, dtype=float).tolist()):
+        dx, dy = x - px, y - py
+        ri = math.sqrt(dx * dx + dy * dy)
+        ex, ey = dx / ri, dy / ri
+        sx, sy = vx - ux, vy - uy
+        se = sx * ex + sy * ey
+        gx, gy = e0x + ex, e0y + ey
+        taus.append(r0 + ri)
+        fs.append(ve + se)
+        delay_rows.append((gx, gy, 0.0, 0.0))
+        doppler_rows.append((q0x + (sx - se * ex) / ri, q0y + (sy - se * ey) / ri, gx, gy))
+    return np.array(taus + fs), np.array(delay_rows + doppler_rows).reshape(-1, 4)
 
 
 def jacobian_batch(states: np.ndarray, rx_pos: np.ndarray, rx_vel: np.ndarray) -> np.ndarray:
