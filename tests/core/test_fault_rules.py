@@ -1,0 +1,119 @@
+"""ROS-free rules of issue 5: boundary validation, divergence window, failsafe, fault injection,
+liveness, respawn resumption of the noise stream."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from uavtrack_base.fleet import FleetView
+from uavtrack_base.health import NisWindow
+from uavtrack_base.validation import RANGE_SIGMAS, check_arrival, check_range, doppler_bound
+from uavtrack_core import random_streams
+from uavtrack_core.scenario import load_scenario
+from uavtrack_uav.failsafe import HOLD, step_heading
+from uavtrack_uav.faults import FaultInjector, planned_faults
+
+C = math.radians(30)
+
+
+def test_arrival_reasons():
+    ok = dict(frame_id="uav1/base_link", step=5, expected_frame="uav1/base_link", collecting_step=5, future_steps=1)
+    assert check_arrival(100.0, 1.0, **ok) is None
+    assert check_arrival(math.nan, 1.0, **ok) == "nonfinite"
+    assert check_arrival(100.0, math.inf, **ok) == "nonfinite"
+    assert check_arrival(100.0, 1.0, **{**ok, "frame_id": "map"}) == "frame"
+    assert check_arrival(100.0, 1.0, **{**ok, "step": 4}) == "past"
+    assert check_arrival(100.0, 1.0, **{**ok, "step": 6}) is None
+    assert check_arrival(100.0, 1.0, **{**ok, "step": 7}) == "future"
+
+
+def test_range_rules_follow_the_triangle_inequality_and_the_speed_bound():
+    p = (300.0, 400.0)                       # |p| = 500
+    std = (math.sqrt(80.0), math.sqrt(10.0))
+    assert check_range(500.0, 0.0, p, *std, 100.0, 10.0) is None
+    assert check_range(500.0 - RANGE_SIGMAS * std[0] - 1.0, 0.0, p, *std, 100.0, 10.0) == "range"
+    assert doppler_bound(100.0, 10.0) == 210.0
+    assert check_range(900.0, 210.0, p, *std, 100.0, 10.0) is None
+    assert check_range(900.0, -(210.0 + RANGE_SIGMAS * std[1] + 1.0), p, *std, 100.0, 10.0) == "range"
+
+
+def test_nis_window_flags_only_a_full_window_above_the_quantile():
+    w = NisWindow(window=5, probability=0.99)
+    for _ in range(4):
+        w.push(100.0, 4)
+    assert not w.diverging()                  # not full yet
+    w.push(100.0, 4)
+    assert w.threshold() == pytest.approx(chi2.ppf(0.99, 20))
+    assert w.diverging()
+    for _ in range(5):
+        w.push(4.0, 4)
+    assert not w.diverging() and w.mean_normalised == pytest.approx(1.0)
+
+
+def test_failsafe_rule():
+    # a command is flown; a non-finite one holds the heading; both reset the count
+    assert step_heading(0.1, 0.3, True, None, 2, 3, C) == (0.3, 0, "command")
+    assert step_heading(0.1, HOLD, True, 0.3, 2, 3, C) == (0.1, 0, "hold")
+    assert step_heading(0.1, math.nan, True, 0.3, 2, 3, C) == (0.1, 0, "hold")
+    # without a command: the newest one, until failsafe_steps steps are missed, then orbit at +C
+    assert step_heading(0.1, None, False, 0.3, 0, 3, C) == (0.3, 1, "late")
+    assert step_heading(0.1, None, False, None, 1, 3, C) == (0.1, 2, "late")
+    heading, missed, mode = step_heading(0.1, None, False, 0.3, 2, 3, C)
+    assert (missed, mode) == (3, "failsafe") and heading == pytest.approx(0.1 + C)
+    heading, _, _ = step_heading(math.pi - 0.1, None, False, None, 5, 3, C)
+    assert -math.pi <= heading < math.pi and heading == pytest.approx(-math.pi - 0.1 + C)
+
+
+def test_fault_injection_draws_a_fixed_block_per_step_and_spares_the_noise_stream():
+    faults = {"outlier_probability": 0.2, "outlier_sigmas": 50.0, "nan_probability": 0.1, "dropout_probability": 0.1}
+    std = (math.sqrt(80.0), math.sqrt(10.0))
+    plan = planned_faults(faults, std, seed=7, index=1, steps=400)
+    assert {"outlier", "nan", "dropout"} == set(plan.values())
+    assert 0.25 < len(plan) / 400 < 0.45
+    # resuming after R steps sees exactly the faults of steps R+1..
+    resumed = FaultInjector(faults, std, 7, 1)
+    resumed.skip(150)
+    tail = {}
+    for k in range(151, 401):
+        tau, f, kind = resumed.apply(1000.0, 5.0)
+        if kind:
+            tail[k] = kind
+        if kind == "outlier":
+            assert abs(abs(tau - 1000.0) - 50 * std[0]) < 1e-9 and abs(abs(f - 5.0) - 50 * std[1]) < 1e-9
+        if kind == "nan":
+            assert math.isnan(tau) and math.isnan(f)
+    assert tail == {k: v for k, v in plan.items() if k > 150}
+    # the injector never draws from the measurement stream
+    assert random_streams.FAULTS != random_streams.MEASUREMENT
+    inactive = FaultInjector(load_scenario().faults, std, 7, 1)
+    assert not inactive.active and inactive.apply(1.0, 2.0) == (1.0, 2.0, None)
+
+
+def test_skipping_the_noise_stream_resumes_it_exactly():
+    a = random_streams.stream(3, random_streams.MEASUREMENT, 0)
+    per_step = [a.standard_normal(2) for _ in range(50)]
+    b = random_streams.stream(3, random_streams.MEASUREMENT, 0)
+    b.standard_normal(2 * 30)
+    np.testing.assert_array_equal(b.standard_normal(2), per_step[30])
+
+
+def test_lockstep_waits_only_for_live_uavs():
+    fleet = FleetView(3, 10.0, 1.0, C)
+    for i in range(3):
+        fleet.report(i, 0, np.zeros(2), 0.0)
+    assert fleet.live(1) == [0, 1, 2]
+    fleet.report(0, 1, np.zeros(2), 0.0)
+    fleet.report(2, 1, np.zeros(2), 0.0)
+    assert fleet.live(2) == [0, 2]            # UAV 2 missed step 1
+    assert fleet.staleness(1, 2) == 2
+    fleet.report(0, 2, np.zeros(2), 0.0)
+    fleet.report(2, 2, np.zeros(2), 0.0)
+    fleet.report(1, 2, np.ones(2), 0.0)       # it reports again
+    assert fleet.live(3) == [0, 1, 2]
+    # reports of later steps do not hide an earlier one
+    position, _ = fleet.state_at(1, 1)
+    np.testing.assert_array_equal(position, [10.0, 0.0])

@@ -1,0 +1,178 @@
+"""Issue 5: the graph keeps tracking through faults and refuses bad input.
+
+Each test runs scripts/run_system.py as a subprocess on its own ROS domain
+(``ros_env``); run_system stops every node it started. Faults are injected with
+``--kill NODE@STEP`` and the ``faults.*`` scenario parameters; the fault-free
+reference of a seed is the offline simulation, which a fault-free lockstep run
+equals bit for bit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uavtrack_core.metrics import run_summary
+from uavtrack_core.scenario import load_scenario, with_formation
+from uavtrack_core.simulation import simulate
+from uavtrack_uav.faults import planned_faults
+
+ROOT = Path(__file__).resolve().parents[2]
+RUN_SYSTEM = ROOT / "scripts" / "run_system.py"
+
+
+def run_system(env, out: Path, *args, timeout=150.0):
+    return subprocess.run([sys.executable, str(RUN_SYSTEM), "--domain-id", env["ROS_DOMAIN_ID"], "--out", str(out),
+                           "--quiet", "--no-plots", *args], env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def summary_of(out: Path) -> dict:
+    return json.loads((out / "summary.json").read_text())
+
+
+def write_config(path: Path, text: str) -> Path:
+    path.write_text("/**:\n  ros__parameters:\n" + "".join(f"    {line}\n" for line in text.strip().splitlines()))
+    return path
+
+
+def faults_of(summary, kind):
+    return [f for f in summary["faults"] if f["kind"] == kind]
+
+
+def test_a_dead_uav_is_tracked_without_and_marked_stale(ros_env, tmp_path):
+    out = tmp_path / "run"
+    proc = run_system(ros_env, out, "--uavs", "3", "--steps", "300", "--kill", "uav2@100")
+    assert proc.returncode == 0, proc.stderr
+    s = summary_of(out)
+    assert s["complete"] and s["steps_completed"] == 300
+    died = faults_of(s, "node_died")
+    assert [(f["node"], f["exit_code"]) for f in died] == [("uav2", -9)]
+    assert s["nodes"]["uav2"]["exit_code"] == -9
+    # stale within 2 steps of its last report, and never used again
+    last_used = s["uav_last_used_step"]["uav2"]
+    assert 100 <= last_used < 300
+    assert s["stale_uavs"]["uav2"] <= last_used + 2
+    assert [f["node"] for f in faults_of(s, "uav_stale")] == ["uav2"]
+    assert s["uav_last_used_step"]["uav1"] == s["uav_last_used_step"]["uav3"] == 300
+    clean = simulate(with_formation(load_scenario(), 3), steps=300, seed=0).position_errors()[-1]
+    assert s["final_position_error"] < 3 * clean
+    assert "UAV 2 is stale" in (out / "logs" / "base_station.log").read_text()
+
+
+def test_a_respawned_uav_rejoins(ros_env, tmp_path):
+    out = tmp_path / "run"
+    proc = run_system(ros_env, out, "--uavs", "3", "--steps", "300", "--kill", "uav2@100", "--respawn")
+    assert proc.returncode == 0, proc.stderr
+    s = summary_of(out)
+    assert s["complete"]
+    (died,) = faults_of(s, "node_died")
+    assert died["node"] == "uav2" and "respawned" in died["action"]
+    assert s["nodes"]["uav2"]["restarts"] == 1 and s["nodes"]["uav2"]["exit_code"] == 0
+    assert s["uav_last_used_step"]["uav2"] == 300          # its measurements are used again
+    assert "resuming after step" in (out / "logs" / "uav2.log").read_text()
+
+
+def test_a_dead_base_makes_the_uavs_orbit_and_the_run_incomplete(ros_env, tmp_path):
+    from uavtrack_msgs_py import conversions
+    from uavtrack_tools.bag import read_bag
+
+    out = tmp_path / "run"
+    proc = run_system(ros_env, out, "--mode", "realtime", "--rate", "10", "--steps", "60",
+                      "--kill", "base_station@20")
+    assert proc.returncode == 1, proc.stderr
+    s = summary_of(out)
+    assert not s["complete"] and s["failed_node"] == "base_station"
+    assert "base_station" in proc.stderr
+    sc = load_scenario()
+    log = (out / "logs" / "uav1.log").read_text()
+    assert "command-loss failsafe engaged" in log
+    engaged = int(log.split("command-loss failsafe engaged")[0].rsplit("step ", 1)[1].split(":")[0])
+    headings = {}
+    for m in read_bag(out / "bag", topics=["/uav1/odom"]):
+        _pos, heading, k = conversions.uav_state_from_message(m.message, sc.dt)
+        headings[k] = heading
+    flown = sorted(k for k in headings if k >= engaged)
+    assert len(flown) >= 10
+    for a, b in zip(flown, flown[1:]):
+        assert b == a + 1
+        turn = (headings[b] - headings[a] + math.pi) % (2 * math.pi) - math.pi
+        assert turn == pytest.approx(sc.turn_limit, abs=1e-9)   # orbit at the turn limit
+
+
+def test_outliers_are_gated_and_cost_little(ros_env, tmp_path):
+    sc = load_scenario()
+    config = write_config(tmp_path / "outliers.yaml", "faults:\n  outlier_probability: 0.05\n  outlier_sigmas: 50.0")
+    out = tmp_path / "run"
+    proc = run_system(ros_env, out, "--config", str(config), "--steps", "300")
+    assert proc.returncode == 0, proc.stderr
+    s = summary_of(out)
+    faulty = load_scenario(config)
+    injected = {(i, k) for i in range(sc.n_uavs) for k, kind in planned_faults(
+        faulty.faults, np.sqrt([sc.delay_variance, sc.doppler_variance]), 0, i, 300).items() if kind == "outlier"}
+    assert len(injected) >= 15
+    rejected = {(int(u[3:]) - 1, k) for u, steps in s["gated_steps"].items() for k in steps}
+    rejected |= {(int(f["node"][3:]) - 1, f["step"]) for f in faults_of(s, "impossible_range")}
+    assert len(injected & rejected) >= 0.95 * len(injected)
+    clean = run_summary(simulate(sc, steps=300, seed=0), sc)["position_rmse"]
+    assert s["position_rmse"] <= 1.2 * clean
+
+
+def test_nan_measurements_never_reach_the_filter(ros_env, tmp_path):
+    from uavtrack_msgs_py import conversions
+    from uavtrack_tools.bag import read_bag
+
+    sc = load_scenario()
+    config = write_config(tmp_path / "nan.yaml", "faults:\n  nan_probability: 0.05")
+    out = tmp_path / "run"
+    proc = run_system(ros_env, out, "--config", str(config), "--steps", "150")
+    assert proc.returncode == 0, proc.stderr
+    s = summary_of(out)
+    faulty = load_scenario(config)
+    planned = sum(kind == "nan" for i in range(sc.n_uavs) for kind in planned_faults(
+        faulty.faults, np.sqrt([sc.delay_variance, sc.doppler_variance]), 0, i, 150).values())
+    assert planned >= 5
+    assert s["fault_counts"]["nonfinite_input"] == planned
+    estimates = [conversions.estimate_from_message(m.message, sc.dt)[0]
+                 for m in read_bag(out / "bag", topics=["/target/estimate"])]
+    assert len(estimates) == 151 and np.all(np.isfinite(estimates))
+
+
+BAD_CONFIGS = [
+    ("bogus_key: 1", "bogus_key"),
+    ("dt: 'one'", "dt"),
+    ("dt: 0.0", "dt"),
+    ("steps: 0", "steps"),
+    ("uav:\n  speed: -1.0", "uav.speed"),
+    ("uav:\n  turn_limit: 3.5", "uav.turn_limit"),
+    ("uav:\n  turn_limit: 0.0", "uav.turn_limit"),
+    ("uav:\n  initial_x: []\n  initial_y: []\n  initial_heading: []", "uav.initial_x"),
+    ("filter:\n  gate_probability: 1.5", "filter.gate_probability"),
+    ("system:\n  step_timeout: 0.0", "system.step_timeout"),
+]
+
+
+def test_bad_configuration_exits_2_naming_the_key(ros_env, tmp_path):
+    for n, (text, key) in enumerate(BAD_CONFIGS):
+        config = write_config(tmp_path / f"bad{n}.yaml", text)
+        proc = run_system(ros_env, tmp_path / f"run{n}", "--config", str(config), timeout=60)
+        assert proc.returncode == 2, (text, proc.stderr)
+        assert f"'{key}'" in proc.stderr, (text, proc.stderr)
+        assert not (tmp_path / f"run{n}").exists()          # before anything started
+    proc = run_system(ros_env, tmp_path / "unreadable", "--config", str(tmp_path / "missing.yaml"), timeout=60)
+    assert proc.returncode == 2 and "cannot read scenario file" in proc.stderr
+    proc = run_system(ros_env, tmp_path / "kill", "--kill", "uav9@10", timeout=60)
+    assert proc.returncode == 2 and "--kill" in proc.stderr
+
+
+def test_a_node_refuses_a_bad_params_file(ros_env, tmp_path):
+    config = write_config(tmp_path / "bad.yaml", "uav:\n  turn_limit: 4.0")
+    proc = subprocess.run([sys.executable, "-m", "uavtrack_uav.node", "--ros-args", "--params-file", str(config),
+                           "-r", "__ns:=/uav1"], env=ros_env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert "uav.turn_limit" in proc.stderr
