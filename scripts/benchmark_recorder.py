@@ -120,7 +120,7 @@ def trial(env: dict, workdir: Path, name: str, count: int, rate: float, keep_all
             _stop(publisher)
     metadata = read_metadata(bag)
     statistics = mcap_statistics(bag)
-    times, payload, stamps = [], 0, set()
+    times, payload = [], 0
     for message in iter_raw_messages(bag):
         times.append(message.log_time_ns)
         payload += len(message.message)

@@ -4,7 +4,6 @@ localhost-only discovery, applied to this process too for in-process nodes."""
 
 from __future__ import annotations
 
-import os
 
 import pytest
 

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from . import ekf, random_streams
+from . import ekf, gating, random_streams
 from .controllers import Decision, make_controller
 from .target import propagate_truth
 from .uav import fly as uav_fly

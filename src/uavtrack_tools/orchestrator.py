@@ -401,9 +401,7 @@ def summarise(scenario, collector, outcome, wall, children, domain_id, run_dir, 
     if collector is not None:
         summary.update(run_figures(scenario, collector))
     if bag_summary is not None:
-        counts = getattr(bag_summary, "counts", None)
-        if counts is not None:
-            summary["bag_message_counts"] = dict(counts)
+        summary["bag_message_counts"] = {t.name: t.message_count for t in bag_summary.topics}
     return summary
 
 

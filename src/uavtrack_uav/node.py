@@ -86,6 +86,7 @@ class UavNode(Node):
         self.meas_pub = self.create_publisher(Vector3Stamped, topics.UAV_MEASUREMENT, qos.CONTROL)
         self.create_subscription(Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL)
         self.create_subscription(QuaternionStamped, topics.UAV_CMD_HEADING, self.on_command, qos.CONTROL)
+        self.reported_counts = self.counts(False)   # a flight status goes out only when a counter changes
         self.publish_odometry()
         self.get_logger().info(
             f"UAV {uav_id} of {sc.n_uavs} at ({self.agent.position[0]:.1f}, {self.agent.position[1]:.1f}) m, "
