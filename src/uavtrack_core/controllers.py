@@ -10,7 +10,7 @@ Every controller returns headings within the turn limit C of the previous ones.
   ``J(new) <= J - 1e-4 grad.(delta - new)``. It stops when no step decreases J,
   the step falls below ``gradient.tolerance``, or after ``gradient.max_iterations``.
 * ``osa-global`` / ``mem-global``: the best of a dense grid of
-  ``global_search.grid_points`` offsets per UAV (a scrambled Sobol set of
+  ``global_search.grid_points`` offsets per UAV (a scrambled Sobol set of the largest power of two within
   ``global_search.max_candidates`` points when the grid would be larger), then the
   same gradient search from it. It tells how far the local search falls short.
   The full grid's costs come from per-UAV terms of the information matrix
@@ -111,7 +111,8 @@ def candidate_offsets(n_uavs: int, settings: SearchSettings) -> np.ndarray:
     from scipy.stats import qmc   # imported only when needed: scipy.stats takes ~0.3 s to import
 
     sobol = qmc.Sobol(d=n_uavs, scramble=True, seed=0)
-    points = sobol.random(settings.max_candidates)
+    # the largest power of two within the budget keeps the Sobol set balanced
+    points = sobol.random_base2(max(1, int(np.floor(np.log2(settings.max_candidates)))))
     return np.vstack([np.zeros(n_uavs), (2.0 * points - 1.0) * c])
 
 

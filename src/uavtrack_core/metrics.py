@@ -62,7 +62,8 @@ def receiver_velocities(run, speed: float) -> np.ndarray:
 def pcrlb(run, scenario=None) -> np.ndarray:
     """Posterior CRLB of the position along ``run``'s truth and UAV paths: ``tr([J_k^-1]_pos)`` per step (T+1,).
 
-    ``scenario`` supplies A, Q, R, P0 and V (default: the paper scenario).
+    ``scenario`` supplies A, Q, R, P0 and V (default: the paper scenario). A UAV whose
+    position is unknown at a step (NaN: it was down) adds no information there.
     """
     sc = _scenario(scenario)
     a, q = sc.transition, sc.process_noise
@@ -72,6 +73,7 @@ def pcrlb(run, scenario=None) -> np.ndarray:
     out = np.empty(steps + 1)
     # H_k^T R^-1 H_k of every step at once
     h = bistatic.jacobian_batch(run.truth, run.uav_positions, vel)
+    h = np.where(np.isfinite(h).all(axis=-1, keepdims=True), h, 0.0)
     info = np.einsum("kai,a,kaj->kij", h, w, h)
     j_inv = sc.initial_covariance.copy()          # J_0^-1 = P0
     out[0] = j_inv[0, 0] + j_inv[1, 1]
