@@ -98,5 +98,18 @@ def run_uavtrack(args, env, timeout: float = 30.0) -> subprocess.CompletedProces
                           timeout=timeout)
 
 
+def run_uavtrack_until(args, env, done, tries: int = 3) -> subprocess.CompletedProcess:
+    """Run ``uavtrack ARGS`` until ``done(result)`` holds, at most ``tries`` times.
+
+    Graph queries start a fresh participant each time; without a daemon a lost
+    discovery announcement on a busy machine can delay a peer past one call's wait.
+    """
+    for _ in range(tries):
+        result = run_uavtrack(args, env)
+        if done(result):
+            break
+    return result
+
+
 def publisher_args(*options) -> list[str]:
     return [sys.executable, str(PUBLISHER), *map(str, options)]

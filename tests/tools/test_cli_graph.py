@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 
-from conftest import publisher_args, run_uavtrack
+from conftest import publisher_args, run_uavtrack, run_uavtrack_until
 
 
 def test_topic_echo_prints_every_odometry_field(ros_env, processes):
@@ -36,21 +36,21 @@ def test_node_list_topic_list_and_topic_info(ros_env, processes):
     processes(publisher_args("--rate", 5, "--name", "tracker", "--namespace", "/uav1"), ros_env).wait_for("ready")
     processes(publisher_args("--latched", 2, "--name", "base"), ros_env).wait_for("ready")
 
-    for _ in range(3):  # discovery without a daemon: a lost announcement can delay it past the wait
-        nodes = run_uavtrack(["node", "list"], ros_env)
-        if nodes.stdout.split() == ["/base", "/uav1/tracker"]:
-            break
-    assert nodes.returncode == 0 and nodes.stdout.split() == ["/base", "/uav1/tracker"], nodes
+    expected_nodes = ["/base", "/uav1/tracker"]
+    nodes = run_uavtrack_until(["node", "list"], ros_env, lambda r: r.stdout.split() == expected_nodes)
+    assert nodes.returncode == 0 and nodes.stdout.split() == expected_nodes, nodes
 
-    topics = run_uavtrack(["topic", "list", "-t"], ros_env)
-    assert "/uav1/odom [nav_msgs/msg/Odometry]" in topics.stdout.splitlines()
-    assert "/latched [std_msgs/msg/String]" in topics.stdout.splitlines()
+    wanted = {"/uav1/odom [nav_msgs/msg/Odometry]", "/latched [std_msgs/msg/String]"}
+    topics = run_uavtrack_until(["topic", "list", "-t"], ros_env, lambda r: wanted <= set(r.stdout.splitlines()))
+    assert wanted <= set(topics.stdout.splitlines()), topics
 
-    info = run_uavtrack(["topic", "info", "/latched"], ros_env)
-    assert info.returncode == 0
-    assert info.stdout.splitlines() == ["Type: std_msgs/msg/String", "Publisher count: 1", "Subscription count: 0"]
+    expected_info = ["Type: std_msgs/msg/String", "Publisher count: 1", "Subscription count: 0"]
+    info = run_uavtrack_until(["topic", "info", "/latched"], ros_env,
+                              lambda r: r.stdout.splitlines() == expected_info)
+    assert info.returncode == 0 and info.stdout.splitlines() == expected_info, info
 
-    verbose = run_uavtrack(["topic", "info", "/latched", "-v"], ros_env).stdout
+    verbose = run_uavtrack_until(["topic", "info", "/latched", "-v"], ros_env,
+                                 lambda r: "Node name: base" in r.stdout).stdout
     for line in ("Node name: base", "Node namespace: /", "Endpoint type: PUBLISHER", "QoS profile:",
                  "  Reliability: RELIABLE", "  Durability: TRANSIENT_LOCAL", "  Lifespan: Infinite",
                  "  Deadline: Infinite", "  Liveliness: AUTOMATIC"):
