@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from mcap_ros2.reader import read_ros2_messages
 
-from conftest import run_uavtrack
+from conftest import run_uavtrack, run_uavtrack_until
 from uavtrack_core.scenario import load_scenario
 from uavtrack_core.simulation import simulate
 from uavtrack_msgs_py import conversions, diagnostics, topics
@@ -216,13 +216,11 @@ def test_introspection_of_a_live_run(ros_env, processes, tmp_path):
     assert echo.stdout.count("\n  - ") == 72 and echo.stdout.rstrip().endswith("---")
 
     want = ["/base_station", "/run_system", "/sim", "/uav1/uav", "/uav2/uav"]
-    for _ in range(3):  # discovery without a daemon: a lost announcement can delay a node past the wait
-        nodes = run_uavtrack(["node", "list"], ros_env)
-        if sorted(nodes.stdout.split()) == want:
-            break
+    nodes = run_uavtrack_until(["node", "list"], ros_env, lambda r: sorted(r.stdout.split()) == want)
     assert nodes.returncode == 0 and sorted(nodes.stdout.split()) == want, nodes
 
-    info = run_uavtrack(["topic", "info", topics.TARGET_ESTIMATE, "-v"], ros_env)
+    info = run_uavtrack_until(["topic", "info", topics.TARGET_ESTIMATE, "-v"], ros_env,
+                              lambda r: "Node name: base_station" in r.stdout and "Publisher count: 1" in r.stdout)
     assert info.returncode == 0, info.stderr
     lines = info.stdout.splitlines()
     assert "Type: nav_msgs/msg/Odometry" in lines and "Publisher count: 1" in lines
