@@ -14,6 +14,8 @@ atomically.
 
 from __future__ import annotations
 
+from uavtrack_core.files import write_json_atomic
+
 import argparse
 import json
 import os
@@ -52,20 +54,6 @@ def run_once(out_dir: Path, steps: int, record: bool, timeout: float) -> dict:
         figures["bag_messages"] = info["message_count"]
         figures["bag_bytes"] = sum(p.stat().st_size for p in bag.glob("*.mcap"))
     return figures
-
-
-def write_json_atomic(path: Path, document: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            json.dump(document, stream, indent=2, allow_nan=False)
-            stream.write("\n")
-        os.replace(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-        raise
 
 
 def main(argv=None) -> int:

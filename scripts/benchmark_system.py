@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from uavtrack_core.files import write_json_atomic
+
 ROOT = Path(__file__).resolve().parents[1]
 RUN_SYSTEM = ROOT / "scripts" / "run_system.py"
 
@@ -153,11 +155,7 @@ def main() -> int:
     text = json.dumps(results, indent=2)
     print(text)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_path = tempfile.mkstemp(dir=args.json.parent, suffix=".tmp")
-        with os.fdopen(fd, "w") as handle:
-            handle.write(text + "\n")
-        os.replace(tmp_path, args.json)
+        write_json_atomic(args.json, results)
     return 0
 
 

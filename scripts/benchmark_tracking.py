@@ -19,12 +19,12 @@ excess ``J_grad - J_glob`` in ``-log det S`` [nats] for mem.
 
 from __future__ import annotations
 
+from uavtrack_core.files import write_json_atomic as _write_json
+
 import argparse
-import json
 import math
 import os
 import sys
-import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -63,21 +63,6 @@ def _finite(value):
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
-
-
-def write_json_atomic(document: dict, path: Path) -> None:
-    document = _finite(document)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            json.dump(document, handle, indent=2, allow_nan=False)
-            handle.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def cost_gap(pairs, relative: bool) -> dict:
@@ -178,7 +163,7 @@ def main(argv=None) -> int:
         "osa_over_mem_rmse": osa["rmse_mean"] / mem["rmse_mean"],
         "wall_le_60s": wall <= 60.0,
     }
-    write_json_atomic(document, args.json)
+    _write_json(args.json, document)
 
     header = f"{'controller':<11} {'rmse':>9} {'pcrlb':>8} {'rmse/crlb':>9} {'nees':>9} {'div':>5} {'last100':>9} {'ms med':>7} {'ms p99':>7}"
     print(f"{args.seeds} seeds x {args.steps} steps, {args.workers} workers, {wall:.1f} s")

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -359,15 +358,6 @@ def params_document(scenario: Scenario) -> dict:
 
 def write_params_file(scenario: Scenario, path: str | os.PathLike) -> Path:
     """Write the scenario as a params file atomically (temp file + rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            yaml.safe_dump(params_document(scenario), handle, sort_keys=False)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    from .files import write_atomic
+
+    return write_atomic(path, lambda stream: yaml.safe_dump(params_document(scenario), stream, sort_keys=False))

@@ -15,14 +15,14 @@ or the base station died, or the run stalled; 2 bad configuration or command lin
 
 from __future__ import annotations
 
+from uavtrack_core.files import write_json_atomic
+
 import argparse
 import datetime as _dt
-import json
 import math
 import os
 import signal
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -109,20 +109,6 @@ def configure(args):
 def default_run_dir(scenario) -> Path:
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     return Path("runs") / f"{stamp}_{scenario.controller}_seed{scenario.seed}"
-
-
-def write_json_atomic(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            json.dump(data, handle, indent=2, sort_keys=False, allow_nan=True)
-            handle.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def node_commands(scenario, params_file: Path, run_dir: Path, expected_estimate_subscribers: int) -> list[Child]:

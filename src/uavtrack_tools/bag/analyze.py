@@ -9,7 +9,8 @@ feeds them to the same ``RunCollector`` the live run used and computes the same
 
 from __future__ import annotations
 
-import json
+from uavtrack_core.files import finite_or_none
+
 import math
 import os
 import tempfile
@@ -48,17 +49,7 @@ class BagAnalysis:
             **self.figures, "messages_read": dict(self.messages_read),
             "plots": [str(p) for p in self.plots],
         }
-        return _finite(document)
-
-
-def _finite(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
+        return finite_or_none(document)
 
 
 def scenario_from_bag(bag_dir):
@@ -118,23 +109,6 @@ def analyze_bag(bag_dir, plots_dir=None) -> BagAnalysis:
         Path(plots_dir).mkdir(parents=True, exist_ok=True)
         analysis.plots = plot_run(collector.run(), plots_dir)
     return analysis
-
-
-def write_json_atomic(path, document: dict) -> Path:
-    """Strict JSON into ``path`` via a temporary file in the same directory and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            json.dump(document, stream, indent=2, allow_nan=False)
-            stream.write("\n")
-        os.replace(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-        raise
-    return path
 
 
 def analysis_text(analysis: BagAnalysis) -> str:

@@ -122,7 +122,9 @@ def _reindex(args, parser) -> int:
 def _analyze(args, parser) -> int:
     from pathlib import Path
 
-    from .analyze import analysis_text, analyze_bag, write_json_atomic
+    from uavtrack_core.files import write_json_atomic
+
+    from .analyze import analysis_text, analyze_bag
 
     bag = Path(args.bag)
     plots_dir = None if args.no_plots else Path(args.out) if args.out else bag.parent / f"{bag.resolve().name}_analysis"
