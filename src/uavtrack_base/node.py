@@ -221,9 +221,13 @@ class BaseStationNode(Node):
         diverging = self.nis_window.diverging()
         if diverging != self.diverging:
             self.diverging = diverging
-            (self.get_logger().error if diverging else self.get_logger().info)(
-                f"step {k}: filter {'DIVERGING' if diverging else 'consistent again'}: NIS over the last "
-                f"{self.nis_window.window} steps {self.nis_window.total:.1f} vs threshold {self.nis_window.threshold():.1f}")
+            detail = (f"NIS over the last {self.nis_window.window} steps {self.nis_window.total:.1f} "
+                      f"vs threshold {self.nis_window.threshold():.1f}")
+            # rclpy refuses one call site logging at two severities: one call per severity
+            if diverging:
+                self.get_logger().error(f"step {k}: filter DIVERGING: {detail}")
+            else:
+                self.get_logger().info(f"step {k}: filter consistent again: {detail}")
         self.publish_step_outputs(k, result, [int(i) for i in result.used], newest_source_ns)
         self.rejected_step = []
         if k >= self.scenario.steps:
