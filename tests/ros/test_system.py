@@ -123,7 +123,16 @@ def test_nodes_started_by_hand_with_a_params_file(ros_env, tmp_path):
         for name, argv in commands.items():
             procs[name] = subprocess.Popen(argv, env=ros_env, cwd=ROOT, stdout=subprocess.PIPE,
                                            stderr=subprocess.STDOUT, text=True)
-        outputs = {name: p.communicate(timeout=60)[0] for name, p in procs.items()}
+        outputs = {}
+        deadline = time.monotonic() + 120
+        for name, p in procs.items():
+            try:
+                outputs[name] = p.communicate(timeout=max(1.0, deadline - time.monotonic()))[0]
+            except subprocess.TimeoutExpired:
+                for q in procs.values():
+                    q.kill()
+                logs = {n: q.communicate()[0] for n, q in procs.items() if n not in outputs}
+                pytest.fail(f"{name} did not finish within 120 s; outputs: {logs}")
     finally:
         for p in procs.values():
             if p.poll() is None:
