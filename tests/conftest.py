@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 
-from uavtrack_tools.domains import claim_domain_id, isolated_environment
+from uavtrack_tools.domains import PROFILE_VARIABLES, claim_domain_id, isolated_environment
 
 
 @pytest.fixture
@@ -17,6 +17,9 @@ def ros_env(monkeypatch):
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     monkeypatch.setenv("ROS_DOMAIN_ID", env["ROS_DOMAIN_ID"])
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    for name in PROFILE_VARIABLES:
+        if name in env:
+            monkeypatch.setenv(name, env[name])
     try:
         yield env
     finally:

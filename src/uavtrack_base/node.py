@@ -89,6 +89,9 @@ class BaseStationNode(Node):
         if sc.mode == "realtime":
             self.create_subscription(ClockMsg, topics.CLOCK, self.on_clock, qos.CLOCK)
         self.start_timer = self.create_timer(0.02, self.try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.commands_sent_ns = 0
+        self.step_started = time.monotonic()
+        self.watchdog = self.create_timer(0.05, self.on_watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"base station: {self.n} UAVs, controller {sc.controller}, mode {sc.mode}, "
                                f"waiting for every UAV's initial odometry")
 
@@ -163,8 +166,9 @@ class BaseStationNode(Node):
             return
         self.start_timer.cancel()
         self.get_logger().info("graph complete: publishing the initial estimate and the first commands")
-        self.publish_step_outputs(0, None, [])
+        self.publish_estimate(0)
         self.command_next(0)
+        self.publish_reports(0, None, [])
 
     def try_close(self) -> None:
         """Close step k once the measurement (or its rejection) and odometry of every UAV it waits for are
@@ -175,6 +179,12 @@ class BaseStationNode(Node):
         expected = self.fleet.live(k) if self.scenario.mode == "lockstep" else range(self.n)
         if expected and all(k in self.measurements[i] and self.fleet.reported(i, k) for i in expected):
             self.close_step(k)
+
+    def on_watchdog(self) -> None:
+        """Lockstep: close the step without the UAVs still missing once ``system.step_timeout`` has passed."""
+        if (self.scenario.mode == "lockstep" and self.step > 0 and not self.done.done()
+                and time.monotonic() - self.step_started > self.scenario.step_timeout):
+            self.on_step_timeout()
 
     def on_step_timeout(self) -> None:
         self.cancel_deadline()
@@ -228,12 +238,17 @@ class BaseStationNode(Node):
                 self.get_logger().error(f"step {k}: filter DIVERGING: {detail}")
             else:
                 self.get_logger().info(f"step {k}: filter consistent again: {detail}")
-        self.publish_step_outputs(k, result, [int(i) for i in result.used], newest_source_ns)
-        self.rejected_step = []
-        if k >= self.scenario.steps:
-            self.finish()
-        else:
+        # the estimate first (it releases the sim), then the commands, then the reports off the critical path
+        self.publish_estimate(k)
+        last = k >= self.scenario.steps
+        if not last:
             self.command_next(k)
+        self.publish_reports(k, result, [int(i) for i in result.used], newest_source_ns)
+        self.rejected_step = []
+        if last:
+            self.finish()
+        elif self.scenario.mode == "lockstep":
+            self.try_close()   # data of step k+1 may already be in, and dead UAVs are not waited for
 
     def command_next(self, k: int) -> None:
         """Predict to step k+1, choose its headings and send them."""
@@ -242,18 +257,19 @@ class BaseStationNode(Node):
         self.fleet.sent(k + 1, decision.headings)
         for i, pub in enumerate(self.cmd_pubs):
             pub.publish(conversions.command_message(float(decision.headings[i]), k + 1, self.dt))
+        self.commands_sent_ns = time.time_ns()
         self.step = k + 1
+        self.step_started = time.monotonic()
         if self.scenario.mode == "realtime":
             self.arm_deadline()
-        else:
-            self.deadline_timer = self.create_timer(self.scenario.step_timeout, self.on_step_timeout,
-                                                    clock=Clock(clock_type=ClockType.STEADY_TIME))
-            self.try_close()   # data of step k+1 may already be in, and dead UAVs are not waited for
 
-    def publish_step_outputs(self, k: int, result, used, newest_source_ns: int = 0) -> None:
+    def publish_estimate(self, k: int) -> None:
         tr = self.tracker
         self.estimate_pub.publish(conversions.estimate_message(tr.state, tr.covariance, k, self.dt))
-        now_ns = time.time_ns()
+
+    def publish_reports(self, k: int, result, used, newest_source_ns: int = 0) -> None:
+        """/diagnostics and /visualization of step k (after its commands have gone out)."""
+        tr = self.tracker
         values = {
             "step": k,
             "nis": result.nis if result is not None else 0.0,
@@ -271,7 +287,8 @@ class BaseStationNode(Node):
             "covariance_repairs_total": tr.covariance_repairs,
             "nis_window_normalised": self.nis_window.mean_normalised,
             "diverging": int(self.diverging),
-            "measurement_to_estimate_ms": (now_ns - newest_source_ns) / 1e6 if newest_source_ns else 0.0,
+            "measurement_to_command_ms": (self.commands_sent_ns - newest_source_ns) / 1e6
+            if newest_source_ns and self.commands_sent_ns > newest_source_ns else 0.0,
             "plan_ms": tr.plan_seconds * 1e3,
             "state_covariance": diagnostics.covariance_text(tr.covariance),
         }

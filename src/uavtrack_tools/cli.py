@@ -8,6 +8,7 @@ only by the commands that talk to ROS.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from .bag.commands import register_bag_commands
@@ -136,9 +137,11 @@ def _node_list(args, parser) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from .domains import with_discovery_profile
     from .introspection_session import CommandFailed, apply_domain_id
 
     apply_domain_id(getattr(args, "domain_id", None))
+    with_discovery_profile(os.environ)   # before rclpy starts: found by, and finding, the graph sooner
     try:
         return args.handler(args, parser)
     except CommandFailed as error:

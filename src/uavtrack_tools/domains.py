@@ -66,9 +66,23 @@ def claim_domain_id(preferred: int | None = None) -> DomainClaim:
     raise RuntimeError("no free ROS_DOMAIN_ID in 1..100: too many uavtrack runs at once")
 
 
+FASTDDS_PROFILE = Path(__file__).resolve().parent / "data" / "fastdds_profile.xml"
+PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def with_discovery_profile(env: dict) -> dict:
+    """``env`` using uavtrack's Fast DDS profile (more initial discovery announcements),
+    unless it already names a profile of its own. Changes ``env`` in place and returns it."""
+    if not any(env.get(name) for name in PROFILE_VARIABLES):
+        for name in PROFILE_VARIABLES:
+            env[name] = str(FASTDDS_PROFILE)
+    return env
+
+
 def isolated_environment(domain_id: int, base: dict | None = None) -> dict:
-    """``base`` (default os.environ) with the run's domain id and localhost-only discovery."""
+    """``base`` (default os.environ) with the run's domain id, localhost-only discovery and the
+    discovery profile."""
     env = dict(os.environ if base is None else base)
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    return env
+    return with_discovery_profile(env)

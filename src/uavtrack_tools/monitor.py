@@ -88,7 +88,7 @@ class RunCollector:
         self.covariance[k] = diagnostics.covariance_from_text(values["state_covariance"])
         self.nis[k] = float(values["nis"]) if k > 0 else np.nan
         self.plan_ms[k] = float(values.get("plan_ms", "nan"))
-        self.latency_ms[k] = float(values.get("measurement_to_estimate_ms", "nan"))
+        self.latency_ms[k] = float(values.get("measurement_to_command_ms", "nan"))
         if k >= int(self.last_filter_values.get("step", -1)):
             self.last_filter_values = values
             self.last_diagnostics = msg

@@ -29,7 +29,7 @@ from pathlib import Path
 from uavtrack_core.scenario import (CONTROLLER_NAMES, MODES, ScenarioError, load_scenario, with_formation,
                                     write_params_file)
 
-from .domains import claim_domain_id, isolated_environment
+from .domains import PROFILE_VARIABLES, claim_domain_id, isolated_environment
 from .processes import Child, remove_orphan_segments, shm_snapshot, stop_all
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -182,8 +182,8 @@ def run(args) -> int:
     params_file = write_params_file(scenario, run_dir / "params.yaml")
     env = isolated_environment(claim.domain_id)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = args.discovery_range
-    os.environ.update({"ROS_DOMAIN_ID": env["ROS_DOMAIN_ID"],
-                       "ROS_AUTOMATIC_DISCOVERY_RANGE": env["ROS_AUTOMATIC_DISCOVERY_RANGE"]})
+    os.environ.update({name: env[name] for name in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
+                                                    *PROFILE_VARIABLES) if name in env})
 
     def on_signal(signum, _frame):
         raise Interrupted(signal.Signals(signum).name)
@@ -209,6 +209,7 @@ def run(args) -> int:
     node = executor = recorder = None
     monitor = collector = faultlog = None
     progress = Progress(scenario.steps, enabled=not args.quiet)
+    timings: dict[str, float] = {"started_s": 0.0}   # seconds since the command started
     run_started = None
     try:
         rclpy.init(args=[], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
@@ -241,16 +242,19 @@ def run(args) -> int:
                     recorder.start()
                 monitor.open_gate()
                 gate_open = True
+                timings["graph_visible_s"] = time.monotonic() - t_start
             done = collector.steps_completed
             now = time.monotonic()
             if done != last_done:
                 if done >= 0 and run_started is None:
                     run_started = now
+                    timings["first_estimate_s"] = now - t_start
                 last_done, last_progress = done, now
                 if done >= 0:
                     progress.show(done, run_started)
             if done >= scenario.steps:
                 outcome["complete"] = True
+                timings["last_estimate_s"] = now - t_start
                 break
             supervisor.inject(children, done)
             try:
@@ -293,6 +297,7 @@ def run(args) -> int:
         for sig in old_handlers:
             signal.signal(sig, signal.SIG_IGN)
         stop_all(children)
+        timings["nodes_stopped_s"] = time.monotonic() - t_start
         bag_summary = None
         if recorder is not None and recorder.writer is not None:
             try:
@@ -307,6 +312,7 @@ def run(args) -> int:
         for sig, handler in old_handlers.items():
             signal.signal(sig, handler)
 
+    timings["bag_closed_s"] = time.monotonic() - t_start
     wall = time.monotonic() - t_start
     summary = summarise(scenario, collector, outcome, wall, children, claim.domain_id, run_dir,
                         recorder is not None, removed, bag_summary)
@@ -322,6 +328,8 @@ def run(args) -> int:
             summary["plots"] = [str(p.relative_to(run_dir)) for p in plot_run(collector.run(), run_dir)]
         except Exception as exc:
             print(f"run_system: warning: plotting failed: {exc}", file=sys.stderr)
+    timings["plots_done_s"] = time.monotonic() - t_start
+    summary["timings"] = timings
     write_json_atomic(run_dir / "summary.json", summary)
     print_summary(summary, run_dir)
     if code == EXIT_FAILED:
@@ -350,8 +358,8 @@ def run_figures(scenario, collector) -> dict:
     latency = collector.latency_ms[1:steps_completed + 1]
     latency = latency[latency > 0]
     if latency.size:
-        figures["measurement_to_estimate_ms_p50"] = float(np.percentile(latency, 50))
-        figures["measurement_to_estimate_ms_p99"] = float(np.percentile(latency, 99))
+        figures["measurement_to_command_ms_p50"] = float(np.percentile(latency, 50))
+        figures["measurement_to_command_ms_p99"] = float(np.percentile(latency, 99))
     figures["stale_uavs"] = {f"uav{i + 1}": k for i, k in sorted(collector.stale_seen.items())}
     return figures
 

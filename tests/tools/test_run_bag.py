@@ -26,8 +26,8 @@ ROOT = Path(__file__).resolve().parents[2]
 RUN_SYSTEM = ROOT / "scripts" / "run_system.py"
 STEPS, UAVS = 100, 2
 FIGURES = ("steps_completed", "position_rmse", "final_position_error", "nees_mean", "pcrlb_mean", "diverged",
-           "missing_measurements", "late_measurements", "measurement_to_estimate_ms_p50",
-           "measurement_to_estimate_ms_p99", "stale_uavs")
+           "missing_measurements", "late_measurements", "measurement_to_command_ms_p50",
+           "measurement_to_command_ms_p99", "stale_uavs")
 
 
 def run_system_args(env, out, *options) -> list[str]:

@@ -1,0 +1,23 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!--
+  uavtrack's default Fast DDS participant profile (used unless FASTRTPS_DEFAULT_PROFILES_FILE
+  or FASTDDS_DEFAULT_PROFILES_FILE is already set). The stock profile sends 5 initial discovery
+  announcements 100 ms apart; when several processes start at once on a busy machine, some are
+  lost and the peers find each other only at the next periodic announcement, about 3 s later.
+  30 announcements over 3 s make a run's graph complete in about 1.5 s instead of about 4 s.
+  Everything else stays as rmw_fastrtps configures it (domain id, discovery range, transports).
+-->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="uavtrack_participant" is_default_profile="true">
+    <rtps>
+      <builtin>
+        <discovery_config>
+          <initialAnnouncements>
+            <count>30</count>
+            <period><nanosec>100000000</nanosec></period>
+          </initialAnnouncements>
+        </discovery_config>
+      </builtin>
+    </rtps>
+  </participant>
+</profiles>
