@@ -4,6 +4,7 @@ and ``bag analyze``'s errors, without a ROS graph."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 
 import pytest
@@ -102,7 +103,7 @@ def test_analyze_of_a_run_bag_without_steps(tmp_path):
     _bag(tmp_path / "empty", dict(CUSTOM, **{"uavtrack.scenario": text})).close()
     result = run_uavtrack(["bag", "analyze", tmp_path / "empty", "--json", tmp_path / "f.json"], env=None)
     assert result.returncode == 0, result.stderr
-    assert "steps completed                0 of 5" in result.stdout
+    assert re.search(r"^  steps completed +0 of 5$", result.stdout, re.M), result.stdout
     figures = json.loads((tmp_path / "f.json").read_text())
     assert figures["steps_completed"] == 0 and figures["position_rmse"] is None and figures["plots"] == []
     assert figures["seed"] == 3 and figures["uavs"] == 2 and figures["messages_read"] == {}

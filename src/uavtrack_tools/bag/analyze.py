@@ -130,7 +130,7 @@ def analysis_text(analysis: BagAnalysis) -> str:
         ("PCRLB (time-avg)", fmt(f["pcrlb_mean"], " m")),
         ("diverged", fmt(f.get("diverged"))),
         ("missing / late measurements", f"{fmt(f.get('missing_measurements'))} / {fmt(f.get('late_measurements'))}"),
-        ("measurement->command p50/p99", f"{fmt(f.get('measurement_to_command_ms_p50'), ' ms', 2)} / "
+        ("measurement->commands p50/p99", f"{fmt(f.get('measurement_to_command_ms_p50'), ' ms', 2)} / "
                                           f"{fmt(f.get('measurement_to_command_ms_p99'), ' ms', 2)}"),
         ("messages read", f"{sum(analysis.messages_read.values())} on {len(analysis.messages_read)} topics"),
     ]
