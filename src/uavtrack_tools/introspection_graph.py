@@ -12,18 +12,24 @@ def is_hidden_name(name: str) -> bool:
     return any(part.startswith("_") for part in name.split("/") if part)
 
 
-#: Fast DDS usually discovers local participants within 0.2 s, but a lost initial announcement
-#: on a busy machine delays it to ~1.7 s (measured); listings wait at least this long.
+#: A new participant learns of a running one from that one's periodic announcement: every 1 s
+#: with uavtrack's Fast DDS profile (``data/fastdds_profile.xml``), every 3 s with the stock one
+#: (measured: up to 2.9 s). Listings wait at least this long, and up to ``--spin-time`` (3 s).
 DISCOVERY_MINIMUM = 1.5
 
+#: rmw's name for the owner of an endpoint whose participant's node list has not arrived yet.
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
 
-def settle(session: RosSession, snapshot, minimum: float, maximum: float, quiet: float = 0.5):
-    """Poll ``snapshot()`` until it has not changed for ``quiet`` s (after ``minimum``, before ``maximum``)."""
+
+def settle(session: RosSession, snapshot, minimum: float, maximum: float, quiet: float = 0.5,
+           ready=lambda snap: True):
+    """Poll ``snapshot()`` until it is ``ready`` and has not changed for ``quiet`` s (after ``minimum``),
+    or ``maximum`` s have passed."""
     start = time.monotonic()
     last, last_change = snapshot(), start
     while not session.stopping:
         now = time.monotonic()
-        if now - start >= maximum or (now - start >= minimum and now - last_change >= quiet):
+        if now - start >= maximum or (now - start >= minimum and now - last_change >= quiet and ready(last)):
             break
         session.spin_once(0.05)
         current = snapshot()
@@ -71,10 +77,20 @@ def topic_list(session: RosSession, show_types: bool, include_hidden: bool, spin
     return lines
 
 
+def endpoint_owners_known(node) -> bool:
+    """True when every discovered endpoint's node is known (its participant's node list has arrived)."""
+    for topic, _types in node.get_topic_names_and_types():
+        for endpoint in node.get_publishers_info_by_topic(topic) + node.get_subscriptions_info_by_topic(topic):
+            if endpoint.node_name == UNKNOWN_NODE:
+                return False
+    return True
+
+
 def node_list(session: RosSession, include_hidden: bool, spin_time: float) -> list[str]:
     node = session.node
-    pairs = settle(session, lambda: sorted(node.get_node_names_and_namespaces()),
-                   minimum=min(DISCOVERY_MINIMUM, spin_time), maximum=spin_time)
+    pairs, _owners_known = settle(
+        session, lambda: (sorted(node.get_node_names_and_namespaces()), endpoint_owners_known(node)),
+        minimum=min(DISCOVERY_MINIMUM, spin_time), maximum=spin_time, ready=lambda snap: snap[1])
     names = set()
     for name, namespace in pairs:
         full = f"{namespace.rstrip('/')}/{name}"
@@ -89,7 +105,8 @@ def topic_info(session: RosSession, topic: str, verbose: bool, spin_time: float)
     publishers, subscriptions = settle(
         session,
         lambda: (node.get_publishers_info_by_topic(topic), node.get_subscriptions_info_by_topic(topic)),
-        minimum=0.3, maximum=max(spin_time, 0.6))
+        minimum=0.3, maximum=max(spin_time, 0.6),
+        ready=lambda snap: all(e.node_name != UNKNOWN_NODE for e in snap[0] + snap[1]))
     subscriptions = [s for s in subscriptions if not (s.node_name == session.node.get_name())]
     type_line = f"Type: {', '.join(types)}"
     if not verbose:

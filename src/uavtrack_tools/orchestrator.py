@@ -185,8 +185,17 @@ def run(args) -> int:
     os.environ.update({name: env[name] for name in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
                                                     *PROFILE_VARIABLES) if name in env})
 
+    # the handler only records the signal: an exception raised inside an rclpy call (the handler runs
+    # wherever the main thread is) comes out as a pybind11 cast error instead of Interrupted
+    signals_received: list[str] = []
+
     def on_signal(signum, _frame):
-        raise Interrupted(signal.Signals(signum).name)
+        signals_received.append(signal.Signals(signum).name)
+
+    def spin_once() -> None:
+        executor.spin_once(timeout_sec=0.02)
+        if signals_received:
+            raise Interrupted(signals_received[0])
 
     old_handlers = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     import rclpy  # after the environment is set: rclpy reads it at init
@@ -235,7 +244,7 @@ def run(args) -> int:
         last_progress, last_done = time.monotonic(), -1
         gate_open = False
         while True:
-            executor.spin_once(timeout_sec=0.02)
+            spin_once()
             if not gate_open and not monitor.lacking_publishers():
                 # every publisher is visible from here: record, then let the base start
                 if recorder is not None:
@@ -281,7 +290,7 @@ def run(args) -> int:
         # let the nodes finish on their own (they exit after the last step), then stop stragglers
         deadline = time.monotonic() + 3.0
         while any(c.alive() for c in children) and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.02)
+            spin_once()
         progress.close()
         code = EXIT_OK
     except Interrupted as exc:

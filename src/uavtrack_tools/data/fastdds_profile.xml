@@ -5,13 +5,16 @@
   announcements 100 ms apart; when several processes start at once on a busy machine, some are
   lost and the peers find each other only at the next periodic announcement, about 3 s later.
   30 announcements over 3 s make a run's graph complete in about 1.5 s instead of about 4 s.
-  Everything else stays as rmw_fastrtps configures it (domain id, discovery range, transports).
+  A participant that joins later (a `uavtrack node list`, a recorder) learns of the running ones
+  from their periodic announcement: every 1 s here instead of every 3 s, so graph queries
+  are complete within about 1 s. The lease (20 s) is unchanged. Everything else stays as rmw_fastrtps configures it (domain id, discovery range, transports).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="uavtrack_participant" is_default_profile="true">
     <rtps>
       <builtin>
         <discovery_config>
+          <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
           <initialAnnouncements>
             <count>30</count>
             <period><nanosec>100000000</nanosec></period>
