@@ -17,6 +17,7 @@ class NisWindow:
         from scipy.stats import chi2  # only the base needs it
 
         self._ppf = chi2.ppf
+        self._thresholds: dict[int, float] = {}     # dof -> quantile (dof takes few values)
         self.window, self.probability = int(window), float(probability)
         self.entries: deque[tuple[float, int]] = deque(maxlen=self.window)
 
@@ -37,7 +38,12 @@ class NisWindow:
         return self.total / self.dof if self.dof else 0.0
 
     def threshold(self) -> float:
-        return float(self._ppf(self.probability, self.dof)) if self.dof else float("inf")
+        dof = self.dof
+        if not dof:
+            return float("inf")
+        if dof not in self._thresholds:
+            self._thresholds[dof] = float(self._ppf(self.probability, dof))
+        return self._thresholds[dof]
 
     def diverging(self) -> bool:
         return len(self.entries) == self.window and self.dof > 0 and self.total > self.threshold()

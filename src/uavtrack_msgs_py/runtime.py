@@ -7,6 +7,7 @@ SIGINT and SIGTERM into a clean shutdown, so no Fast DDS segment is left behind.
 
 from __future__ import annotations
 
+import faulthandler
 import sys
 from typing import Callable
 
@@ -14,6 +15,9 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from uavtrack_core.scenario import ScenarioError
+
+#: seconds a node may take to destroy itself and shut rclpy down before its threads' stacks are dumped
+EXIT_HANG_REPORT_S = 2.0
 
 
 def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None) -> int:
@@ -37,10 +41,13 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     finally:
+        # a node that hangs while closing says where (in its log) instead of waiting silently for SIGKILL
+        faulthandler.dump_traceback_later(EXIT_HANG_REPORT_S, exit=False)
         if node is not None:
             closing = getattr(node, "close", None)
             if closing is not None:
                 closing()
             node.destroy_node()
         rclpy.try_shutdown()
+        faulthandler.cancel_dump_traceback_later()
     return code

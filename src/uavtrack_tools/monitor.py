@@ -16,6 +16,7 @@ from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message
 
 from uavtrack_core.simulation import Run
 from uavtrack_msgs_py import conversions, diagnostics, qos, topics
@@ -52,6 +53,7 @@ class RunCollector:
         self.stale_seen: dict[int, int] = {}      # UAV index -> first step the base marked it stale
         self.estimates_received = 0
         self.last_estimate_step = -1
+        self._contiguous = -1          # steps_completed, kept up to date by on_estimate
         self.handlers = {topics.TARGET_TRUTH: self.on_truth, topics.TARGET_ESTIMATE: self.on_estimate,
                          topics.DIAGNOSTICS: self.on_diagnostics}
         for i in range(n):
@@ -79,6 +81,8 @@ class RunCollector:
             self.estimate[k] = state
             self.estimates_received += 1
             self.last_estimate_step = max(self.last_estimate_step, k)
+            while self._contiguous < self.scenario.steps and not np.isnan(self.estimate[self._contiguous + 1, 0]):
+                self._contiguous += 1
 
     def on_diagnostics(self, msg):
         k = diagnostics.step_of(msg, self.dt)
@@ -115,10 +119,8 @@ class RunCollector:
 
     @property
     def steps_completed(self) -> int:
-        """Last step k such that every estimate 0..k has arrived."""
-        have = ~np.isnan(self.estimate[:, 0])
-        missing = np.flatnonzero(~have)
-        return int(missing[0] - 1) if missing.size else self.scenario.steps
+        """Last step k such that every estimate 0..k has arrived (-1: none)."""
+        return self._contiguous
 
     def run(self, steps: int | None = None) -> Run:
         """The run up to ``steps`` (default: the steps completed), as the core's Run."""
@@ -134,19 +136,56 @@ class RunCollector:
 
 
 class RunMonitor:
-    """The orchestrator's subscriptions on ``node``, feeding a RunCollector as messages arrive."""
+    """Feeds a RunCollector as messages arrive: from the ``recorder``'s subscriptions when the run is
+    recorded (one subscription per topic in the process, not two), else from its own on ``node``.
 
-    def __init__(self, node: Node, collector: RunCollector):
+    The estimate is the exception: its subscription is the start gate (``open_gate``)."""
+
+    def __init__(self, node: Node, collector: RunCollector, recorder=None):
         self.node = node
         self.collector = collector
+        self.recorder = recorder
         self.estimate_subscription = None
+        self.subscriptions: dict[str, object] = {}      # topic -> own subscription (not recording)
+        self._handlers: dict[str, list] = {}
         types = {topics.TARGET_TRUTH: Odometry, topics.DIAGNOSTICS: DiagnosticArray}
         for i in range(collector.scenario.n_uavs):
             types[topics.uav_topic(i, topics.UAV_ODOM)] = Odometry
             types[topics.uav_topic(i, topics.UAV_MEASUREMENT)] = Vector3Stamped
             types[topics.uav_topic(i, topics.UAV_CMD_HEADING)] = QuaternionStamped
         for name, msg_type in types.items():
-            node.create_subscription(msg_type, name, collector.handlers[name], _reader_qos(qos.CONTROL))
+            self.consume(name, msg_type, collector.handlers[name])
+
+    def consume(self, topic: str, msg_type, handler) -> None:
+        """Call ``handler(message)`` for every message of ``topic``."""
+        if self.recorder is not None:
+            self.recorder.listen(topic, lambda data: handler(deserialize_message(data, msg_type)))
+            return
+        if topic not in self.subscriptions:
+            handlers = self._handlers[topic] = []
+
+            def dispatch(msg):
+                for h in handlers:
+                    h(msg)
+
+            self.subscriptions[topic] = self.node.create_subscription(msg_type, topic, dispatch,
+                                                                      _reader_qos(qos.CONTROL))
+        self._handlers[topic].append(handler)
+
+    def unmatched(self) -> list[str]:
+        """Topics whose subscription here (the recorder's, or this monitor's) has not yet matched
+        every expected publisher: until it has, a publisher's first messages could be missed."""
+        lacking = []
+        for name, count in self.expected_publishers().items():
+            if self.recorder is not None:
+                matched = self.recorder.matched_publishers(name)
+            elif name in self.subscriptions:
+                matched = self.subscriptions[name].get_publisher_count()
+            else:
+                continue
+            if matched < count:
+                lacking.append(name)
+        return lacking
 
     def expected_publishers(self) -> dict[str, int]:
         """Topic -> publishers the complete graph has (the sim and the base both draw markers)."""
@@ -160,8 +199,9 @@ class RunMonitor:
                 if self.node.count_publishers(name) < count]
 
     def open_gate(self) -> None:
-        """Subscribe to the estimate. The base waits for this subscriber before step 0, so the run
-        starts only once this node has discovered every publisher of the graph."""
+        """Subscribe to the estimate. The base waits for this subscriber (and the recorder's) before
+        step 0; open it once ``unmatched()`` is empty, so the run starts only when every publisher
+        of the graph has matched this process's subscriptions."""
         if self.estimate_subscription is None:
             self.estimate_subscription = self.node.create_subscription(
                 Odometry, topics.TARGET_ESTIMATE, self.collector.on_estimate, _reader_qos(qos.CONTROL))

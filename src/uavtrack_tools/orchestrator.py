@@ -162,6 +162,33 @@ class Interrupted(Exception):
     pass
 
 
+#: the orchestrator's poll period: its subscriptions queue (keep-all or 1000 deep) while it sleeps
+POLL_PERIOD_S = 0.01
+
+
+def handle_ready(executor) -> int:
+    """Run every callback of ``executor`` that is ready now, without waiting; returns how many ran.
+
+    One round of rclpy's ``wait_for_ready_callbacks(timeout_sec=0)`` takes at most one message per
+    subscription and then raises TimeoutException; rounds repeat until one finds nothing."""
+    from rclpy.executors import TimeoutException
+
+    total = 0
+    while True:
+        handled = 0
+        try:
+            while True:
+                handler, _entity, _node = executor.wait_for_ready_callbacks(timeout_sec=0.0)
+                handler()
+                handler.result()    # a callback's exception is raised here
+                handled += 1
+        except TimeoutException:
+            pass
+        total += handled
+        if handled == 0:
+            return total
+
+
 def run(args) -> int:
     t_start = time.monotonic()
     try:
@@ -192,8 +219,13 @@ def run(args) -> int:
     def on_signal(signum, _frame):
         signals_received.append(signal.Signals(signum).name)
 
-    def spin_once() -> None:
-        executor.spin_once(timeout_sec=0.02)
+    def spin_once(period: float = POLL_PERIOD_S) -> None:
+        """Handle every callback that is ready, then sleep ``period``. Polling, not waking per message:
+        rclpy rebuilds its wait set on every wake-up (about 40 entities here), which cost this process
+        a whole core in lockstep; polled, the messages of a step are taken in one or two rounds."""
+        handle_ready(executor)
+        if not signals_received:
+            time.sleep(period)
         if signals_received:
             raise Interrupted(signals_received[0])
 
@@ -205,11 +237,10 @@ def run(args) -> int:
 
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from uavtrack_msgs_py import qos as ros_qos
     from uavtrack_msgs_py import topics as ros_topics
 
     from .faultlog import FaultLog
-    from .monitor import RunCollector, RunMonitor, _reader_qos
+    from .monitor import RunCollector, RunMonitor
     from .supervision import FatalNodeDeath, Supervisor
 
     shm_before = shm_snapshot()
@@ -224,10 +255,7 @@ def run(args) -> int:
         rclpy.init(args=[], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         node = Node("run_system", parameter_overrides=[Parameter("use_sim_time", value=True)])
         collector = RunCollector(scenario, scenario.controller, scenario.seed)
-        monitor = RunMonitor(node, collector)
         faultlog = FaultLog(scenario.n_uavs, scenario.dt)
-        node.create_subscription(DiagnosticArray, ros_topics.DIAGNOSTICS, faultlog.on_diagnostics,
-                                 _reader_qos(ros_qos.DIAGNOSTICS))
         supervisor = Supervisor(scenario, faultlog, env, args.respawn, getattr(args, "kills", []),
                                 lambda text: print(text, file=sys.stderr))
         if not args.no_record:
@@ -235,23 +263,28 @@ def run(args) -> int:
             recorder = BagRecorder(node, run_dir / "bag", custom_data={  # the bag alone suffices for analysis
                 "uavtrack.scenario": params_file.read_text(), "uavtrack.controller": scenario.controller,
                 "uavtrack.seed": str(scenario.seed)})
+        monitor = RunMonitor(node, collector, recorder)
+        monitor.consume(ros_topics.DIAGNOSTICS, DiagnosticArray, faultlog.on_diagnostics)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        expected = 2 + (1 if recorder is not None else 0)
-        children = node_commands(scenario, params_file, run_dir, expected)
+        # the estimate's subscribers: the sim, the monitor's gate and the recorder
+        children = node_commands(scenario, params_file, run_dir, 2 + (recorder is not None))
         for child in children:
             child.start(env)
         last_progress, last_done = time.monotonic(), -1
         gate_open = False
         while True:
             spin_once()
-            if not gate_open and not monitor.lacking_publishers():
-                # every publisher is visible from here: record, then let the base start
+            if not gate_open and "graph_visible_s" not in timings and not monitor.lacking_publishers():
+                # every publisher is visible from here: start recording
+                timings["graph_visible_s"] = time.monotonic() - t_start
                 if recorder is not None:
                     recorder.start()
+            if not gate_open and "graph_visible_s" in timings and not monitor.unmatched():
+                # every publisher has matched this process's subscriptions: let the base start
                 monitor.open_gate()
                 gate_open = True
-                timings["graph_visible_s"] = time.monotonic() - t_start
+                timings["graph_matched_s"] = time.monotonic() - t_start
             done = collector.steps_completed
             now = time.monotonic()
             if done != last_done:
@@ -280,9 +313,11 @@ def run(args) -> int:
                 continue
             if done < 0 and now - t_start > args.startup_timeout:
                 lacking = monitor.lacking_publishers()
+                unmatched = [] if lacking else monitor.unmatched()
                 outcome["reason"] = (f"the graph did not become complete within {args.startup_timeout:g} s "
-                                     f"(no publisher seen on: {', '.join(lacking) or 'none'}; the base waits "
-                                     f"for every UAV's initial odometry); see {run_dir / 'logs'}")
+                                     f"(no publisher seen on: {', '.join(lacking) or 'none'}"
+                                     + (f"; not yet matched: {', '.join(unmatched)}" if unmatched else "")
+                                     + f"; the base waits for every UAV's initial odometry); see {run_dir / 'logs'}")
                 raise RuntimeError(outcome["reason"])
             if done >= 0 and now - last_progress > args.stall_timeout:
                 outcome["reason"] = f"no new estimate for {args.stall_timeout:g} s after step {done}"

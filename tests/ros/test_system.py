@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+from collections import Counter
 import subprocess
 import sys
 import time
@@ -10,6 +11,8 @@ import time
 import numpy as np
 import pytest
 
+from uavtrack_msgs_py import topics
+from uavtrack_tools.bag import iter_messages
 from uavtrack_tools.domains import claim_domain_id, isolated_environment
 
 from .helpers import (ROOT, bag_estimates, offline_estimates, pid_alive, run_system, start_run_system,
@@ -45,8 +48,17 @@ def test_lockstep_other_fleets_and_controllers(ros_env, tmp_path, extra):
     result = run_system(ros_env, out, "--steps", "100", "--seed", "1", *extra)
     assert result.returncode == 0, result.stdout + result.stderr
     s = summary(out)
-    assert s["complete"] and s["uavs"] == (4 if "4" in extra else 2)
+    n = 4 if "4" in extra else 2
+    assert s["complete"] and s["uavs"] == n
     assert_equals_offline(out, 100)
+    # lossless from step 0: the base starts only once every publisher has matched the recorder
+    counts = Counter(m.topic for m in iter_messages(out / "bag"))
+    per_step = {topics.CLOCK: 101, topics.TARGET_TRUTH: 101, topics.TARGET_ESTIMATE: 101,
+                topics.VISUALIZATION: 2 * 101}
+    for i in range(n):
+        per_step.update({topics.uav_topic(i, topics.UAV_ODOM): 101, topics.uav_topic(i, topics.UAV_MEASUREMENT): 100,
+                         topics.uav_topic(i, topics.UAV_CMD_HEADING): 100})
+    assert {t: counts[t] for t in per_step} == per_step
 
 
 def test_realtime_completes_and_reports_late_and_missing(ros_env, tmp_path):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import queue
+import re
 import signal
 import subprocess
 import sys
@@ -36,14 +37,16 @@ class Process:
             self.lines.append(line.rstrip("\n"))
             self._queue.put(line)
 
-    def wait_for(self, text: str, timeout: float = 10.0) -> None:
-        """Block until a line containing ``text`` has been printed (AssertionError on timeout/exit)."""
+    def wait_for(self, text, timeout: float = 10.0) -> None:
+        """Block until a line containing ``text`` (or for which ``text(line)`` holds, if callable) has
+        been printed (AssertionError on timeout/exit)."""
+        matches = text if callable(text) else (lambda line: text in line)
         deadline = time.monotonic() + timeout
-        while not any(text in line for line in self.lines):
+        while not any(matches(line) for line in self.lines):
             remaining = deadline - time.monotonic()
             if remaining <= 0 or (self.popen.poll() is not None and self._queue.empty()):
                 time.sleep(0.1)
-                if any(text in line for line in self.lines):
+                if any(matches(line) for line in self.lines):
                     return
                 raise AssertionError(f"no {text!r} from {self.args} in {timeout} s; output:\n" + self.output)
             try:
@@ -113,3 +116,15 @@ def run_uavtrack_until(args, env, done, tries: int = 3) -> subprocess.CompletedP
 
 def publisher_args(*options) -> list[str]:
     return [sys.executable, str(PUBLISHER), *map(str, options)]
+
+
+def progress_at_least(step: int, total: int):
+    """A ``wait_for`` condition: run_system printed ``progress: K/total`` with K >= ``step``
+    (it prints a line per 10% of the run, with the step it had reached)."""
+    pattern = re.compile(rf"progress: (\d+)/{total} steps")
+
+    def reached(line: str) -> bool:
+        match = pattern.search(line)
+        return match is not None and int(match.group(1)) >= step
+
+    return reached

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from mcap_ros2.reader import read_ros2_messages
 
-from conftest import run_uavtrack, run_uavtrack_until
+from conftest import progress_at_least, run_uavtrack, run_uavtrack_until
 from uavtrack_core.scenario import load_scenario
 from uavtrack_core.simulation import simulate
 from uavtrack_msgs_py import conversions, diagnostics, topics
@@ -174,7 +174,7 @@ def test_bag_holds_the_scenario_and_analyze_reproduces_the_summary(lockstep_run,
 def test_sigint_mid_run_leaves_a_readable_bag(ros_env, processes, tmp_path):
     out = tmp_path / "interrupted"
     run = processes(run_system_args(ros_env, out, "--steps", 900, "--no-plots"), ros_env)
-    run.wait_for("progress: 180/900", timeout=90)
+    run.wait_for(progress_at_least(180, 900), timeout=90)
     assert run.interrupt(signal.SIGINT, timeout=60) == 130, run.output
 
     bag = out / "bag"
@@ -205,7 +205,7 @@ def test_sigint_mid_run_leaves_a_readable_bag(ros_env, processes, tmp_path):
 def test_introspection_of_a_live_run(ros_env, processes, tmp_path):
     run = processes(run_system_args(ros_env, tmp_path / "live", "--mode", "realtime", "--rate", 20, "--steps", 600,
                                     "--no-plots", "--no-record"), ros_env)
-    run.wait_for("progress: 0/600", timeout=90)
+    run.wait_for(progress_at_least(0, 600), timeout=90)
 
     echo = run_uavtrack(["topic", "echo", topics.TARGET_ESTIMATE, "--once", "--timeout", "20"], ros_env)
     assert echo.returncode == 0, echo.stderr

@@ -58,6 +58,7 @@ class BagRecorder:
         self._subscriptions: dict[str, object] = {}
         self._callbacks: dict[str, Callable] = {}
         self._skipped: set[str] = set()
+        self._listeners: dict[str, list[Callable[[bytes], None]]] = {}
         self._timer = None
         self._last_flush = 0.0
 
@@ -84,6 +85,16 @@ class BagRecorder:
         self._timer = self.node.create_timer(self.discovery_period, self._tick,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         return self
+
+    def listen(self, topic: str, callback: Callable[[bytes], None]) -> None:
+        """Also hand every recorded message of ``topic`` (its CDR bytes) to ``callback``, after writing it:
+        one subscription serves the bag and a live consumer."""
+        self._listeners.setdefault(self._absolute(topic), []).append(callback)
+
+    def matched_publishers(self, topic: str) -> int:
+        """Publishers matched with this recorder's subscription to ``topic`` (0: not subscribed)."""
+        subscription = self._subscriptions.get(self._absolute(topic))
+        return 0 if subscription is None else subscription.get_publisher_count()
 
     def _wanted(self, topic: str) -> bool:
         if self.topics is not None:
@@ -137,10 +148,13 @@ class BagRecorder:
     def _writer_callback(self, topic: str):
         clock = self.node.get_clock()
         writer = self.writer
+        listeners = self._listeners.setdefault(topic, [])
 
         def on_message(data, info):
             source = info.get("source_timestamp") if isinstance(info, dict) else None
             writer.write(topic, data, clock.now().nanoseconds, source or None)
+            for listener in listeners:
+                listener(data)
 
         return on_message
 

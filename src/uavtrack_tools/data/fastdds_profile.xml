@@ -7,7 +7,10 @@
   30 announcements over 3 s make a run's graph complete in about 1.5 s instead of about 4 s.
   A participant that joins later (a `uavtrack node list`, a recorder) learns of the running ones
   from their periodic announcement: every 1 s here instead of every 3 s, so graph queries
-  are complete within about 1 s. The lease (20 s) is unchanged. Everything else stays as rmw_fastrtps configures it (domain id, discovery range, transports).
+  are complete within about 1 s. The lease (20 s) is unchanged. Reliable writers send a
+  heartbeat every 100 ms instead of every 3 s, so a node that waits at exit for its last
+  messages to be acknowledged waits about 0.1 s, not 1-2 s (measured on a 20-step run:
+  teardown 2 s -> 0.25 s). Everything else stays as rmw_fastrtps configures it (domain id, discovery range, transports).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="uavtrack_participant" is_default_profile="true">
@@ -23,4 +26,9 @@
       </builtin>
     </rtps>
   </participant>
+  <data_writer profile_name="uavtrack_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><nanosec>100000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>
