@@ -77,13 +77,15 @@ def topic_list(session: RosSession, show_types: bool, include_hidden: bool, spin
     return lines
 
 
+def owners_known(endpoints) -> bool:
+    """True when every endpoint's node is known (its participant's node list has arrived)."""
+    return all(endpoint.node_name != UNKNOWN_NODE for endpoint in endpoints)
+
+
 def endpoint_owners_known(node) -> bool:
-    """True when every discovered endpoint's node is known (its participant's node list has arrived)."""
-    for topic, _types in node.get_topic_names_and_types():
-        for endpoint in node.get_publishers_info_by_topic(topic) + node.get_subscriptions_info_by_topic(topic):
-            if endpoint.node_name == UNKNOWN_NODE:
-                return False
-    return True
+    """``owners_known`` for every endpoint of every discovered topic."""
+    return all(owners_known(node.get_publishers_info_by_topic(topic) + node.get_subscriptions_info_by_topic(topic))
+               for topic, _types in node.get_topic_names_and_types())
 
 
 def node_list(session: RosSession, include_hidden: bool, spin_time: float) -> list[str]:
@@ -106,7 +108,7 @@ def topic_info(session: RosSession, topic: str, verbose: bool, spin_time: float)
         session,
         lambda: (node.get_publishers_info_by_topic(topic), node.get_subscriptions_info_by_topic(topic)),
         minimum=0.3, maximum=max(spin_time, 0.6),
-        ready=lambda snap: all(e.node_name != UNKNOWN_NODE for e in snap[0] + snap[1]))
+        ready=lambda snap: owners_known(snap[0] + snap[1]))
     subscriptions = [s for s in subscriptions if not (s.node_name == session.node.get_name())]
     type_line = f"Type: {', '.join(types)}"
     if not verbose:

@@ -166,27 +166,24 @@ class Interrupted(Exception):
 POLL_PERIOD_S = 0.01
 
 
-def handle_ready(executor) -> int:
-    """Run every callback of ``executor`` that is ready now, without waiting; returns how many ran.
+def handle_ready(executor) -> None:
+    """Run every callback of ``executor`` that is ready now, without waiting.
 
     One round of rclpy's ``wait_for_ready_callbacks(timeout_sec=0)`` takes at most one message per
     subscription and then raises TimeoutException; rounds repeat until one finds nothing."""
     from rclpy.executors import TimeoutException
 
-    total = 0
-    while True:
-        handled = 0
+    handled = True
+    while handled:
+        handled = False
         try:
             while True:
                 handler, _entity, _node = executor.wait_for_ready_callbacks(timeout_sec=0.0)
                 handler()
                 handler.result()    # a callback's exception is raised here
-                handled += 1
+                handled = True
         except TimeoutException:
             pass
-        total += handled
-        if handled == 0:
-            return total
 
 
 def run(args) -> int:
@@ -219,7 +216,7 @@ def run(args) -> int:
     def on_signal(signum, _frame):
         signals_received.append(signal.Signals(signum).name)
 
-    def spin_once(period: float = POLL_PERIOD_S) -> None:
+    def poll(period: float = POLL_PERIOD_S) -> None:
         """Handle every callback that is ready, then sleep ``period``. Polling, not waking per message:
         rclpy rebuilds its wait set on every wake-up (about 40 entities here), which cost this process
         a whole core in lockstep; polled, the messages of a step are taken in one or two rounds."""
@@ -272,15 +269,16 @@ def run(args) -> int:
         for child in children:
             child.start(env)
         last_progress, last_done = time.monotonic(), -1
-        gate_open = False
+        graph_visible = gate_open = False
         while True:
-            spin_once()
-            if not gate_open and "graph_visible_s" not in timings and not monitor.lacking_publishers():
+            poll()
+            if not graph_visible and not monitor.lacking_publishers():
                 # every publisher is visible from here: start recording
+                graph_visible = True
                 timings["graph_visible_s"] = time.monotonic() - t_start
                 if recorder is not None:
                     recorder.start()
-            if not gate_open and "graph_visible_s" in timings and not monitor.unmatched():
+            if graph_visible and not gate_open and not monitor.unmatched():
                 # every publisher has matched this process's subscriptions: let the base start
                 monitor.open_gate()
                 gate_open = True
@@ -325,7 +323,7 @@ def run(args) -> int:
         # let the nodes finish on their own (they exit after the last step), then stop stragglers
         deadline = time.monotonic() + 3.0
         while any(c.alive() for c in children) and time.monotonic() < deadline:
-            spin_once()
+            poll()
         progress.close()
         code = EXIT_OK
     except Interrupted as exc:
