@@ -3,7 +3,9 @@
 ROS-free. A UAV that has not reported for a step is placed by dead reckoning:
 from its last reported state, each command sent since is flown as the UAV would
 fly it (``limit_heading`` then ``fly``). ``live`` names the UAVs a lockstep
-step waits for (a UAV that missed the previous step is not waited for).
+step waits for (a UAV that missed the previous step is not waited for). A UAV
+``mark_absent`` (lost before the run started) is placed from its initial state
+and not waited for until it reports.
 """
 
 from __future__ import annotations
@@ -20,20 +22,31 @@ class FleetView:
         self.reports: list[dict[int, tuple[np.ndarray, float]]] = [{} for _ in range(n_uavs)]
         self.last_step = [-1] * n_uavs
         self.commands: dict[int, np.ndarray] = {}
+        self.absent: set[int] = set()
 
     def report(self, index: int, step: int, position: np.ndarray, heading: float) -> None:
         """UAV ``index`` reported its state after ``step``."""
+        self.absent.discard(index)
         self.reports[index][step] = (position, heading)
         if step > self.last_step[index]:
             self.last_step[index] = step
         for old in [s for s in self.reports[index] if s < self.last_step[index] - 2]:
             del self.reports[index][old]
 
+    def mark_absent(self, index: int, position: np.ndarray, heading: float) -> None:
+        """UAV ``index`` is lost before the run: its step-0 state is ``(position, heading)`` unless it
+        reported one, and no step waits for it until it reports again."""
+        if self.last_step[index] < 0:
+            self.reports[index][0] = (np.asarray(position, dtype=float), float(heading))
+            self.last_step[index] = 0
+        self.absent.add(index)
+
     def reported(self, index: int, step: int) -> bool:
         return step in self.reports[index]
 
     def all_reported(self, step: int) -> bool:
-        return all(step in r for r in self.reports)
+        """Every UAV but the absent ones reported ``step``."""
+        return all(step in r for i, r in enumerate(self.reports) if i not in self.absent)
 
     def sent(self, step: int, headings: np.ndarray) -> None:
         """The base commanded ``headings`` for ``step``."""
@@ -65,8 +78,8 @@ class FleetView:
 
     def live(self, step: int) -> list[int]:
         """UAVs the base waits for at ``step`` (lockstep): those that reported step - 1 or later.
-        A UAV that missed a step is waited for no longer until it reports again."""
-        return [i for i in range(self.n) if self.last_step[i] >= step - 1]
+        A UAV that missed a step, or is absent, is waited for no longer until it reports again."""
+        return [i for i in range(self.n) if self.last_step[i] >= step - 1 and i not in self.absent]
 
     def staleness(self, index: int, step: int) -> int:
         """Steps since UAV ``index`` last reported (``step + 1`` if never)."""

@@ -17,6 +17,12 @@ frame, past or future stamp, physically impossible range) and dropped with a
 counted reason; the Tracker's NIS gate rejects outliers per UAV; P is guarded;
 divergence is the windowed NIS test (``health``). Every count is in the
 ``base_station: filter`` status; every fault is also a logger warning.
+
+A UAV lost before the run started (its process died during start-up) is named in
+the read-write parameter ``absent_uavs`` (the orchestrator sets it; by hand:
+``ros2 param set /base_station absent_uavs [2]``): the base starts without it,
+places it from the scenario's initial state by dead reckoning, and waits for it
+no longer, as for a UAV lost mid-run; if it reports later it is used again.
 """
 
 from __future__ import annotations
@@ -29,9 +35,10 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from visualization_msgs.msg import MarkerArray
@@ -40,12 +47,13 @@ from uavtrack_base import validation
 from uavtrack_base.fleet import FleetView
 from uavtrack_base.health import NisWindow
 from uavtrack_core.agents import Tracker
+from uavtrack_core.scenario import ScenarioError
 from uavtrack_msgs_py import conversions, diagnostics, markers, qos, topics
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
 from uavtrack_msgs_py.runtime import run_node
 from uavtrack_msgs_py.stamps import stamp_step
 
-NODE_PARAMETERS = ("min_estimate_subscribers",)
+NODE_PARAMETERS = ("min_estimate_subscribers", "absent_uavs")
 
 
 class BaseStationNode(Node):
@@ -62,6 +70,13 @@ class BaseStationNode(Node):
         self.dt, self.n = sc.dt, sc.n_uavs
         self.tracker = Tracker(sc, sc.controller, sc.seed)
         self.fleet = FleetView(self.n, sc.uav_speed, sc.dt, sc.turn_limit)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        absent = declare_checked(self, "absent_uavs", Parameter.Type.INTEGER_ARRAY, ParameterDescriptor(
+            name="absent_uavs", type=ParameterType.PARAMETER_INTEGER_ARRAY,
+            description="UAV ids lost before the run started: the base starts without them, dead-reckons "
+                        "them from their initial state and does not wait for them (unset: none)",
+            additional_constraints=f"integer array of UAV ids in [1, {self.n}]"))
+        self.mark_absent(absent)
         self.done = Future()
         self.step = 0               # the step being collected (0: not started)
         # step -> (tau, f, source ns), or None: arrived but dropped at the boundary
@@ -94,6 +109,40 @@ class BaseStationNode(Node):
         self.watchdog = self.create_timer(0.05, self.on_watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"base station: {self.n} UAVs, controller {sc.controller}, mode {sc.mode}, "
                                f"waiting for every UAV's initial odometry")
+
+    # ---------------------------------------------------------------- parameters
+    def absent_ids_error(self, ids) -> str | None:
+        """Why ``ids`` is not a valid ``absent_uavs`` value (None: valid)."""
+        bad = [i for i in ids if not 1 <= i <= self.n]
+        return f"absent_uavs: there is no UAV {bad[0]} (UAV ids are 1..{self.n})" if bad else None
+
+    def on_set_parameters(self, parameters) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name == "absent_uavs":
+                error = self.absent_ids_error(list(parameter.value or []))
+                if error is not None:
+                    return SetParametersResult(successful=False, reason=error)
+                if not hasattr(self, "fleet"):
+                    continue
+                self.mark_absent(parameter.value)
+        return SetParametersResult(successful=True)
+
+    def mark_absent(self, ids) -> None:
+        """Take the UAVs ``ids`` (1-based) as lost before the run and start without them."""
+        ids = sorted({int(i) for i in (ids or [])})
+        error = self.absent_ids_error(ids)
+        if error is not None:
+            raise ScenarioError(error, "absent_uavs")
+        sc = self.scenario
+        for uav_id in ids:
+            index = uav_id - 1
+            if index in self.fleet.absent:
+                continue
+            self.fleet.mark_absent(index, sc.uav_initial_positions[index], float(sc.uav_initial_headings[index]))
+            self.get_logger().warn(f"UAV {uav_id} is absent (lost before the run started): placed by dead reckoning "
+                                   f"from its initial state; not waited for")
+        if ids and self.step == 0 and hasattr(self, "start_timer"):
+            self.try_start()
 
     # ---------------------------------------------------------------- inputs
     def on_odometry(self, i: int, msg: Odometry) -> None:
@@ -253,7 +302,11 @@ class BaseStationNode(Node):
     def command_next(self, k: int) -> None:
         """Predict to step k+1, choose its headings and send them."""
         positions, headings = self.fleet.states_at(k)
-        decision = self.tracker.plan(positions, headings)
+        # plan for the UAVs that can still measure: a lost one's phantom measurements would mislead it
+        lost = [i for i in range(self.n) if i in self.fleet.absent
+                or self.fleet.staleness(i, k) >= diagnostics.STALE_STEPS]
+        active = [i for i in range(self.n) if i not in lost] if lost else None
+        decision = self.tracker.plan(positions, headings, active)
         self.fleet.sent(k + 1, decision.headings)
         for i, pub in enumerate(self.cmd_pubs):
             pub.publish(conversions.command_message(float(decision.headings[i]), k + 1, self.dt))

@@ -107,14 +107,15 @@ class Tracker:
         self.gated_total = 0
         self.covariance_repairs = 0
 
-    def plan(self, prev_positions: np.ndarray, prev_headings: np.ndarray) -> Decision:
-        """Predict to step k+1 and choose its headings."""
+    def plan(self, prev_positions: np.ndarray, prev_headings: np.ndarray, active=None) -> Decision:
+        """Predict to step k+1 and choose its headings (planning for the UAVs ``active`` only, if given:
+        the others are lost and will not measure)."""
         started = time.perf_counter()
         self.state_pred, self.cov_pred = ekf.predict(self.state, self.covariance,
                                                      self.scenario.transition, self.scenario.process_noise)
         self.last_decision = self.controller.choose(self.state_pred, self.cov_pred,
                                                     np.asarray(prev_positions, dtype=float),
-                                                    np.asarray(prev_headings, dtype=float))
+                                                    np.asarray(prev_headings, dtype=float), active)
         self.plan_seconds = time.perf_counter() - started
         return self.last_decision
 

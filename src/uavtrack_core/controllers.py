@@ -130,16 +130,36 @@ class Controller:
         self.model = (speed, dt, np.asarray(measurement_variances, dtype=float), transition, process_noise)
         self._offsets = {}
 
-    def problem(self, state_pred, cov_pred, prev_positions, objective=None) -> StepProblem:
-        """The step's optimisation problem (``objective`` defaults to this controller's)."""
+    def problem(self, state_pred, cov_pred, prev_positions, objective=None, variances=None) -> StepProblem:
+        """The step's optimisation problem (``objective`` defaults to this controller's; ``variances``,
+        ordered ``[tau_1..tau_M, f_1..f_M]``, to the model's for all N UAVs)."""
         kind = objective or self.objective
-        return PROBLEMS[kind](state_pred, cov_pred, prev_positions, *self.model)
+        speed, dt, model_variances, transition, process_noise = self.model
+        return PROBLEMS[kind](state_pred, cov_pred, prev_positions, speed, dt,
+                              model_variances if variances is None else variances, transition, process_noise)
 
-    def choose(self, state_pred, cov_pred, prev_positions, prev_headings) -> Decision:
+    def choose(self, state_pred, cov_pred, prev_positions, prev_headings, active=None) -> Decision:
+        """Headings for every UAV. With ``active`` (indices), only those UAVs are planned for: the
+        objective counts their measurements alone (a lost UAV adds none) and the others hold heading."""
         prev_headings = np.asarray(prev_headings, dtype=float)
+        n_all = prev_headings.size
+        if active is not None and len(active) < n_all:
+            active = np.asarray(active, dtype=int)
+            headings = prev_headings.copy()
+            if self.objective is None or active.size == 0:
+                return Decision(headings, float("nan"), 0)
+            variances = self.model[2]
+            sub = self._choose(state_pred, cov_pred, np.asarray(prev_positions, dtype=float)[active],
+                               prev_headings[active], np.concatenate([variances[:n_all][active],
+                                                                      variances[n_all:][active]]))
+            headings[active] = sub.headings
+            return Decision(headings, sub.cost, sub.evaluations)
+        return self._choose(state_pred, cov_pred, prev_positions, prev_headings)
+
+    def _choose(self, state_pred, cov_pred, prev_positions, prev_headings, variances=None) -> Decision:
         if self.objective is None:
             return Decision(prev_headings.copy(), float("nan"), 0)
-        problem = self.problem(state_pred, cov_pred, prev_positions)
+        problem = self.problem(state_pred, cov_pred, prev_positions, variances=variances)
         start = np.zeros_like(prev_headings)
         evaluations = 0
         if self.is_global:

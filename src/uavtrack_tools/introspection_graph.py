@@ -104,10 +104,12 @@ def node_list(session: RosSession, include_hidden: bool, spin_time: float) -> li
 def topic_info(session: RosSession, topic: str, verbose: bool, spin_time: float) -> list[str]:
     node = session.node
     types = wait_for_topic(session, topic, timeout=spin_time)
+    # the topic may be known through one participant's endpoints before another's have arrived:
+    # wait as long as a listing does for the graph to settle
     publishers, subscriptions = settle(
         session,
         lambda: (node.get_publishers_info_by_topic(topic), node.get_subscriptions_info_by_topic(topic)),
-        minimum=0.3, maximum=max(spin_time, 0.6),
+        minimum=min(DISCOVERY_MINIMUM, spin_time), maximum=max(spin_time, 0.6),
         ready=lambda snap: owners_known(snap[0] + snap[1]))
     subscriptions = [s for s in subscriptions if not (s.node_name == session.node.get_name())]
     type_line = f"Type: {', '.join(types)}"

@@ -146,6 +146,7 @@ class RunMonitor:
         self.collector = collector
         self.recorder = recorder
         self.estimate_subscription = None
+        self.absent: set[int] = set()                   # UAV indices lost during start-up: not expected
         self.subscriptions: dict[str, object] = {}      # topic -> own subscription (not recording)
         self._handlers: dict[str, list] = {}
         types = {topics.TARGET_TRUTH: Odometry, topics.DIAGNOSTICS: DiagnosticArray}
@@ -188,9 +189,13 @@ class RunMonitor:
         return lacking
 
     def expected_publishers(self) -> dict[str, int]:
-        """Topic -> publishers the complete graph has (the sim and the base both draw markers)."""
+        """Topic -> publishers the complete graph has (the sim and the base both draw markers); an
+        absent UAV's own topics are not expected (its commands are: the base sends them)."""
         expected = {name: 1 for name in topics.all_topics(self.collector.scenario.n_uavs)}
         expected[topics.VISUALIZATION] = 2
+        for i in self.absent:
+            for relative in (topics.UAV_ODOM, topics.UAV_MEASUREMENT):
+                expected.pop(topics.uav_topic(i, relative), None)
         return expected
 
     def lacking_publishers(self) -> list[str]:

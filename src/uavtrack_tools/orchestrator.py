@@ -186,6 +186,41 @@ def handle_ready(executor) -> None:
             pass
 
 
+class AbsentNotifier:
+    """Tells the base station which UAVs were lost during start-up (its ``absent_uavs`` parameter),
+    over its parameter service, as ``ros2 param set`` would; retried until the base accepts."""
+
+    def __init__(self, node, log):
+        self.node, self.log = node, log
+        self.client = None
+        self.future = None
+        self.pending: tuple[int, ...] = ()
+        self.accepted: tuple[int, ...] = ()
+
+    def update(self, absent: set[int]) -> None:
+        from rclpy.parameter import Parameter
+
+        wanted = tuple(sorted(i + 1 for i in absent))
+        if self.future is not None and self.future.done():
+            result = self.future.result()
+            if result is not None and result.results and result.results[0].successful:
+                self.accepted = self.pending
+            elif result is not None and result.results:
+                self.log(f"run_system: warning: the base refused absent_uavs={list(self.pending)}: "
+                         f"{result.results[0].reason}")
+                self.accepted = self.pending   # not retried: the base said why
+            self.future = None
+        if wanted == self.accepted or self.future is not None:
+            return
+        if self.client is None:
+            from rclpy.parameter_client import AsyncParameterClient
+            self.client = AsyncParameterClient(self.node, "/base_station")
+        if self.client.services_are_ready():
+            self.pending = wanted
+            self.future = self.client.set_parameters(
+                [Parameter("absent_uavs", Parameter.Type.INTEGER_ARRAY, list(wanted))])
+
+
 def run(args) -> int:
     t_start = time.monotonic()
     try:
@@ -261,6 +296,8 @@ def run(args) -> int:
                 "uavtrack.scenario": params_file.read_text(), "uavtrack.controller": scenario.controller,
                 "uavtrack.seed": str(scenario.seed)})
         monitor = RunMonitor(node, collector, recorder)
+        monitor.absent = supervisor.absent      # one set: a UAV lost during start-up is not expected
+        absent_notifier = AbsentNotifier(node, lambda text: print(text, file=sys.stderr))
         monitor.consume(ros_topics.DIAGNOSTICS, DiagnosticArray, faultlog.on_diagnostics)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
@@ -302,6 +339,8 @@ def run(args) -> int:
             except FatalNodeDeath as exc:
                 outcome.update(reason=str(exc), failed_node=exc.node)
                 raise RuntimeError(outcome["reason"]) from exc
+            if supervisor.absent:
+                absent_notifier.update(supervisor.absent)
             if supervisor.base_dead is not None:
                 sim = next(c for c in children if c.name == "sim")
                 if not sim.alive():  # realtime: the sim went on to its end without the base
@@ -466,7 +505,8 @@ def print_summary(summary: dict, run_dir: Path) -> None:
                      f"{summary['missing_measurements']} / {summary['late_measurements']}"))
     if summary.get("fault_counts"):
         rows.append(("faults", ", ".join(f"{n} {kind}" for kind, n in summary["fault_counts"].items())))
-        died = [f"{f['node']} after step {f['step']} (exit {f.get('exit_code')}): {f['action']}"
+        died = [f"{f['node']} {'during start-up' if f.get('during_startup') else 'after step ' + str(f['step'])} "
+                f"(exit {f.get('exit_code')}): {f['action']}"
                 for f in summary.get("faults", []) if f["kind"] == "node_died"]
         for line in died:
             rows.append(("node died", line))

@@ -8,7 +8,7 @@ from hypothesis import given, settings, strategies as st
 
 from uavtrack_core.angles import wrap_angle
 from uavtrack_core.controllers import CONTROLLER_NAMES, candidate_offsets, make_controller
-from uavtrack_core.scenario import load_scenario
+from uavtrack_core.scenario import load_scenario, with_formation
 from uavtrack_core.uav import limit_heading
 
 SCENARIO = load_scenario()
@@ -114,3 +114,25 @@ def test_gradient_search_ends_at_a_projected_stationary_point(kind):
         assert decision.cost <= problem.cost_one(previous) + 1e-9 * abs(decision.cost)
     # gradient scaled to a milliradian move stays tiny at interior optima
     assert worst < 1e-2
+
+
+def test_planning_for_the_active_uavs_only():
+    """A lost UAV is left out of the objective (it will not measure) and holds its heading; the others
+    get exactly what the controller would choose for a team without it."""
+    sc = with_formation(load_scenario(), 3)
+    target = np.array([1500.0, -800.0, -12.0, 9.0])
+    cov = np.diag([300.0, 200.0, 20.0, 30.0])
+    positions = np.array([[200.0, 100.0], [-150.0, 250.0], [50.0, -300.0]])
+    previous = np.array([0.3, 2.0, -1.2])
+    pair = with_formation(load_scenario(), 2)
+    for name in ("osa", "mem", "osa-global", "none"):
+        full = make_controller(name, sc)
+        decision = full.choose(target, cov, positions, previous, active=[0, 2])
+        alone = make_controller(name, pair).choose(target, cov, positions[[0, 2]], previous[[0, 2]])
+        assert decision.headings[1] == previous[1]
+        np.testing.assert_array_equal(decision.headings[[0, 2]], alone.headings)
+        assert decision.cost == alone.cost or (np.isnan(decision.cost) and np.isnan(alone.cost))
+        np.testing.assert_array_equal(full.choose(target, cov, positions, previous, active=[]).headings, previous)
+        # every UAV active is the plain call
+        np.testing.assert_array_equal(full.choose(target, cov, positions, previous, active=[0, 1, 2]).headings,
+                                      full.choose(target, cov, positions, previous).headings)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import assume, given, settings, strategies as st
+from hypothesis import assume, example, given, settings, strategies as st
 
 from uavtrack_core import bistatic
 from uavtrack_core.objectives import PROBLEMS
@@ -55,8 +55,15 @@ def _fd_step(state, rx):
     return 1e-6 * min(r, 1.0)
 
 
-@settings(max_examples=150, deadline=None)
+#: found by hypothesis (thorough profile): a target 0.6 m from both receivers, 17 km out
+FAR_NEAR_RECEIVER = (np.array([1.71546340e+04, 6.31103239e-01, 14.0, 0.0]),
+                     np.array([[17154.22880929, 0.0], [17154.22880929, 0.0]]),
+                     np.array([[10.0, 0.0], [-9.89992497, 1.41120008]]))
+
+
+@settings(deadline=None)
 @given(geometries())
+@example(FAR_NEAR_RECEIVER)
 def test_jacobian_matches_finite_differences(geometry):
     state, rx, u = geometry
     h = bistatic.jacobian(state, rx, u)
@@ -65,7 +72,9 @@ def test_jacobian_matches_finite_differences(geometry):
     for j in range(4):
         step = np.zeros(4)
         step[j] = eps
-        fd[:, j] = (bistatic.measure(state + step, rx, u) - bistatic.measure(state - step, rx, u)) / (2 * eps)
+        plus, minus = state + step, state - step
+        # divide by the step actually taken: at x = 17 km, x +- 1e-6 m is rounded by ulp(x) ~ 4e-12 m
+        fd[:, j] = (bistatic.measure(plus, rx, u) - bistatic.measure(minus, rx, u)) / (plus[j] - minus[j])
     scale = 1.0 + np.max(np.abs(h))
     # roundoff of the difference quotient: ~1e-16 |h(x)| / eps
     roundoff = 1e-15 * np.max(np.abs(bistatic.measure(state, rx, u))) / eps
@@ -90,7 +99,7 @@ def test_jacobian_structure_and_batch():
         np.testing.assert_allclose(h[3:, 2:], h[:3, :2], rtol=0, atol=1e-15)
 
 
-@settings(max_examples=150, deadline=None)
+@settings(deadline=None)
 @given(geometries(), st.lists(angles, min_size=2, max_size=2))
 def test_heading_derivative_of_jacobian(geometry, headings):
     state, rx_prev, _ = geometry
@@ -131,8 +140,57 @@ def _textbook_cost(kind, state, cov, prev, headings):
     return -logdet
 
 
-@settings(max_examples=120, deadline=None)
+UNIT_ROUNDOFF = np.finfo(float).eps / 2
+
+
+def _rounding_bound(kind, problem, headings, cost, textbook=False):
+    """First-order bound on the rounding error of the cost, componentwise (Higham, ch. 3 and 10).
+
+    Both kernels form ``B = P-^-1 + H^T W H`` by sums of ``2N + 1`` terms and invert it through a
+    Cholesky factor, whose backward error is ``|E| <= gamma_(n+1) |L||L^T|``, ``|L||L^T| <= sqrt(b_ii b_jj)``.
+    So the computed cost is the exact cost of ``B + dB`` with
+    ``|dB| <= gamma M``, ``M = |P-^-1| + |W^(1/2) H|^T |W^(1/2) H| + d d^T``, ``d = sqrt(diag B)``,
+    ``gamma = (2N + n + 1) u``, and ``|dJ| <= gamma sum_ij |dJ/dB_ij| M_ij`` plus the rounding of the
+    final sum: ``dJ/dB = -Z`` (OSA, ``Z = B^-1 A^T A B^-1``), ``-B^-1`` (MEM). Two evaluations differ
+    by at most twice that. The textbook form inverts ``P-`` and ``B`` by LU (``gamma`` with ``3n``),
+    and MEM's textbook form takes ``log det`` of ``S = H P- H^T + R`` (its own term in ``|S^-1|``).
+    """
+    n_rows, n = 2 * problem.n, 4
+    pos, vel, _, _ = candidate_receivers(problem.prev_positions, headings, SPEED, DT)
+    h = bistatic.jacobian(problem.state, pos, vel)
+    wh = h / np.sqrt(VARIANCES)[:, None]
+    info = problem.info_pred
+    b = info + wh.T @ wh
+    b_inv = np.linalg.inv(b)
+    d = np.sqrt(np.diag(b))
+    m = np.abs(info) + np.abs(wh).T @ np.abs(wh) + np.outer(d, d)
+    if textbook:  # the textbook's own P-^-1 (unsymmetrised) differs from the kernels' by cond(P-) u |P-^-1|
+        m = m + np.linalg.cond(problem.cov) * np.abs(info)
+    gamma = ((n_rows + (3 if textbook else 1) * n + 1) * UNIT_ROUNDOFF)
+    if kind == "osa":
+        ata = transition_matrix(DT).T @ transition_matrix(DT)
+        sensitivity = np.sum(np.abs(b_inv @ ata @ b_inv) * m)
+        tail = np.sum(np.abs(b_inv * ata)) + abs(cost)
+        return 2 * gamma * (sensitivity + tail)
+    tail = abs(cost) + abs(problem.log_offset) + abs(np.linalg.slogdet(b)[1])
+    total = np.sum(np.abs(b_inv) * m) + tail
+    if textbook:
+        s = h @ problem.cov @ h.T + np.diag(VARIANCES)
+        ds = np.sqrt(np.diag(s))
+        ms = np.abs(h) @ np.abs(problem.cov) @ np.abs(h).T + np.diag(VARIANCES) + np.outer(ds, ds)
+        total += np.sum(np.abs(np.linalg.inv(s)) * ms) + n * np.linalg.cond(problem.cov)
+    return 2 * gamma * total
+
+
+#: found by hypothesis in a fresh clone (issue 9): target 1 m from the base, both receivers at (1, 0),
+#: cond(B) ~ 1e6; the kernels differ by 1.1e-11 relative, inside the rounding bound (2.8e-10 there)
+NEAR_BASE = (np.array([-0.35854022, 0.93351428, 30.25, 0.0]), np.array([[1.0, 0.0], [1.0, 0.0]]), np.zeros((2, 2)))
+
+
+@settings(deadline=None)
 @given(st.sampled_from(["osa", "mem"]), geometries(), st.lists(angles, min_size=2, max_size=2), seeds)
+@example("osa", NEAR_BASE, [2.1875, 2.5], 168)
+@example("mem", NEAR_BASE, [2.1875, 2.5], 168)
 def test_objective_gradients(kind, geometry, headings, seed):
     state, rx_prev, _ = geometry
     headings = np.array(headings)
@@ -147,12 +205,12 @@ def test_objective_gradients(kind, geometry, headings, seed):
     cost, grad = problem.cost_and_gradient(headings)
     # the cost is the paper's objective, computed the textbook way
     reference = _textbook_cost(kind, state, cov, rx_prev, headings)
-    np.testing.assert_allclose(cost, reference, rtol=1e-9, atol=1e-9)
-    # scalar kernel, batched numpy kernel and the batch cost agree
+    assert abs(cost - reference) <= _rounding_bound(kind, problem, headings, cost, textbook=True)
+    # scalar kernel, batched numpy kernel and the batch cost agree to rounding, which grows with cond(B)
     batch_cost, batch_grad = problem.evaluate(headings[None, :])
-    np.testing.assert_allclose(batch_cost[0], cost, rtol=1e-11, atol=1e-11)
-    np.testing.assert_allclose(problem.cost(headings[None, :])[0], cost, rtol=1e-11, atol=1e-11)
-    np.testing.assert_allclose(problem.cost_one(headings), cost, rtol=1e-11, atol=1e-11)
+    tolerance = _rounding_bound(kind, problem, headings, cost)
+    for other in (batch_cost[0], problem.cost(headings[None, :])[0], problem.cost_one(headings)):
+        assert abs(other - cost) <= tolerance, (other, cost, tolerance)
     gscale = np.max(np.abs(grad)) + 1e-12 * (1 + abs(cost))
     np.testing.assert_allclose(batch_grad[0], grad, rtol=1e-8, atol=1e-9 * gscale)
 

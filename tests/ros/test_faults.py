@@ -13,6 +13,7 @@ import json
 import math
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,8 @@ from uavtrack_core.metrics import run_summary
 from uavtrack_core.scenario import load_scenario, with_formation
 from uavtrack_core.simulation import simulate
 from uavtrack_uav.faults import planned_faults
+
+from .helpers import KillOnStart, bag_estimates, offline_estimates, pid_alive
 
 ROOT = Path(__file__).resolve().parents[2]
 RUN_SYSTEM = ROOT / "scripts" / "run_system.py"
@@ -47,7 +50,10 @@ def faults_of(summary, kind):
 
 def test_a_dead_uav_is_tracked_without_and_marked_stale(ros_env, tmp_path):
     out = tmp_path / "run"
-    proc = run_system(ros_env, out, "--uavs", "3", "--steps", "300", "--kill", "uav2@100")
+    # 4 UAVs: the kill lands a few steps after step 100 (lockstep runs on meanwhile), and the 3 left
+    # track well whatever that step (offline, a loss at any step in 95..149: final error <= 16 m); with
+    # 3 UAVs, the 2 left lose the target for some loss steps, which made this test fail by chance
+    proc = run_system(ros_env, out, "--uavs", "4", "--steps", "300", "--kill", "uav2@100")
     assert proc.returncode == 0, proc.stderr
     s = summary_of(out)
     assert s["complete"] and s["steps_completed"] == 300
@@ -59,8 +65,8 @@ def test_a_dead_uav_is_tracked_without_and_marked_stale(ros_env, tmp_path):
     assert 100 <= last_used < 300
     assert s["stale_uavs"]["uav2"] <= last_used + 2
     assert [f["node"] for f in faults_of(s, "uav_stale")] == ["uav2"]
-    assert s["uav_last_used_step"]["uav1"] == s["uav_last_used_step"]["uav3"] == 300
-    clean = simulate(with_formation(load_scenario(), 3), steps=300, seed=0).position_errors()[-1]
+    assert s["uav_last_used_step"]["uav1"] == s["uav_last_used_step"]["uav3"] == s["uav_last_used_step"]["uav4"] == 300
+    clean = simulate(with_formation(load_scenario(), 4), steps=300, seed=0).position_errors()[-1]
     assert s["final_position_error"] < 3 * clean
     assert "UAV 2 is stale" in (out / "logs" / "base_station.log").read_text()
 
@@ -76,6 +82,60 @@ def test_a_respawned_uav_rejoins(ros_env, tmp_path):
     assert s["nodes"]["uav2"]["restarts"] == 1 and s["nodes"]["uav2"]["exit_code"] == 0
     assert s["uav_last_used_step"]["uav2"] == 300          # its measurements are used again
     assert "resuming after step" in (out / "logs" / "uav2.log").read_text()
+
+
+def test_a_uav_killed_during_start_up_is_dropped_and_the_run_completes(ros_env, tmp_path):
+    out = tmp_path / "run"
+    killer = KillOnStart(out, "__ns:=/uav2")
+    proc = run_system(ros_env, out, "--uavs", "3", "--steps", "120", "--seed", "5")
+    pid = killer.join()
+    assert proc.returncode == 0, proc.stderr
+    s = summary_of(out)
+    assert s["complete"] and s["steps_completed"] == 120
+    (died,) = faults_of(s, "node_died")
+    assert (died["node"], died["exit_code"], died["pid"], died["during_startup"]) == ("uav2", -9, pid, True)
+    assert "during start-up" in proc.stderr and "uav2" in proc.stderr
+    # the base started without it and never waited for it: no step timeout
+    assert "step_timeout" not in s["fault_counts"]
+    assert s["uav_last_used_step"]["uav1"] == s["uav_last_used_step"]["uav3"] == 120
+    assert s["uav_last_used_step"]["uav2"] < 0
+    assert "UAV 2 is absent" in (out / "logs" / "base_station.log").read_text()
+    assert s["bag_message_counts"].get("/uav2/measurement", 0) == 0
+    assert sorted(bag_estimates(out)) == list(range(121))
+
+
+def test_a_uav_killed_during_start_up_is_respawned_and_the_run_equals_offline(ros_env, tmp_path):
+    out = tmp_path / "run"
+    killer = KillOnStart(out, "__ns:=/uav2")
+    proc = run_system(ros_env, out, "--uavs", "3", "--steps", "120", "--seed", "5", "--respawn")
+    pid = killer.join()
+    assert proc.returncode == 0, proc.stderr
+    s = summary_of(out)
+    assert s["complete"] and s["nodes"]["uav2"]["restarts"] == 1
+    (died,) = faults_of(s, "node_died")
+    assert died["pid"] == pid and died["during_startup"] and "respawned" in died["action"]
+    # restarted before step 0 from the scenario's own initial state: the run is the fault-free one
+    estimates = bag_estimates(out)
+    ros = np.array([estimates[k] for k in range(121)])
+    assert np.max(np.abs(ros - offline_estimates(out))) <= 1e-6
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+@pytest.mark.parametrize("node, module", [("sim", "uavtrack_sim.node"), ("base_station", "uavtrack_base.node")])
+def test_a_sim_or_base_killed_during_start_up_fails_the_run_at_once(ros_env, tmp_path, node, module, mode):
+    out = tmp_path / "run"
+    killer = KillOnStart(out, module)
+    started = time.monotonic()
+    proc = run_system(ros_env, out, "--steps", "50", "--mode", mode, "--rate", "10", "--startup-timeout", "120")
+    pid = killer.join()
+    # failed on the death, not at the start-up timeout (120 s)
+    assert time.monotonic() - started < 60
+    assert proc.returncode == 1, proc.stderr
+    assert f"node {node} (pid {pid}) exited with code -9 during start-up" in proc.stderr
+    s = summary_of(out)
+    assert not s["complete"] and s["failed_node"] == node and s["steps_completed"] == 0
+    for name, child in s["nodes"].items():
+        assert not pid_alive(child["pid"]), name
 
 
 def test_a_dead_base_makes_the_uavs_orbit_and_the_run_incomplete(ros_env, tmp_path):

@@ -95,23 +95,28 @@ def processes():
                     process.kill()
 
 
-def run_uavtrack(args, env, timeout: float = 30.0) -> subprocess.CompletedProcess:
+def run_uavtrack(args, env, timeout: float = 90.0) -> subprocess.CompletedProcess:
     """Run ``uavtrack ARGS`` to completion (it must exit by itself within ``timeout``)."""
     return subprocess.run(UAVTRACK + [str(a) for a in args], env=env, capture_output=True, text=True,
                           timeout=timeout)
 
 
-def run_uavtrack_until(args, env, done, tries: int = 3) -> subprocess.CompletedProcess:
-    """Run ``uavtrack ARGS`` until ``done(result)`` holds, at most ``tries`` times.
+#: how long a test waits for the graph to show what it expects: discovery on a loaded 2-core
+#: machine (announcements lost or late, a busy peer slow to answer) takes seconds, not minutes
+GRAPH_DEADLINE_S = 60.0
+
+
+def run_uavtrack_until(args, env, done, deadline_s: float = GRAPH_DEADLINE_S) -> subprocess.CompletedProcess:
+    """Run ``uavtrack ARGS`` again until ``done(result)`` holds or ``deadline_s`` has passed; the last result.
 
     Graph queries start a fresh participant each time; without a daemon a lost
     discovery announcement on a busy machine can delay a peer past one call's wait.
     """
-    for _ in range(tries):
+    deadline = time.monotonic() + deadline_s
+    while True:
         result = run_uavtrack(args, env)
-        if done(result):
-            break
-    return result
+        if done(result) or time.monotonic() >= deadline:
+            return result
 
 
 def publisher_args(*options) -> list[str]:

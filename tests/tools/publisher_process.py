@@ -4,10 +4,11 @@
   --odom N        after a subscriber matches /odom, publish N nav_msgs/Odometry (reliable, keep_all)
   --chatter N     likewise N std_msgs/String on /chatter (best_effort sensor-data QoS is NOT used:
                   reliable volatile, depth 1000)
-  --rate HZ       publish /odom continuously at HZ instead (for echo/hz)
+  --rate HZ       publish /odom continuously at HZ instead (for echo/hz); once a subscriber
+                  has matched, prints 'sent K' every 50 messages (K counted from the match)
   --name NAME     node name (several processes can run)
-Prints 'ready' once its publishers exist and 'published' after the counted messages; then
-keeps running until SIGINT/SIGTERM.
+Prints 'ready' once its publishers exist and 'published' once every subscriber has acknowledged
+the counted messages (so they have been delivered); then keeps running until SIGINT/SIGTERM.
 """
 
 import argparse
@@ -17,6 +18,7 @@ import time
 
 import rclpy
 from nav_msgs.msg import Odometry
+from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
@@ -63,10 +65,16 @@ def main() -> int:
         print("ready", flush=True)
         if args.rate:
             period = 1.0 / args.rate
-            next_time, i = time.monotonic(), 0
+            next_time, i, sent = time.monotonic(), 0, -1
             while not stop:
                 odom.publish(odometry(i))
                 i += 1
+                if sent < 0 and odom.get_subscription_count() > 0:
+                    sent = 0
+                if sent >= 0:
+                    sent += 1
+                    if sent % 50 == 0:
+                        print(f"sent {sent}", flush=True)
                 next_time += period
                 rclpy.spin_once(node, timeout_sec=max(0.0, next_time - time.monotonic()))
                 while not stop and time.monotonic() < next_time:
@@ -76,12 +84,14 @@ def main() -> int:
             while not stop and ((args.odom and odom.get_subscription_count() == 0)
                                 or (args.chatter and chatter.get_subscription_count() == 0)):
                 rclpy.spin_once(node, timeout_sec=0.05)
-            time.sleep(0.3)  # let the match settle on both sides before publishing
             for i in range(max(args.odom, args.chatter)):
                 if i < args.odom:
                     odom.publish(odometry(i))
                 if i < args.chatter:
                     chatter.publish(String(data=f"chatter {i}"))
+            # reliable writers: acknowledged by every matched reader means delivered to it
+            while not stop and not all(pub.wait_for_all_acked(Duration(seconds=1.0)) for pub in (odom, chatter)):
+                pass
             print("published", flush=True)
         while not stop:
             rclpy.spin_once(node, timeout_sec=0.1)

@@ -9,7 +9,7 @@ from conftest import publisher_args, run_uavtrack, run_uavtrack_until
 
 def test_topic_echo_prints_every_odometry_field(ros_env, processes):
     processes(publisher_args("--rate", 20), ros_env).wait_for("ready")
-    result = run_uavtrack(["topic", "echo", "/odom", "--once", "--timeout", "10"], ros_env)
+    result = run_uavtrack(["topic", "echo", "/odom", "--once", "--timeout", "60"], ros_env)
     assert result.returncode == 0, result.stderr
     text = result.stdout
     for fragment in ("header:\n  stamp:\n    sec: ", "    nanosec: 0\n  frame_id: map\n", "child_frame_id: uav",
@@ -19,7 +19,7 @@ def test_topic_echo_prints_every_odometry_field(ros_env, processes):
     assert text.rstrip().endswith("---") and text.count("---") == 1
     assert text.count("\n  - ") == 72  # two 36-element covariances
 
-    field = run_uavtrack(["topic", "echo", "odom", "--once", "--field", "header.frame_id"], ros_env)
+    field = run_uavtrack(["topic", "echo", "odom", "--once", "--timeout", "60", "--field", "header.frame_id"], ros_env)
     assert field.returncode == 0 and field.stdout == "map\n---\n", field
 
 

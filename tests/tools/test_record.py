@@ -26,8 +26,7 @@ def test_record_counts_decoding_and_qos(ros_env, processes, tmp_path):
     recorder = processes(UAVTRACK + ["bag", "record", "/odom", "/chatter", "/latched", "-o", bag], ros_env)
     for topic in ("/odom", "/chatter", "/latched"):
         recorder.wait_for(f"Subscribed to topic '{topic}'")
-    publisher.wait_for("published", timeout=20)
-    time.sleep(1.0)  # reliable delivery of the last messages
+    publisher.wait_for("published", timeout=60)  # every message acknowledged by the recorder's readers
     assert recorder.interrupt(signal.SIGINT) == 0, recorder.output
     assert "Subscribed to topic '/latched' (std_msgs/msg/String, reliable, transient_local)" in recorder.output
 
@@ -82,7 +81,7 @@ def test_sigterm_mid_recording_leaves_a_finished_bag(ros_env, processes, tmp_pat
     bag = tmp_path / "live"
     recorder = processes(UAVTRACK + ["bag", "record", "-a", "-o", bag], ros_env)
     recorder.wait_for("Subscribed to topic '/odom'")
-    time.sleep(1.5)
+    publisher.wait_for(lambda line: line.startswith("sent ") and int(line.split()[1]) >= 100, timeout=60)
     assert recorder.interrupt(signal.SIGTERM) == 0, recorder.output
 
     metadata = read_metadata(bag)
@@ -103,7 +102,8 @@ def test_sigkill_loses_at_most_the_last_flush_period(ros_env, processes, tmp_pat
     bag = tmp_path / "killed"
     recorder = processes(UAVTRACK + ["bag", "record", "/odom", "-o", bag, "--flush-period", flush_period], ros_env)
     recorder.wait_for("Subscribed to topic '/odom'")
-    time.sleep(2.0)
+    # a few flush periods of data (200 Hz: 0.25 s is 50 messages)
+    publisher.wait_for(lambda line: line.startswith("sent ") and int(line.split()[1]) >= 300, timeout=60)
     killed_at_ns = time.time_ns()
     recorder.kill()
 

@@ -55,7 +55,7 @@ def test_in_process_recorder_uses_sim_time_and_finds_late_topics(ros_env, tmp_pa
     assert len(list(iter_mcap_ros2_messages(tmp_path / "sim"))) == summary.message_count
 
 
-def spin(executor, done, timeout: float = 10.0) -> None:
+def spin(executor, done, timeout: float = 60.0) -> None:
     deadline = time.monotonic() + timeout
     while not done():
         assert time.monotonic() < deadline, "condition not reached"

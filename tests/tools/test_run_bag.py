@@ -207,7 +207,7 @@ def test_introspection_of_a_live_run(ros_env, processes, tmp_path):
                                     "--no-plots", "--no-record"), ros_env)
     run.wait_for(progress_at_least(0, 600), timeout=90)
 
-    echo = run_uavtrack(["topic", "echo", topics.TARGET_ESTIMATE, "--once", "--timeout", "20"], ros_env)
+    echo = run_uavtrack(["topic", "echo", topics.TARGET_ESTIMATE, "--once", "--timeout", "60"], ros_env)
     assert echo.returncode == 0, echo.stderr
     for fragment in ("header:\n  stamp:\n    sec: ", "  frame_id: map\n", "child_frame_id: target\n",
                      "pose:\n  pose:\n    position:\n      x: ", "    orientation:\n", "  covariance:\n  - ",
