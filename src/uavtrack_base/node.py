@@ -50,7 +50,7 @@ from uavtrack_core.agents import Tracker
 from uavtrack_core.scenario import ScenarioError
 from uavtrack_msgs_py import conversions, diagnostics, markers, qos, topics
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
-from uavtrack_msgs_py.runtime import run_node
+from uavtrack_msgs_py.runtime import run_node, wait_for_acknowledgements
 from uavtrack_msgs_py.stamps import stamp_step
 
 NODE_PARAMETERS = ("min_estimate_subscribers", "absent_uavs")
@@ -370,7 +370,7 @@ class BaseStationNode(Node):
 
     def finish(self) -> None:
         if not self.done.done():
-            self.estimate_pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
+            wait_for_acknowledgements(self, [self.estimate_pub, self.diag_pub, self.viz_pub, *self.cmd_pubs], 2.0)
             rejected = ", ".join(f"{n} {reason}" for reason, n in self.rejected.items())
             self.get_logger().info(f"base station finished: {self.step} steps, "
                                    f"{self.counts['missing']} missing, {self.counts['late']} late, "

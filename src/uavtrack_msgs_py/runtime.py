@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import faulthandler
 import sys
-from typing import Callable
+import time
+from typing import Callable, Iterator
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.task import Future
 
 from uavtrack_core.scenario import ScenarioError
 
@@ -20,19 +23,52 @@ from uavtrack_core.scenario import ScenarioError
 EXIT_HANG_REPORT_S = 2.0
 
 
+def wait_for_acknowledgements(node, publishers, timeout_s: float) -> list[str]:
+    """Block until every reliable ``publishers``' samples are acknowledged by all matched readers, or
+    ``timeout_s`` in all has passed; the topics still unacknowledged (logged). A node calls it before it
+    exits: a writer destroyed with samples in flight loses them (the last step's markers were lost so)."""
+    deadline = time.monotonic() + timeout_s
+    pending = []
+    for publisher in publishers:
+        remaining = max(0.0, deadline - time.monotonic())
+        if not publisher.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9))):
+            pending.append(publisher.topic_name)
+    if pending:
+        node.get_logger().warn(f"exiting with samples not acknowledged within {timeout_s:g} s on {pending}")
+    return pending
+
+
 def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None) -> int:
     """Init rclpy, build the node, spin until it reports done (``node.done`` Future) or a signal."""
+    return run_nodes(lambda: iter([make_node()]), args)
+
+
+def run_nodes(make_nodes: Callable[[], Iterator], args=None) -> int:
+    """Init rclpy, build the nodes ``make_nodes()`` yields (one context, one executor: the composition
+    pattern), spin until every node with a ``done`` Future has completed it, or a signal.
+    Nodes built before one that fails to build are destroyed too."""
     rclpy.init(args=args if args is not None else sys.argv)
-    node = None
+    nodes: list = []
     code = 0
     try:
-        node = make_node()
+        for node in make_nodes():
+            nodes.append(node)
         executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        done = getattr(node, "done", None)
-        if done is not None:
-            executor.spin_until_future_complete(done)
-            code = int(done.result() or 0) if done.done() else 0
+        for node in nodes:
+            executor.add_node(node)
+        futures = [node.done for node in nodes if getattr(node, "done", None) is not None]
+        if futures:
+            all_done = Future()
+
+            def check(_future=None) -> None:
+                if not all_done.done() and all(f.done() for f in futures):
+                    all_done.set_result(max(int(f.result() or 0) for f in futures))
+
+            for future in futures:
+                future.add_done_callback(check)
+            check()
+            executor.spin_until_future_complete(all_done)
+            code = int(all_done.result() or 0) if all_done.done() else 0
         else:
             executor.spin()
     except ScenarioError as exc:
@@ -43,7 +79,7 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None) -> int:
     finally:
         # a node that hangs while closing says where (in its log) instead of waiting silently for SIGKILL
         faulthandler.dump_traceback_later(EXIT_HANG_REPORT_S, exit=False)
-        if node is not None:
+        for node in reversed(nodes):
             closing = getattr(node, "close", None)
             if closing is not None:
                 closing()

@@ -59,6 +59,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID for the run, used as given (default: a free one in 1..100, claimed "
                         "on this machine so concurrent runs never share one)")
+    p.add_argument("--uav-processes", type=int, default=None, metavar="K",
+                   help="host the N UAV nodes in K processes (each UAV still its own node /uavN/uav): K = N is "
+                        "one process per UAV (uavtrack-uav), K < N spreads them over K fleet processes "
+                        "(uavtrack-fleet, one DDS participant each) (default: N for N <= 4, else "
+                        "ceil(N / 32))")
     p.add_argument("--discovery-range", choices=("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT"), default="LOCALHOST",
                    help="ROS_AUTOMATIC_DISCOVERY_RANGE for the run's nodes")
     p.add_argument("--out", type=Path, default=None,
@@ -92,6 +97,9 @@ def configure(args):
             raise ScenarioError(f"--uavs must be at least 1 (N >= 1), got {args.uavs}", "uavs")
         if args.uavs != scenario.n_uavs:
             scenario = with_formation(scenario, args.uavs)
+    if args.uav_processes is not None and not 1 <= args.uav_processes <= scenario.n_uavs:
+        raise ScenarioError(f"--uav-processes must be in [1, N = {scenario.n_uavs}], got {args.uav_processes}",
+                            "uav-processes")
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise ScenarioError(f"--domain-id must be in [0, 232], got {args.domain_id}", "domain-id")
     for name in ("startup_timeout", "stall_timeout"):
@@ -111,15 +119,39 @@ def default_run_dir(scenario) -> Path:
     return Path("runs") / f"{stamp}_{scenario.controller}_seed{scenario.seed}"
 
 
-def node_commands(scenario, params_file: Path, run_dir: Path, expected_estimate_subscribers: int) -> list[Child]:
-    """The children of a run: sim, one uav per UAV, the base station."""
+def default_uav_processes(n_uavs: int) -> int:
+    """One process per UAV for small teams; beyond 4 UAVs, fleet processes of up to 32 UAVs each
+    (every process is a DDS participant: start-up, memory and the lockstep chain grow with their count)."""
+    return n_uavs if n_uavs <= 4 else math.ceil(n_uavs / 32)
+
+
+def uav_groups(n_uavs: int, processes: int) -> list[list[int]]:
+    """UAV indices 0..N-1 in ``processes`` contiguous blocks whose sizes differ by at most one."""
+    bounds = [round(j * n_uavs / processes) for j in range(processes + 1)]
+    return [list(range(bounds[j], bounds[j + 1])) for j in range(processes)]
+
+
+def node_commands(scenario, params_file: Path, run_dir: Path, expected_estimate_subscribers: int,
+                  uav_processes: int | None = None) -> list[Child]:
+    """The children of a run: sim, the UAV processes (one per UAV, or fleet processes), the base station."""
     py = sys.executable
     ros = ["--ros-args", "--params-file", str(params_file)]
     logs = run_dir / "logs"
+    n = scenario.n_uavs
+    k = default_uav_processes(n) if uav_processes is None else uav_processes
     children = [Child("sim", [py, "-m", "uavtrack_sim.node", *ros], logs / "sim.log")]
-    for i in range(scenario.n_uavs):
-        children.append(Child(f"uav{i + 1}", [py, "-m", "uavtrack_uav.node", *ros, "-r", f"__ns:=/uav{i + 1}",
-                                              "-p", "use_sim_time:=true"], logs / f"uav{i + 1}.log"))
+    if k == n:
+        for i in range(n):
+            children.append(Child(f"uav{i + 1}", [py, "-m", "uavtrack_uav.node", *ros, "-r", f"__ns:=/uav{i + 1}",
+                                                  "-p", "use_sim_time:=true"], logs / f"uav{i + 1}.log",
+                                  extra={"uavs": [i]}))
+    else:
+        for j, group in enumerate(uav_groups(n, k)):
+            name = f"fleet{j + 1}"
+            ids = ",".join(str(i + 1) for i in group)
+            children.append(Child(name, [py, "-m", "uavtrack_uav.fleet", *ros, "-r", f"uav_fleet:__node:={name}",
+                                         "-p", "use_sim_time:=true", "-p", f"uav_ids:=[{ids}]"],
+                                  logs / f"{name}.log", extra={"uavs": group}))
     children.append(Child("base_station", [py, "-m", "uavtrack_base.node", *ros, "-p", "use_sim_time:=true",
                                            "-p", f"min_estimate_subscribers:={expected_estimate_subscribers}"],
                           logs / "base_station.log"))
@@ -289,7 +321,7 @@ def run(args) -> int:
         collector = RunCollector(scenario, scenario.controller, scenario.seed)
         faultlog = FaultLog(scenario.n_uavs, scenario.dt)
         supervisor = Supervisor(scenario, faultlog, env, args.respawn, getattr(args, "kills", []),
-                                lambda text: print(text, file=sys.stderr))
+                                lambda text: print(text, file=sys.stderr), run_dir=run_dir)
         if not args.no_record:
             from .bag import BagRecorder
             recorder = BagRecorder(node, run_dir / "bag", custom_data={  # the bag alone suffices for analysis
@@ -302,7 +334,7 @@ def run(args) -> int:
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         # the estimate's subscribers: the sim, the monitor's gate and the recorder
-        children = node_commands(scenario, params_file, run_dir, 2 + (recorder is not None))
+        children = node_commands(scenario, params_file, run_dir, 2 + (recorder is not None), args.uav_processes)
         for child in children:
             child.start(env)
         last_progress, last_done = time.monotonic(), -1
@@ -467,6 +499,7 @@ def summarise(scenario, collector, outcome, wall, children, domain_id, run_dir, 
         "wall_s": wall,
         "real_time_factor": steps_completed * scenario.dt / wall if wall > 0 else None,
         "nodes": {c.name: {"pid": c.pid, "exit_code": c.poll(), "killed": c.killed} for c in children},
+        "uav_processes": {c.name: [f"uav{i + 1}" for i in c.extra["uavs"]] for c in children if c.extra.get("uavs")},
         "failed_node": outcome["failed_node"],
         "removed_shm_segments": removed,
         "params_file": "params.yaml",

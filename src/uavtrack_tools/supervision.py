@@ -25,11 +25,14 @@ from __future__ import annotations
 import math
 import re
 import signal
+from pathlib import Path
 
 import numpy as np
 
+from uavtrack_core.files import write_atomic
+
 MAX_RESPAWNS = 3
-KILL_SPEC = re.compile(r"^(sim|base_station|uav[1-9][0-9]*)@([0-9]+)$")
+KILL_SPEC = re.compile(r"^(sim|base_station|uav[1-9][0-9]*|fleet[1-9][0-9]*)@([0-9]+)$")
 
 
 class FatalNodeDeath(RuntimeError):
@@ -42,7 +45,8 @@ def parse_kill(spec: str, n_uavs: int, steps: int) -> tuple[str, int]:
     """``"uav2@100"`` -> ``("uav2", 100)``; ValueError with the allowed form otherwise."""
     m = KILL_SPEC.match(spec)
     if not m:
-        raise ValueError(f"--kill {spec!r}: expected NODE@STEP with NODE one of sim, base_station, uav1..uav{n_uavs}")
+        raise ValueError(f"--kill {spec!r}: expected NODE@STEP with NODE one of sim, base_station, uav1..uav{n_uavs} "
+                         f"(the process hosting that UAV), fleetK (a fleet process)")
     name, step = m.group(1), int(m.group(2))
     if name.startswith("uav") and int(name[3:]) > n_uavs:
         raise ValueError(f"--kill {spec!r}: there are only {n_uavs} UAVs")
@@ -51,23 +55,41 @@ def parse_kill(spec: str, n_uavs: int, steps: int) -> tuple[str, int]:
     return name, step
 
 
-def resume_arguments(collector, index: int, done: int) -> list[str] | None:
-    """``-p resume_*`` arguments from UAV ``index``'s last odometry seen; ``[]`` (a fresh start) if the
-    run has not passed step 0; None if it has and no odometry was seen."""
+def resume_parameters(collector, index: int, done: int) -> dict | None:
+    """UAV ``index``'s ``resume_*`` parameters from its last odometry seen; ``{}`` (a fresh start) if it
+    was seen only at step 0, or not at all while the run has not passed step 0; None if it cannot resume."""
     have = np.flatnonzero(np.isfinite(collector.headings[:, index]))
     if have.size == 0:
-        return [] if done <= 0 else None
+        return {} if done <= 0 else None
     step = int(have[-1])
     x, y = (float(v) for v in collector.positions[step, index])
     heading = float(collector.headings[step, index])
     if step == 0 or not all(math.isfinite(v) for v in (x, y, heading)):
-        return [] if step == 0 else None
-    return ["-p", f"resume_step:={step}", "-p", f"resume_x:={x!r}", "-p", f"resume_y:={y!r}",
-            "-p", f"resume_heading:={heading!r}"]
+        return {} if step == 0 else None
+    return {"resume_step": step, "resume_x": x, "resume_y": y, "resume_heading": heading}
+
+
+def write_resume_file(path: Path, resumes: dict[int, dict]) -> Path:
+    """A params file with one node-specific section ``/uavK/uav`` per resuming UAV (index -> parameters)."""
+    def write(stream):
+        stream.write("# resume parameters of a respawned UAV process (written by run_system)\n")
+        for index, parameters in sorted(resumes.items()):
+            if parameters:
+                stream.write(f"/uav{index + 1}/uav:\n  ros__parameters:\n")
+                for name, value in parameters.items():
+                    stream.write(f"    {name}: {value!r}\n")
+    return write_atomic(path, write)
+
+
+def hosted_uavs(child) -> list[int]:
+    """The UAV indices a child process hosts (empty: the sim or the base)."""
+    return child.extra.get("uavs", [])
 
 
 class Supervisor:
-    def __init__(self, scenario, faultlog, env: dict, respawn: bool, kills: list[tuple[str, int]], log):
+    def __init__(self, scenario, faultlog, env: dict, respawn: bool, kills: list[tuple[str, int]], log,
+                 run_dir: Path | None = None):
+        self.run_dir = run_dir
         self.scenario, self.faultlog, self.env = scenario, faultlog, env
         self.respawn, self.kills = respawn, list(kills)
         self.log = log
@@ -80,8 +102,9 @@ class Supervisor:
         for name, step in list(self.kills):
             if done >= step:
                 self.kills.remove((name, step))
+                uav = int(name[3:]) - 1 if name.startswith("uav") else None
                 for child in children:
-                    if child.name == name and child.alive():
+                    if (child.name == name or uav in hosted_uavs(child)) and child.alive():
                         child.signal(signal.SIGKILL)
                         self.faultlog.add(done, "killed_on_request", name, f"SIGKILL (--kill {name}@{step})",
                                           pid=child.pid)
@@ -96,8 +119,8 @@ class Supervisor:
                 continue
             self.handled.add((child.name, child.pid))
             step = max(done, 0)
-            if child.name.startswith("uav"):
-                self.uav_died(child, code, done, collector)
+            if hosted_uavs(child):
+                self.uav_process_died(child, code, done, collector)
             elif done < 0:
                 reason = f"node {child.name} (pid {child.pid}) exited with code {code} during start-up"
                 self.faultlog.add(step, "node_died", child.name, "run stopped", exit_code=code, pid=child.pid,
@@ -113,30 +136,47 @@ class Supervisor:
                 self.faultlog.add(step, "node_died", child.name, "run stopped", exit_code=code, pid=child.pid)
                 raise FatalNodeDeath(reason, child.name)
 
-    def uav_died(self, child, code: int, done: int, collector) -> None:
-        index = int(child.name[3:]) - 1
+    def uav_process_died(self, child, code: int, done: int, collector) -> None:
+        """A process of UAV nodes died: its UAVs are lost (absent if before the first estimate), or the
+        process is restarted (``--respawn``) with each UAV resuming from its last odometry seen."""
+        indices = hosted_uavs(child)
         pid = child.pid
         step = max(done, 0)
         when = "during start-up" if done < 0 else f"after step {step}"
+        names = ", ".join(f"uav{i + 1}" for i in indices)
+        startup = {"during_startup": True} if done < 0 else {}
+        process = {"process": child.name} if child.name != f"uav{indices[0] + 1}" or len(indices) > 1 else {}
         count = self.respawns.get(child.name, 0)
-        args = resume_arguments(collector, index, done) if self.respawn and count < MAX_RESPAWNS else None
-        if args is None:
+        resumes = None
+        if self.respawn and count < MAX_RESPAWNS:
+            resumes = {i: resume_parameters(collector, i, done) for i in indices}
+            if any(r is None for r in resumes.values()):
+                resumes = None
+        if resumes is None:
             if done < 0:
-                self.absent.add(index)
-            self.faultlog.add(step, "node_died", child.name, "tracking with the remaining UAVs"
-                              + (" (the base starts without it)" if done < 0 else ""), exit_code=code, pid=pid,
-                              **({"during_startup": True} if done < 0 else {}))
-            self.log(f"run_system: node {child.name} (pid {pid}) exited with code {code} {when}; "
-                     f"continuing without it")
+                self.absent.update(indices)
+            for i in indices:
+                self.faultlog.add(step, "node_died", f"uav{i + 1}", "tracking with the remaining UAVs"
+                                  + (" (the base starts without it)" if done < 0 else ""), exit_code=code, pid=pid,
+                                  **process, **startup)
+            self.log(f"run_system: process {child.name} (pid {pid}, {names}) exited with code {code} {when}; "
+                     f"continuing without {'it' if len(indices) == 1 else 'them'}")
             return
         base_argv = child.extra.setdefault("argv", list(child.argv))
-        child.argv = base_argv + args
+        extra = []
+        if any(resumes.values()):
+            resume_dir = (self.run_dir or Path(".")) / "respawn"
+            extra = ["--params-file", str(write_resume_file(resume_dir / f"{child.name}_{count + 1}.yaml", resumes))]
+        child.argv = base_argv + extra
         child.extra.setdefault("previous", []).append({"pid": pid, "exit_code": code, "after_step": step})
         child.start(self.env)
         child.restarts += 1
         self.respawns[child.name] = count + 1
-        how = f"resuming after step {args[1].split(':=')[1]}" if args else "starting afresh from its initial state"
-        self.faultlog.add(step, "node_died", child.name, f"respawned as pid {child.pid}, {how}",
-                          exit_code=code, pid=pid, **({"during_startup": True} if done < 0 else {}))
-        self.log(f"run_system: node {child.name} (pid {pid}) exited with code {code} {when}; "
-                 f"respawned (pid {child.pid}) {how}")
+        for i in indices:
+            resume = resumes[i]
+            how = (f"resuming after step {resume['resume_step']}" if resume
+                   else "starting afresh from its initial state")
+            self.faultlog.add(step, "node_died", f"uav{i + 1}", f"respawned as pid {child.pid}, {how}",
+                              exit_code=code, pid=pid, **process, **startup)
+        self.log(f"run_system: process {child.name} (pid {pid}, {names}) exited with code {code} {when}; "
+                 f"respawned (pid {child.pid})")

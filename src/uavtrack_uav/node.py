@@ -40,16 +40,18 @@ from uavtrack_msgs_py import conversions, diagnostics, qos, topics
 from uavtrack_uav.failsafe import HOLD, step_heading
 from uavtrack_uav.faults import FaultInjector
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
-from uavtrack_msgs_py.runtime import run_node
+from uavtrack_msgs_py.runtime import run_node, wait_for_acknowledgements
 
 
 RESUME_PARAMETERS = ("resume_step", "resume_x", "resume_y", "resume_heading")
 
 
 class UavNode(Node):
-    def __init__(self):
-        super().__init__("uav")
-        self.scenario = declare_scenario_parameters(self, extra_known=("uav_id",) + RESUME_PARAMETERS)
+    def __init__(self, namespace: str | None = None):
+        """``namespace`` ``/uavK`` when hosted in a fleet process; standalone, ``-r __ns:=/uavK`` sets it."""
+        super().__init__("uav", namespace=namespace)
+        # uav_ids: the fleet container's parameter, seen by every node of its process when given with -p
+        self.scenario = declare_scenario_parameters(self, extra_known=("uav_id", "uav_ids") + RESUME_PARAMETERS)
         sc = self.scenario
         from_ns = topics.uav_index_from_namespace(self.get_namespace())
         uav_id = declare_checked(self, "uav_id", (from_ns + 1) if from_ns is not None else 1, ParameterDescriptor(
@@ -205,9 +207,7 @@ class UavNode(Node):
 
     def finish(self) -> None:
         if not self.done.done():
-            import rclpy.duration
-            self.meas_pub.wait_for_all_acked(rclpy.duration.Duration(seconds=1.0))
-            self.odom_pub.wait_for_all_acked(rclpy.duration.Duration(seconds=1.0))
+            wait_for_acknowledgements(self, [self.meas_pub, self.odom_pub, self.diag_pub], 2.0)
             counts = self.counts(False)
             self.get_logger().info(f"UAV {self.index + 1} finished: {self.agent.step_index} steps, "
                                    f"{self.agent.clamped_commands} commands clamped, {self.late_commands} late, "

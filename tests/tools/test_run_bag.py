@@ -230,3 +230,14 @@ def test_introspection_of_a_live_run(ros_env, processes, tmp_path):
                  "  Liveliness: AUTOMATIC"):
         assert line in publisher, info.stdout
     assert run.interrupt(signal.SIGINT, timeout=60) == 130, run.output
+
+
+def test_node_list_shows_every_uav_node_of_a_fleet_run(ros_env, processes, tmp_path):
+    """UAV nodes hosted in fleet processes are nodes of their own, as listed by ``uavtrack node list``."""
+    run = processes(run_system_args(ros_env, tmp_path / "fleet", "--uavs", 4, "--uav-processes", 2, "--mode",
+                                    "realtime", "--rate", 20, "--steps", 600, "--no-plots", "--no-record"), ros_env)
+    run.wait_for(progress_at_least(0, 600), timeout=90)
+    want = ["/base_station", "/fleet1", "/fleet2", "/run_system", "/sim"] + [f"/uav{i}/uav" for i in range(1, 5)]
+    nodes = run_uavtrack_until(["node", "list"], ros_env, lambda r: sorted(r.stdout.split()) == want)
+    assert nodes.returncode == 0 and sorted(nodes.stdout.split()) == want, nodes
+    assert run.interrupt(signal.SIGINT, timeout=60) == 130, run.output

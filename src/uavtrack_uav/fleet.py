@@ -1,0 +1,61 @@
+"""``uavtrack-fleet``: several UAV nodes in one process (the ROS 2 composition pattern).
+
+Each UAV stays its own node ``/uavK/uav`` with its own parameters, logger, topics
+and diagnostics, exactly as ``uavtrack-uav`` in namespace ``/uavK``; they share one
+rclpy context (one DDS participant) and one executor. A container node
+``/uav_fleet`` (rename it with ``-r uav_fleet:__node:=NAME``) holds the read-only
+parameter ``uav_ids``, the UAVs it hosts:
+
+    uavtrack-fleet --ros-args --params-file P -p use_sim_time:=true -p uav_ids:=[1,2,3]
+
+Node-specific sections of a params file (``/uav2/uav: ros__parameters: ...``) reach
+one UAV only (the orchestrator's respawn uses them for ``resume_*``). The process
+exits when every UAV has finished; it exits 2 naming the parameter if ``uav_ids``
+is missing, repeats an id or names a UAV the scenario does not have.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from uavtrack_core.scenario import ScenarioError
+from uavtrack_msgs_py.parameters import declare_checked
+from uavtrack_msgs_py.runtime import run_nodes
+from uavtrack_uav.node import UavNode
+
+CONTAINER_NAME = "uav_fleet"
+
+
+def hosted_ids(container: Node) -> list[int]:
+    """The container's ``uav_ids``: distinct positive integers (the UAV nodes check them against N)."""
+    ids = declare_checked(container, "uav_ids", Parameter.Type.INTEGER_ARRAY, ParameterDescriptor(
+        name="uav_ids", type=ParameterType.PARAMETER_INTEGER_ARRAY, read_only=True,
+        description="the UAVs this process hosts, one node /uavK/uav each",
+        additional_constraints="non-empty integer array of distinct UAV ids in [1, N]"))
+    ids = list(ids or [])
+    if not ids:
+        raise ScenarioError("parameter 'uav_ids' is required: the UAVs to host, e.g. -p uav_ids:=[1,2,3]", "uav_ids")
+    if len(set(ids)) != len(ids) or min(ids) < 1:
+        raise ScenarioError(f"parameter 'uav_ids' must list distinct UAV ids >= 1, got {ids}", "uav_ids")
+    return ids
+
+
+def fleet_nodes():
+    container = Node(CONTAINER_NAME)
+    yield container
+    ids = hosted_ids(container)
+    container.get_logger().info(f"hosting UAVs {ids} in one process")
+    for uav_id in ids:
+        yield UavNode(namespace=f"/uav{uav_id}")
+
+
+def main(args=None) -> int:
+    return run_nodes(fleet_nodes, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
