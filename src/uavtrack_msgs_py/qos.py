@@ -30,3 +30,11 @@ CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=CONTROL_DEPTH,
 CLOCK = CONTROL
 DIAGNOSTICS = CONTROL
 VISUALIZATION = CONTROL
+
+
+def of_topic(name: str) -> QoSProfile:
+    """The QoS the publishers of the graph's topic ``name`` offer (absolute name, as ``topics.all_topics``)."""
+    from . import topics
+
+    special = {topics.CLOCK: CLOCK, topics.DIAGNOSTICS: DIAGNOSTICS, topics.VISUALIZATION: VISUALIZATION}
+    return special.get(name, CONTROL)

@@ -8,6 +8,7 @@ SIGINT and SIGTERM into a clean shutdown, so no Fast DDS segment is left behind.
 from __future__ import annotations
 
 import faulthandler
+import os
 import sys
 import time
 from typing import Callable, Iterator
@@ -38,12 +39,32 @@ def wait_for_acknowledgements(node, publishers, timeout_s: float) -> list[str]:
     return pending
 
 
-def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None) -> int:
+#: ``UAVTRACK_EXECUTOR``: ``events`` rclpy's EventsExecutor, ``single`` SingleThreadedExecutor
+EXECUTORS = ("events", "single")
+
+
+def make_executor(default: str = "events"):
+    """The nodes' executor (``UAVTRACK_EXECUTOR`` overrides a default of ``events``). rclpy 7.1's experimental
+    EventsExecutor dispatches from the middleware's events instead of rebuilding a wait set on every
+    wake-up, where SingleThreadedExecutor spent about half of the base's and the UAVs' CPU (py-spy,
+    32 UAVs). It cannot call a subscription callback that takes the message info, nor a raw one
+    ("SystemError: null argument to internal routine"): no node takes either (the orchestrator's
+    recorder does, and polls its own SingleThreadedExecutor)."""
+    kind = os.environ.get("UAVTRACK_EXECUTOR", default) if default == "events" else default
+    if kind not in EXECUTORS:
+        raise ScenarioError(f"UAVTRACK_EXECUTOR must be one of {', '.join(EXECUTORS)}, got {kind!r}", "UAVTRACK_EXECUTOR")
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, executor: str = "events") -> int:
     """Init rclpy, build the node, spin until it reports done (``node.done`` Future) or a signal."""
-    return run_nodes(lambda: iter([make_node()]), args)
+    return run_nodes(lambda: iter([make_node()]), args, executor)
 
 
-def run_nodes(make_nodes: Callable[[], Iterator], args=None) -> int:
+def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor: str = "events") -> int:
     """Init rclpy, build the nodes ``make_nodes()`` yields (one context, one executor: the composition
     pattern), spin until every node with a ``done`` Future has completed it, or a signal.
     Nodes built before one that fails to build are destroyed too."""
@@ -53,7 +74,7 @@ def run_nodes(make_nodes: Callable[[], Iterator], args=None) -> int:
     try:
         for node in make_nodes():
             nodes.append(node)
-        executor = SingleThreadedExecutor()
+        executor = make_executor(executor)
         for node in nodes:
             executor.add_node(node)
         futures = [node.done for node in nodes if getattr(node, "done", None) is not None]
@@ -67,7 +88,9 @@ def run_nodes(make_nodes: Callable[[], Iterator], args=None) -> int:
             for future in futures:
                 future.add_done_callback(check)
             check()
-            executor.spin_until_future_complete(all_done)
+            while not all_done.done() and rclpy.ok():
+                # a finite timeout: the EventsExecutor's wait on an infinite deadline never returns
+                executor.spin_until_future_complete(all_done, timeout_sec=1.0)
             code = int(all_done.result() or 0) if all_done.done() else 0
         else:
             executor.spin()

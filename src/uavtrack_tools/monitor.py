@@ -51,6 +51,7 @@ class RunCollector:
         self.last_filter_values: dict[str, str] = {}
         self.last_diagnostics: DiagnosticArray | None = None
         self.stale_seen: dict[int, int] = {}      # UAV index -> first step the base marked it stale
+        self._deferred: list[tuple[str, bytes, type]] = []   # (topic, CDR bytes, type) not yet decoded
         self.estimates_received = 0
         self.last_estimate_step = -1
         self._contiguous = -1          # steps_completed, kept up to date by on_estimate
@@ -66,6 +67,17 @@ class RunCollector:
         handler = self.handlers.get(topic)
         if handler is not None:
             handler(message)
+
+    def defer(self, topic: str, data: bytes, msg_type) -> None:
+        """Take one serialized message of ``topic`` now and decode it only when the arrays are read
+        (``sync``): the run's loop needs the estimate and diagnostics live, the rest only at the end."""
+        self._deferred.append((topic, data, msg_type))
+
+    def sync(self) -> None:
+        """Decode every deferred message into the arrays (in arrival order)."""
+        deferred, self._deferred = self._deferred, []
+        for topic, data, msg_type in deferred:
+            self.feed(topic, deserialize_message(data, msg_type))
 
     def _valid(self, k: int) -> bool:
         return 0 <= k <= self.scenario.steps
@@ -124,6 +136,7 @@ class RunCollector:
 
     def run(self, steps: int | None = None) -> Run:
         """The run up to ``steps`` (default: the steps completed), as the core's Run."""
+        self.sync()
         t = self.steps_completed if steps is None else steps
         sl = slice(0, t + 1)
         return Run(controller=self.controller, seed=self.seed, dt=self.dt,
@@ -155,7 +168,10 @@ class RunMonitor:
             types[topics.uav_topic(i, topics.UAV_MEASUREMENT)] = Vector3Stamped
             types[topics.uav_topic(i, topics.UAV_CMD_HEADING)] = QuaternionStamped
         for name, msg_type in types.items():
-            self.consume(name, msg_type, collector.handlers[name])
+            if recorder is not None and name != topics.DIAGNOSTICS:   # decoded when read, not on arrival
+                recorder.listen(name, lambda data, name=name, msg_type=msg_type: collector.defer(name, data, msg_type))
+            else:
+                self.consume(name, msg_type, collector.handlers[name])
 
     def consume(self, topic: str, msg_type, handler) -> None:
         """Call ``handler(message)`` for every message of ``topic``."""

@@ -198,15 +198,22 @@ class Interrupted(Exception):
 POLL_PERIOD_S = 0.01
 
 
-def handle_ready(executor) -> None:
-    """Run every callback of ``executor`` that is ready now, without waiting.
+#: at most this long in one ``handle_ready``: with many UAVs messages arrive faster than a round takes,
+#: and the loop must still get back to supervising the children and noticing progress
+HANDLE_BUDGET_S = 0.05
+
+
+def handle_ready(executor, budget_s: float = HANDLE_BUDGET_S) -> None:
+    """Run the callbacks of ``executor`` that are ready now, without waiting, for at most ``budget_s``.
 
     One round of rclpy's ``wait_for_ready_callbacks(timeout_sec=0)`` takes at most one message per
-    subscription and then raises TimeoutException; rounds repeat until one finds nothing."""
+    subscription and then raises TimeoutException; rounds repeat until one finds nothing or the
+    budget is spent (what is left waits in the subscriptions' queues for the next call)."""
     from rclpy.executors import TimeoutException
 
+    deadline = time.monotonic() + budget_s
     handled = True
-    while handled:
+    while handled and time.monotonic() < deadline:
         handled = False
         try:
             while True:
@@ -216,6 +223,34 @@ def handle_ready(executor) -> None:
                 handled = True
         except TimeoutException:
             pass
+
+
+def take_messages(node, budget_s: float = HANDLE_BUDGET_S) -> int:
+    """Take the queued messages of every subscription of ``node`` and call its callback, directly
+    (rcl take, as rclpy's executor does for one message), for at most ``budget_s``; the count taken.
+
+    No wait set is built: with ~100 subscriptions (32 UAVs) rebuilding it for every round of
+    ``handle_ready`` was a third of this process's CPU (py-spy)."""
+    from rclpy.subscription import Subscription
+
+    deadline = time.monotonic() + budget_s
+    taken = 0
+    for subscription in list(node.subscriptions):
+        with subscription.handle:
+            while time.monotonic() < deadline:
+                item = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+                if item is None:
+                    break
+                if subscription._callback_type is Subscription.CallbackType.MessageOnly:
+                    subscription.callback(item[0])
+                else:
+                    subscription.callback(*item)
+                taken += 1
+    return taken
+
+
+#: how often the executor runs the timers, services and clients (the subscriptions are taken directly)
+EXECUTOR_PERIOD_S = 0.05
 
 
 class AbsentNotifier:
@@ -283,11 +318,17 @@ def run(args) -> int:
     def on_signal(signum, _frame):
         signals_received.append(signal.Signals(signum).name)
 
+    executor_due = [0.0]
+
     def poll(period: float = POLL_PERIOD_S) -> None:
-        """Handle every callback that is ready, then sleep ``period``. Polling, not waking per message:
-        rclpy rebuilds its wait set on every wake-up (about 40 entities here), which cost this process
-        a whole core in lockstep; polled, the messages of a step are taken in one or two rounds."""
-        handle_ready(executor)
+        """Take every queued message, run the timers and services every ``EXECUTOR_PERIOD_S``, then sleep
+        ``period``. Polling, not waking per message: rclpy rebuilds its wait set on every wake-up (about
+        40 entities with 2 UAVs, 300 with 32), which cost this process a whole core in lockstep."""
+        take_messages(node)
+        now = time.monotonic()
+        if now >= executor_due[0]:
+            executor_due[0] = now + EXECUTOR_PERIOD_S
+            handle_ready(executor, budget_s=0.01)
         if not signals_received:
             time.sleep(period)
         if signals_received:
@@ -313,7 +354,7 @@ def run(args) -> int:
     node = executor = recorder = None
     monitor = collector = faultlog = None
     progress = Progress(scenario.steps, enabled=not args.quiet)
-    timings: dict[str, float] = {"started_s": 0.0}   # seconds since the command started
+    timings: dict[str, float] = {"started_s": 0.0, "started_unix_s": time.time() - (time.monotonic() - t_start)}
     run_started = None
     try:
         rclpy.init(args=[], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
@@ -327,6 +368,12 @@ def run(args) -> int:
             recorder = BagRecorder(node, run_dir / "bag", custom_data={  # the bag alone suffices for analysis
                 "uavtrack.scenario": params_file.read_text(), "uavtrack.controller": scenario.controller,
                 "uavtrack.seed": str(scenario.seed)})
+        if recorder is not None:
+            # the contract's topics are subscribed before any node starts: matching overlaps their start-up
+            from uavtrack_msgs_py import qos as ros_qos
+            for name, type_name in ros_topics.all_topics(scenario.n_uavs).items():
+                recorder.expect(name, type_name, ros_qos.of_topic(name))
+            recorder.start()
         monitor = RunMonitor(node, collector, recorder)
         monitor.absent = supervisor.absent      # one set: a UAV lost during start-up is not expected
         absent_notifier = AbsentNotifier(node, lambda text: print(text, file=sys.stderr))
@@ -345,8 +392,6 @@ def run(args) -> int:
                 # every publisher is visible from here: start recording
                 graph_visible = True
                 timings["graph_visible_s"] = time.monotonic() - t_start
-                if recorder is not None:
-                    recorder.start()
             if graph_visible and not gate_open and not monitor.unmatched():
                 # every publisher has matched this process's subscriptions: let the base start
                 monitor.open_gate()

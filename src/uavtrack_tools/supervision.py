@@ -58,6 +58,7 @@ def parse_kill(spec: str, n_uavs: int, steps: int) -> tuple[str, int]:
 def resume_parameters(collector, index: int, done: int) -> dict | None:
     """UAV ``index``'s ``resume_*`` parameters from its last odometry seen; ``{}`` (a fresh start) if it
     was seen only at step 0, or not at all while the run has not passed step 0; None if it cannot resume."""
+    collector.sync()
     have = np.flatnonzero(np.isfinite(collector.headings[:, index]))
     if have.size == 0:
         return {} if done <= 0 else None

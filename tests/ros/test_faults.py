@@ -44,6 +44,14 @@ def write_config(path: Path, text: str) -> Path:
     return path
 
 
+def bag_steps(out: Path, topic: str) -> list[int]:
+    """The steps of ``topic``'s messages in the run's bag (from their header stamps)."""
+    from uavtrack_msgs_py.stamps import stamp_step
+    from uavtrack_tools.bag import read_bag
+
+    return [stamp_step(m.message.header.stamp, 1.0) for m in read_bag(out / "bag", topics=[topic])]
+
+
 def faults_of(summary, kind):
     return [f for f in summary["faults"] if f["kind"] == kind]
 
@@ -60,10 +68,14 @@ def test_a_dead_uav_is_tracked_without_and_marked_stale(ros_env, tmp_path):
     died = faults_of(s, "node_died")
     assert [(f["node"], f["exit_code"]) for f in died] == [("uav2", -9)]
     assert s["nodes"]["uav2"]["exit_code"] == -9
-    # stale within 2 steps of its last report, and never used again
+    # stale within 2 steps of its last report (the bag's last odometry: a UAV killed between its odometry
+    # and its measurement of a step has reported that step without a measurement), and never used again
     last_used = s["uav_last_used_step"]["uav2"]
     assert 100 <= last_used < 300
-    assert s["stale_uavs"]["uav2"] <= last_used + 2
+    last_report = max(bag_steps(out, "/uav2/odom"))
+    gated = set(s["gated_steps"].get("uav2", []))
+    assert last_used <= last_report and all(k in gated for k in range(last_used + 1, last_report))
+    assert s["stale_uavs"]["uav2"] <= last_report + 2
     assert [f["node"] for f in faults_of(s, "uav_stale")] == ["uav2"]
     assert s["uav_last_used_step"]["uav1"] == s["uav_last_used_step"]["uav3"] == s["uav_last_used_step"]["uav4"] == 300
     clean = simulate(with_formation(load_scenario(), 4), steps=300, seed=0).position_errors()[-1]

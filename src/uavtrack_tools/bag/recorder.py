@@ -6,6 +6,12 @@ publisher, with reliability/durability adapted to the publishers' offers (so lat
 messages of transient_local publishers are captured). Log time is the node's clock at
 reception (sim time when the node has ``use_sim_time``); publish time is the DDS source
 timestamp from the message info, as rosbag2 records ``send_timestamp``.
+
+Topics known in advance (``expect``) are subscribed as soon as the recording starts,
+with the QoS their publishers will offer, before any publisher exists: matching then
+overlaps the publishers' own start-up (subscribing only once a publisher was
+discovered cost 8 s of matching at start-up with 32 UAVs). Such a topic's channel is
+registered with its first message, with the offers of the publishers discovered by then.
 """
 
 from __future__ import annotations
@@ -61,6 +67,7 @@ class BagRecorder:
         self._listeners: dict[str, list[Callable[[bytes], None]]] = {}
         self._timer = None
         self._last_flush = 0.0
+        self._expected: dict[str, tuple[str, object]] = {}
 
     def _absolute(self, topic: str) -> str:
         return topic if topic.startswith("/") else f"/{topic}"
@@ -80,11 +87,43 @@ class BagRecorder:
         self.writer = BagWriter(self.output_dir, compression=self.compression, chunk_size=self.chunk_size,
                                 custom_data=self.custom_data)
         self._last_flush = time.monotonic()
+        for topic, (type_name, profile) in self._expected.items():
+            self._subscribe_expected(topic, type_name, profile)
         self.discover()
         # steady time: with use_sim_time a node-clock timer would not fire until /clock moves
         self._timer = self.node.create_timer(self.discovery_period, self._tick,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         return self
+
+    def expect(self, topic: str, type_name: str, offered_qos) -> None:
+        """Subscribe to ``topic`` (of ``type_name``, whose publishers offer ``offered_qos``) as soon as
+        the recording starts, without waiting for a publisher to be discovered."""
+        self._expected[self._absolute(topic)] = (type_name, offered_qos)
+        if self.writer is not None:
+            self._subscribe_expected(self._absolute(topic), type_name, offered_qos)
+
+    def _subscribe_expected(self, topic: str, type_name: str, offered_qos) -> None:
+        if topic in self._subscriptions:
+            return
+        msg_type = message_class(type_name)
+        qos = adapted_subscription_qos([offered_qos], depth=self.queue_depth)
+        write = self._writer_callback(topic)
+        registered = []
+
+        def on_message(data, info):
+            if not registered:   # the channel, with the offers of the publishers discovered by now
+                publishers = self.node.get_publishers_info_by_topic(topic)
+                offered = [profile_to_dict(p.qos_profile) for p in publishers] or [profile_to_dict(offered_qos)]
+                own = self.node.get_subscriptions_info_by_topic(topic)
+                type_hash = str((publishers or own)[0].topic_type_hash) if (publishers or own) else ""
+                self.writer.add_topic(topic, type_name, offered, "" if type_hash == "INVALID" else type_hash)
+                registered.append(True)
+            write(data, info)
+
+        self._subscriptions[topic] = self.node.create_subscription(msg_type, topic, on_message, qos, raw=True)
+        self._callbacks[topic] = on_message
+        if self.on_subscribed is not None:
+            self.on_subscribed(topic, type_name, qos)
 
     def listen(self, topic: str, callback: Callable[[bytes], None]) -> None:
         """Also hand every recorded message of ``topic`` (its CDR bytes) to ``callback``, after writing it:

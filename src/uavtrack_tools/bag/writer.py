@@ -80,6 +80,7 @@ class BagWriter:
         self._first_ns: int | None = None
         self._last_ns: int | None = None
         self.closed = False
+        self._metadata_stale = False
         write_metadata(self.bag_dir, self.summary())
 
     @property
@@ -104,7 +105,9 @@ class BagWriter:
                 topic=name, message_encoding="cdr", schema_id=self._schemas[type_name], metadata=metadata)
             self._topics[name] = TopicRecord(name, type_name, profiles, type_description_hash)
             self._sequence[name] = 0
-            write_metadata(self.bag_dir, self._summary_locked())
+            # the early metadata (topics, for reindex after a kill) is rewritten at the next flush, once
+            # for every topic registered since: per topic it cost O(topics) YAML each, 10 s for 100 topics
+            self._metadata_stale = True
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Append one serialized message of a registered topic."""
@@ -125,12 +128,18 @@ class BagWriter:
         with self._lock:
             if not self.closed:
                 self._mcap.flush()
+                if self._metadata_stale:
+                    self._metadata_stale = False
+                    write_metadata(self.bag_dir, self._summary_locked(counts=False))
 
-    def _summary_locked(self) -> BagSummary:
+    def _summary_locked(self, counts: bool = True) -> BagSummary:
+        """The bag's summary; ``counts=False``: the early metadata, topics without counts (until close,
+        the counts live in the MCAP file, and ``reindex`` rebuilds them after a kill)."""
         first = self._first_ns or 0
         return BagSummary(
             file_name=self.file_name,
-            topics=[TopicRecord(t.name, t.type, t.offered_qos_profiles, t.type_description_hash, t.message_count)
+            topics=[TopicRecord(t.name, t.type, t.offered_qos_profiles, t.type_description_hash,
+                                t.message_count if counts else 0)
                     for t in self._topics.values()],
             starting_time_ns=first,
             duration_ns=(self._last_ns - first) if self._last_ns is not None else 0,
