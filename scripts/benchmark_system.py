@@ -1,17 +1,26 @@
 #!/usr/bin/env python3
-"""System benchmark: the ROS 2 graph end to end (figures, not assertions).
+"""System benchmark: the ROS 2 graph end to end, against the messaging limit (figures, not assertions).
 
-1. The 900-step paper scenario in lockstep, N=2: wall time from command start to
-   summary (goal <= 10 s), and steps/s of the loop (from the bag's publication
-   times of /target/estimate).
-2. Realtime at dt = 0.1 s (dt = 1 s at rate 10): latency from a measurement's
-   publication to the base's command for the next step, p50 and p99 (goal p99
-   <= 10 ms), from the DDS source timestamps in the bag.
-3. N=8 lockstep steps/s.
-4. Peak memory of all processes of the lockstep run together (sum of RSS over
-   the process tree, sampled every 50 ms; the peak of that sum).
+For each team size N and process layout (``--uav-processes K``: K = N one process per UAV, K < N
+fleet processes), in the same run and interleaved (``--repeat`` rounds, medians reported):
 
-Usage: scripts/benchmark_system.py [--json OUT] [--steps 900] [--realtime-steps 300]
+* the real system: ``run_system.py --uavs N --uav-processes K`` in lockstep, no plots: command to
+  first estimate, loop steps/s (first to last estimate), CPU seconds per step for each process kind
+  (sim, uav processes, base, orchestrator; total and per process), the peak of the RSS summed over
+  every process;
+* the bare loop (``scripts/bare_loop.py``): the same topics, types, QoS, per-step traffic, handshake,
+  executor and process layout with no tracking work, no orchestrator and no recorder; the system's
+  loop rate as a ratio of it.
+
+Plus ``make run`` as a user runs it (N = 2, 900 steps, bag and plots): command to summary; and
+realtime at N = 32, rate 10, 300 steps: missing and late measurements, p99 latency from a step's last
+measurement to the next commands (publication times from the bag, and the base's own arrival-based
+figure).
+
+CPU and RSS come from /proc, sampled every 50 ms over the process tree (a process's CPU is its last
+sample before it exits: up to 50 ms of it may be missed).
+
+Usage: scripts/benchmark_system.py [--json OUT] [--repeat 3] [--sizes 2,8,32,64] [--quick]
 """
 
 from __future__ import annotations
@@ -19,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -28,130 +38,250 @@ from pathlib import Path
 
 import numpy as np
 
-from uavtrack_core.files import write_json_atomic
-
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from uavtrack_core.files import write_json_atomic  # noqa: E402
+
 RUN_SYSTEM = ROOT / "scripts" / "run_system.py"
+BARE_LOOP = ROOT / "scripts" / "bare_loop.py"
+TICKS = os.sysconf("SC_CLK_TCK")
+PAGE = os.sysconf("SC_PAGE_SIZE")
 
 
-def process_tree_rss(root_pid: int) -> int:
-    """Sum of resident set sizes (bytes) of ``root_pid`` and all its descendants."""
-    children: dict[int, list[int]] = {}
-    rss: dict[int, int] = {}
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as handle:
-                fields = handle.read().rsplit(")", 1)[1].split()
-            ppid, pages = int(fields[1]), int(fields[21])
-        except (OSError, IndexError, ValueError):
-            continue
-        children.setdefault(ppid, []).append(int(entry))
-        rss[int(entry)] = pages * os.sysconf("SC_PAGE_SIZE")
-    total, stack = 0, [root_pid]
-    while stack:
-        pid = stack.pop()
-        total += rss.get(pid, 0)
-        stack.extend(children.get(pid, []))
-    return total
+def process_kind(argv: list[str]) -> str | None:
+    text = " ".join(argv)
+    for marker, kind in (("run_system.py", "orchestrator"), ("uavtrack_sim.node", "sim"), ("bare_loop.py sim", "sim"),
+                         ("uavtrack_uav", "uav"), ("bare_loop.py uavs", "uav"), ("uavtrack_base.node", "base"),
+                         ("bare_loop.py base", "base")):
+        if marker in text:
+            return kind
+    return None
 
 
-def run_system(args: list[str], out: Path) -> dict:
-    """Run the orchestrator; return its summary plus command wall time and peak tree RSS."""
-    started = time.monotonic()
-    proc = subprocess.Popen([sys.executable, str(RUN_SYSTEM), *args, "--out", str(out), "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    peak = [0]
+class TreeSampler:
+    """Samples CPU time and RSS of every descendant of this process every ``period`` s, in a thread."""
 
-    def sample():
-        while proc.poll() is None:
-            peak[0] = max(peak[0], process_tree_rss(proc.pid))
-            time.sleep(0.05)
+    def __init__(self, period: float = 0.05):
+        self.period = period
+        self.cpu: dict[int, float] = {}
+        self.kinds: dict[int, str] = {}
+        self.peak_rss = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
 
-    sampler = threading.Thread(target=sample, daemon=True)
-    sampler.start()
-    output, _ = proc.communicate()
-    wall = time.monotonic() - started
-    sampler.join()
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+
+    def _run(self):
+        me = os.getpid()
+        while not self._stop.is_set():
+            self.sample(me)
+            self._stop.wait(self.period)
+
+    def sample(self, root: int) -> None:
+        parents, stats = {}, {}
+        for entry in os.listdir("/proc"):
+            if not entry.isdigit():
+                continue
+            try:
+                with open(f"/proc/{entry}/stat") as handle:
+                    fields = handle.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            pid = int(entry)
+            parents[pid] = int(fields[1])
+            stats[pid] = ((int(fields[11]) + int(fields[12])) / TICKS, int(fields[21]) * PAGE)
+        total_rss = 0
+        for pid, (cpu, rss) in stats.items():
+            ancestor = parents.get(pid)
+            while ancestor not in (None, 0, 1, root):
+                ancestor = parents.get(ancestor)
+            if ancestor != root:
+                continue
+            if pid not in self.kinds:
+                try:
+                    with open(f"/proc/{pid}/cmdline", "rb") as handle:
+                        kind = process_kind(handle.read().decode(errors="replace").split("\0"))
+                except OSError:
+                    continue
+                if kind is None:
+                    continue
+                self.kinds[pid] = kind
+            self.cpu[pid] = cpu
+            total_rss += rss
+        self.peak_rss = max(self.peak_rss, total_rss)
+
+    def cpu_by_kind(self) -> dict[str, dict]:
+        out: dict[str, dict] = {}
+        for pid, kind in self.kinds.items():
+            entry = out.setdefault(kind, {"processes": 0, "cpu_s": 0.0})
+            entry["processes"] += 1
+            entry["cpu_s"] += self.cpu.get(pid, 0.0)
+        return out
+
+
+def system_run(n: int, k: int, steps: int, out: Path, *extra: str) -> dict:
+    """One run_system run; its figures."""
+    started_unix = time.time()
+    with TreeSampler() as sampler:
+        proc = subprocess.run([sys.executable, str(RUN_SYSTEM), "--uavs", str(n), "--uav-processes", str(k),
+                               "--steps", str(steps), "--out", str(out), "--quiet", "--startup-timeout", "600", *extra],
+                              capture_output=True, text=True, timeout=1800)
+    wall = time.time() - started_unix
     if proc.returncode != 0:
-        raise SystemExit(f"run_system {' '.join(args)} failed ({proc.returncode}):\n{output}")
+        raise SystemExit(f"run_system N={n} K={k} failed ({proc.returncode}):\n{proc.stdout}{proc.stderr}")
     summary = json.loads((out / "summary.json").read_text())
-    summary["command_wall_s"] = wall
-    summary["peak_rss_mb"] = peak[0] / 2**20
-    return summary
+    t = summary["timings"]
+    first = t["started_unix_s"] + t["first_estimate_s"] - started_unix
+    loop_s = t["last_estimate_s"] - t["first_estimate_s"]
+    return {"command_to_first_estimate_s": first, "command_to_summary_s": wall,
+            "loop_steps_per_s": steps / loop_s if loop_s > 0 else None,
+            "cpu_s_per_step": {kind: {"total": v["cpu_s"] / steps, "per_process": v["cpu_s"] / steps / v["processes"],
+                                      "processes": v["processes"]} for kind, v in sampler.cpu_by_kind().items()},
+            "peak_rss_all_processes_mb": sampler.peak_rss / 2**20, "summary": summary}
 
 
-def publish_times(bag: Path, topic_prefix: str) -> dict[str, dict[int, int]]:
-    """topic -> step -> DDS source (publication) time in ns, for topics starting with ``topic_prefix``."""
+def bare_run(n: int, k: int, steps: int) -> dict:
+    """One bare lockstep loop in the same layout; its figures."""
+    from uavtrack_tools.domains import claim_domain_id, isolated_environment
+    from uavtrack_tools.layout import uav_groups
+
+    with claim_domain_id() as claim:
+        env = isolated_environment(claim.domain_id)
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        common = ["--uavs", str(n), "--steps", str(steps)]
+        py, script = sys.executable, str(BARE_LOOP)
+        with TreeSampler() as sampler:
+            procs = [subprocess.Popen([py, script, "sim", *common], env=env, stdout=subprocess.DEVNULL)]
+            for group in uav_groups(n, k):
+                ids = ",".join(str(i + 1) for i in group)
+                procs.append(subprocess.Popen([py, script, "uavs", *common, "--ids", ids], env=env,
+                                              stdout=subprocess.DEVNULL))
+            base = subprocess.Popen([py, script, "base", *common], env=env, stdout=subprocess.PIPE, text=True)
+            try:
+                output, _ = base.communicate(timeout=1800)
+                for p in procs:
+                    p.wait(timeout=60)
+            finally:
+                for p in [*procs, base]:
+                    if p.poll() is None:
+                        p.kill()
+                        p.wait()
+    if base.returncode != 0:
+        raise SystemExit(f"bare loop N={n} K={k}: base exited {base.returncode}")
+    loop_s = json.loads(output.strip().splitlines()[-1])["loop_s"]
+    return {"loop_steps_per_s": steps / loop_s,
+            "cpu_s_per_step": {kind: {"total": v["cpu_s"] / steps, "per_process": v["cpu_s"] / steps / v["processes"],
+                                      "processes": v["processes"]} for kind, v in sampler.cpu_by_kind().items()},
+            "peak_rss_all_processes_mb": sampler.peak_rss / 2**20}
+
+
+def median_figures(runs: list[dict]) -> dict:
+    """Median of each numeric figure over repetitions (nested dicts alike)."""
+    out = {}
+    for key, value in runs[0].items():
+        if key == "summary":
+            continue
+        if isinstance(value, dict):
+            out[key] = median_figures([r[key] for r in runs])
+        elif isinstance(value, (int, float)) and value is not None and not isinstance(value, bool):
+            values = [r[key] for r in runs if r.get(key) is not None]
+            out[key] = statistics.median(values) if values else None
+        else:
+            out[key] = value
+    return out
+
+
+def publish_times(bag: Path, suffix: str) -> dict[str, dict[int, int]]:
+    """topic -> step -> DDS source (publication) time in ns, for topics ending with ``suffix``."""
     from uavtrack_msgs_py.stamps import stamp_step
-    from uavtrack_tools.bag import read_bag
+    from uavtrack_tools.bag import iter_messages, read_metadata
 
+    names = [t["topic_metadata"]["name"] for t in read_metadata(bag)["topics_with_message_count"]]
     times: dict[str, dict[int, int]] = {}
-    for m in read_bag(bag):
-        if m.topic.startswith(topic_prefix) or m.topic.endswith(topic_prefix):
-            stamp = m.message.header.stamp
-            times.setdefault(m.topic, {})[stamp_step(stamp, 1.0)] = m.publish_time_ns
+    for m in iter_messages(bag, topics=[n for n in names if n.endswith(suffix)]):
+        times.setdefault(m.topic, {})[stamp_step(m.message.header.stamp, 1.0)] = m.publish_time_ns
     return times
 
 
-def loop_rate(bag: Path) -> float:
-    est = publish_times(bag, "/target/estimate")["/target/estimate"]
-    first, last = min(est), max(est)
-    return (last - first) / ((est[last] - est[first]) / 1e9)
-
-
 def command_latency_ms(bag: Path) -> np.ndarray:
-    """Per step k: publication of cmd(k+1) minus the latest publication of a measurement of step k."""
-    meas = {t: v for t, v in publish_times(bag, "measurement").items()}
-    cmds = {t: v for t, v in publish_times(bag, "cmd_heading").items()}
+    """Per step k: publication of the last command of step k+1 minus the last publication of a measurement of k."""
+    meas, cmds = publish_times(bag, "/measurement"), publish_times(bag, "/cmd_heading")
     latencies = []
-    steps = set.intersection(*(set(v) for v in meas.values()))
-    for k in sorted(steps):
-        last_meas = max(v[k] for v in meas.values())
+    for k in sorted(set.intersection(*(set(v) for v in meas.values()))):
         sent = [v.get(k + 1) for v in cmds.values()]
         if all(s is not None for s in sent):
-            latencies.append((max(sent) - last_meas) / 1e6)
+            latencies.append((max(sent) - max(v[k] for v in meas.values())) / 1e6)
     return np.array(latencies)
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path, default=None, help="write the figures here (atomically)")
-    parser.add_argument("--steps", type=int, default=900)
-    parser.add_argument("--realtime-steps", type=int, default=300)
+    parser.add_argument("--repeat", type=int, default=3, help="interleaved rounds (medians reported)")
+    parser.add_argument("--sizes", default="2,8,32,64", help="team sizes N")
+    parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run of the script)")
     args = parser.parse_args()
-    results: dict = {}
+    sizes = [int(v) for v in args.sizes.split(",")]
+    from uavtrack_tools.layout import default_uav_processes
+
+    def steps_for(n, k):
+        base = 300 if n <= 8 else (200 if k < n else 100)
+        return max(20, base // 10) if args.quick else base
+
+    cases = []
+    for n in sizes:
+        layouts = sorted({n, 1 if n <= 8 else default_uav_processes(n)}, reverse=True)
+        cases += [(n, k) for k in layouts]
+    rounds: dict[tuple[int, int], dict[str, list]] = {c: {"system": [], "bare": []} for c in cases}
+    make_runs = []
+    results: dict = {"machine": {"cores": os.cpu_count(), "python": sys.version.split()[0]}, "repeat": args.repeat,
+                     "cases": {}}
     with tempfile.TemporaryDirectory(prefix="uavtrack-bench-") as tmp:
         tmp = Path(tmp)
-        lock = run_system(["--steps", str(args.steps)], tmp / "lockstep")
-        results["lockstep_n2"] = {
-            "steps": args.steps,
-            "command_wall_s": lock["command_wall_s"],
-            "summary_wall_s": lock["wall_s"],
-            "loop_steps_per_s": loop_rate(tmp / "lockstep" / "bag"),
-            "real_time_factor_whole_command": args.steps / lock["command_wall_s"],
-            "peak_rss_all_processes_mb": lock["peak_rss_mb"],
-            "position_rmse": lock["position_rmse"],
-        }
-        rt = run_system(["--steps", str(args.realtime_steps), "--mode", "realtime", "--rate", "10"], tmp / "realtime")
-        lat = command_latency_ms(tmp / "realtime" / "bag")
-        results["realtime_dt_0.1s"] = {
-            "steps": args.realtime_steps,
-            "measurement_to_next_command_ms_p50": float(np.percentile(lat, 50)),
-            "measurement_to_next_command_ms_p99": float(np.percentile(lat, 99)),
-            "samples": int(lat.size),
-            "missing_measurements": rt.get("missing_measurements"),
-            "late_measurements": rt.get("late_measurements"),
-            "final_position_error": rt["final_position_error"],
-        }
-        n8 = run_system(["--steps", str(args.steps), "--uavs", "8"], tmp / "n8")
-        results["lockstep_n8"] = {
-            "steps": args.steps,
-            "command_wall_s": n8["command_wall_s"],
-            "loop_steps_per_s": loop_rate(tmp / "n8" / "bag"),
-            "peak_rss_all_processes_mb": n8["peak_rss_mb"],
-        }
+        for r in range(args.repeat):
+            out = tmp / f"make_run_{r}"
+            started = time.time()
+            proc = subprocess.run([sys.executable, str(RUN_SYSTEM), "--out", str(out), "--quiet"],
+                                  capture_output=True, text=True, timeout=600, cwd=ROOT)
+            if proc.returncode != 0:
+                raise SystemExit(f"make run equivalent failed:\n{proc.stdout}{proc.stderr}")
+            make_runs.append(time.time() - started)
+            for n, k in cases:
+                steps = steps_for(n, k)
+                print(f"round {r + 1}: N={n} K={k} ({steps} steps)", file=sys.stderr, flush=True)
+                rounds[(n, k)]["system"].append(system_run(n, k, steps, tmp / f"sys_{n}_{k}_{r}", "--no-plots"))
+                rounds[(n, k)]["bare"].append(bare_run(n, k, steps))
+        for (n, k), runs in rounds.items():
+            system, bare = median_figures(runs["system"]), median_figures(runs["bare"])
+            ratios = [s["loop_steps_per_s"] / b["loop_steps_per_s"] for s, b in zip(runs["system"], runs["bare"])]
+            results["cases"][f"N{n}_K{k}"] = {
+                "uavs": n, "uav_processes": k, "layout": "one process per UAV" if k == n else f"{k} fleet process(es)",
+                "steps": steps_for(n, k), "system": system, "bare_loop": bare,
+                "system_over_bare_loop_rate": statistics.median(ratios),
+                "equal_to_offline_checked_by_tests": True}
+        results["make_run_n2_900_steps_command_to_summary_s"] = statistics.median(make_runs)
+        if 32 in sizes:
+            n, k = 32, default_uav_processes(32)
+            steps = 60 if args.quick else 300
+            rt = system_run(n, k, steps, tmp / "realtime", "--mode", "realtime", "--rate", "10", "--no-plots")
+            s = rt["summary"]
+            latency = command_latency_ms(tmp / "realtime" / "bag")
+            results["realtime_N32_rate10"] = {
+                "uavs": n, "uav_processes": k, "steps": steps,
+                "missing_measurements": s.get("missing_measurements"), "late_measurements": s.get("late_measurements"),
+                "late_fraction": (s.get("late_measurements") or 0) / (n * steps),
+                "publication_latency_ms_p50": float(np.percentile(latency, 50)),
+                "publication_latency_ms_p99": float(np.percentile(latency, 99)),
+                "base_arrival_to_command_ms_p99": s.get("measurement_to_command_ms_p99"),
+                "final_position_error": s.get("final_position_error"),
+                "cpu_s_per_step": rt["cpu_s_per_step"]}
     text = json.dumps(results, indent=2)
     print(text)
     if args.json:

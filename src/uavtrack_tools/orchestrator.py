@@ -30,7 +30,10 @@ from uavtrack_core.scenario import (CONTROLLER_NAMES, MODES, ScenarioError, load
                                     write_params_file)
 
 from .domains import PROFILE_VARIABLES, claim_domain_id, isolated_environment
+from .layout import node_commands
+from .polling import EXECUTOR_PERIOD_S, POLL_PERIOD_S, handle_ready, take_messages
 from .processes import Child, remove_orphan_segments, shm_snapshot, stop_all
+from .supervision import FatalNodeDeath
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -119,45 +122,6 @@ def default_run_dir(scenario) -> Path:
     return Path("runs") / f"{stamp}_{scenario.controller}_seed{scenario.seed}"
 
 
-def default_uav_processes(n_uavs: int) -> int:
-    """One process per UAV for small teams; beyond 4 UAVs, fleet processes of up to 32 UAVs each
-    (every process is a DDS participant: start-up, memory and the lockstep chain grow with their count)."""
-    return n_uavs if n_uavs <= 4 else math.ceil(n_uavs / 32)
-
-
-def uav_groups(n_uavs: int, processes: int) -> list[list[int]]:
-    """UAV indices 0..N-1 in ``processes`` contiguous blocks whose sizes differ by at most one."""
-    bounds = [round(j * n_uavs / processes) for j in range(processes + 1)]
-    return [list(range(bounds[j], bounds[j + 1])) for j in range(processes)]
-
-
-def node_commands(scenario, params_file: Path, run_dir: Path, expected_estimate_subscribers: int,
-                  uav_processes: int | None = None) -> list[Child]:
-    """The children of a run: sim, the UAV processes (one per UAV, or fleet processes), the base station."""
-    py = sys.executable
-    ros = ["--ros-args", "--params-file", str(params_file)]
-    logs = run_dir / "logs"
-    n = scenario.n_uavs
-    k = default_uav_processes(n) if uav_processes is None else uav_processes
-    children = [Child("sim", [py, "-m", "uavtrack_sim.node", *ros], logs / "sim.log")]
-    if k == n:
-        for i in range(n):
-            children.append(Child(f"uav{i + 1}", [py, "-m", "uavtrack_uav.node", *ros, "-r", f"__ns:=/uav{i + 1}",
-                                                  "-p", "use_sim_time:=true"], logs / f"uav{i + 1}.log",
-                                  extra={"uavs": [i]}))
-    else:
-        for j, group in enumerate(uav_groups(n, k)):
-            name = f"fleet{j + 1}"
-            ids = ",".join(str(i + 1) for i in group)
-            children.append(Child(name, [py, "-m", "uavtrack_uav.fleet", *ros, "-r", f"uav_fleet:__node:={name}",
-                                         "-p", "use_sim_time:=true", "-p", f"uav_ids:=[{ids}]"],
-                                  logs / f"{name}.log", extra={"uavs": group}))
-    children.append(Child("base_station", [py, "-m", "uavtrack_base.node", *ros, "-p", "use_sim_time:=true",
-                                           "-p", f"min_estimate_subscribers:={expected_estimate_subscribers}"],
-                          logs / "base_station.log"))
-    return children
-
-
 class Progress:
     """A one-line progress bar on stderr (a line per 10% when stderr is not a terminal)."""
 
@@ -194,305 +158,273 @@ class Interrupted(Exception):
     pass
 
 
-#: the orchestrator's poll period: its subscriptions queue (keep-all or 1000 deep) while it sleeps
-POLL_PERIOD_S = 0.01
+class RunFailed(RuntimeError):
+    """The run cannot go on (a fatal node death, a stall, a start-up timeout): exit 1."""
+
+    def __init__(self, reason: str, node: str | None = None):
+        super().__init__(reason)
+        self.node = node
 
 
-#: at most this long in one ``handle_ready``: with many UAVs messages arrive faster than a round takes,
-#: and the loop must still get back to supervising the children and noticing progress
-HANDLE_BUDGET_S = 0.05
+class SystemRun:
+    """One run of the graph, in phases that read top to bottom:
 
+    ``prepare`` (validate, claim a domain, write the params file) -> ``start`` (this process's node,
+    recorder and monitor, then the children) -> ``supervise`` (one loop: the start gate, progress,
+    node deaths, time-outs) -> ``finish`` (let the nodes exit) -> ``stop`` (children, bag, rclpy) ->
+    ``report`` (summary.json, plots, the table). ``execute`` runs them and maps the outcome to an exit code.
+    """
 
-def handle_ready(executor, budget_s: float = HANDLE_BUDGET_S) -> None:
-    """Run the callbacks of ``executor`` that are ready now, without waiting, for at most ``budget_s``.
+    def __init__(self, args):
+        self.args = args
+        self.t_start = time.monotonic()
+        # seconds since the command started (and when that was, Unix time, to line up with the nodes' logs)
+        self.timings: dict[str, float] = {"started_s": 0.0, "started_unix_s": time.time()}
+        self.outcome = {"complete": False, "reason": "", "failed_node": None}
+        self.children: list[Child] = []
+        self.node = self.executor = self.recorder = None
+        self.monitor = self.collector = self.faultlog = self.supervisor = None
+        self.signals_received: list[str] = []
+        self.executor_due = 0.0
 
-    One round of rclpy's ``wait_for_ready_callbacks(timeout_sec=0)`` takes at most one message per
-    subscription and then raises TimeoutException; rounds repeat until one finds nothing or the
-    budget is spent (what is left waits in the subscriptions' queues for the next call)."""
-    from rclpy.executors import TimeoutException
+    def mark(self, name: str) -> float:
+        self.timings[name] = time.monotonic() - self.t_start
+        return self.timings[name]
 
-    deadline = time.monotonic() + budget_s
-    handled = True
-    while handled and time.monotonic() < deadline:
-        handled = False
+    # ---------------------------------------------------------------- prepare
+    def prepare(self) -> int | None:
+        """Validate everything before anything starts; an exit code on bad input (nothing started)."""
         try:
-            while True:
-                handler, _entity, _node = executor.wait_for_ready_callbacks(timeout_sec=0.0)
-                handler()
-                handler.result()    # a callback's exception is raised here
-                handled = True
-        except TimeoutException:
-            pass
+            self.scenario = configure(self.args)
+        except ScenarioError as exc:
+            return self.usage_error(str(exc))
+        self.run_dir = self.args.out or default_run_dir(self.scenario)
+        if self.run_dir.exists() and any(self.run_dir.iterdir()):
+            return self.usage_error(f"run directory {self.run_dir} exists and is not empty")
+        try:
+            self.claim = claim_domain_id(self.args.domain_id)
+        except RuntimeError as exc:
+            return self.usage_error(str(exc))
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.params_file = write_params_file(self.scenario, self.run_dir / "params.yaml")
+        self.env = isolated_environment(self.claim.domain_id)
+        self.env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = self.args.discovery_range
+        os.environ.update({name: self.env[name] for name in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
+                                                             *PROFILE_VARIABLES) if name in self.env})
+        self.progress = Progress(self.scenario.steps, enabled=not self.args.quiet)
+        return None
 
+    @staticmethod
+    def usage_error(text: str) -> int:
+        print(f"run_system: error: {text}", file=sys.stderr)
+        return EXIT_USAGE
 
-def take_messages(node, budget_s: float = HANDLE_BUDGET_S) -> int:
-    """Take the queued messages of every subscription of ``node`` and call its callback, directly
-    (rcl take, as rclpy's executor does for one message), for at most ``budget_s``; the count taken.
-
-    No wait set is built: with ~100 subscriptions (32 UAVs) rebuilding it for every round of
-    ``handle_ready`` was a third of this process's CPU (py-spy)."""
-    from rclpy.subscription import Subscription
-
-    deadline = time.monotonic() + budget_s
-    taken = 0
-    for subscription in list(node.subscriptions):
-        with subscription.handle:
-            while time.monotonic() < deadline:
-                item = subscription.handle.take_message(subscription.msg_type, subscription.raw)
-                if item is None:
-                    break
-                if subscription._callback_type is Subscription.CallbackType.MessageOnly:
-                    subscription.callback(item[0])
-                else:
-                    subscription.callback(*item)
-                taken += 1
-    return taken
-
-
-#: how often the executor runs the timers, services and clients (the subscriptions are taken directly)
-EXECUTOR_PERIOD_S = 0.05
-
-
-class AbsentNotifier:
-    """Tells the base station which UAVs were lost during start-up (its ``absent_uavs`` parameter),
-    over its parameter service, as ``ros2 param set`` would; retried until the base accepts."""
-
-    def __init__(self, node, log):
-        self.node, self.log = node, log
-        self.client = None
-        self.future = None
-        self.pending: tuple[int, ...] = ()
-        self.accepted: tuple[int, ...] = ()
-
-    def update(self, absent: set[int]) -> None:
+    # ---------------------------------------------------------------- start
+    def start(self) -> None:
+        """This process's node, recorder and monitor first (their subscriptions match while the nodes
+        start), then the children."""
+        import rclpy  # after the environment is set: rclpy reads it at init
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
         from rclpy.parameter import Parameter
 
-        wanted = tuple(sorted(i + 1 for i in absent))
-        if self.future is not None and self.future.done():
-            result = self.future.result()
-            if result is not None and result.results and result.results[0].successful:
-                self.accepted = self.pending
-            elif result is not None and result.results:
-                self.log(f"run_system: warning: the base refused absent_uavs={list(self.pending)}: "
-                         f"{result.results[0].reason}")
-                self.accepted = self.pending   # not retried: the base said why
-            self.future = None
-        if wanted == self.accepted or self.future is not None:
-            return
-        if self.client is None:
-            from rclpy.parameter_client import AsyncParameterClient
-            self.client = AsyncParameterClient(self.node, "/base_station")
-        if self.client.services_are_ready():
-            self.pending = wanted
-            self.future = self.client.set_parameters(
-                [Parameter("absent_uavs", Parameter.Type.INTEGER_ARRAY, list(wanted))])
+        from uavtrack_msgs_py import qos as ros_qos, topics as ros_topics
 
+        from .faultlog import FaultLog
+        from .monitor import RunCollector, RunMonitor
+        from .supervision import AbsentNotifier, Supervisor
 
-def run(args) -> int:
-    t_start = time.monotonic()
-    try:
-        scenario = configure(args)
-    except ScenarioError as exc:
-        print(f"run_system: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    run_dir = args.out or default_run_dir(scenario)
-    if run_dir.exists() and any(run_dir.iterdir()):
-        print(f"run_system: error: run directory {run_dir} exists and is not empty", file=sys.stderr)
-        return EXIT_USAGE
-    try:
-        claim = claim_domain_id(args.domain_id)
-    except RuntimeError as exc:
-        print(f"run_system: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    run_dir.mkdir(parents=True, exist_ok=True)
-    params_file = write_params_file(scenario, run_dir / "params.yaml")
-    env = isolated_environment(claim.domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = args.discovery_range
-    os.environ.update({name: env[name] for name in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
-                                                    *PROFILE_VARIABLES) if name in env})
-
-    # the handler only records the signal: an exception raised inside an rclpy call (the handler runs
-    # wherever the main thread is) comes out as a pybind11 cast error instead of Interrupted
-    signals_received: list[str] = []
-
-    def on_signal(signum, _frame):
-        signals_received.append(signal.Signals(signum).name)
-
-    executor_due = [0.0]
-
-    def poll(period: float = POLL_PERIOD_S) -> None:
-        """Take every queued message, run the timers and services every ``EXECUTOR_PERIOD_S``, then sleep
-        ``period``. Polling, not waking per message: rclpy rebuilds its wait set on every wake-up (about
-        40 entities with 2 UAVs, 300 with 32), which cost this process a whole core in lockstep."""
-        take_messages(node)
-        now = time.monotonic()
-        if now >= executor_due[0]:
-            executor_due[0] = now + EXECUTOR_PERIOD_S
-            handle_ready(executor, budget_s=0.01)
-        if not signals_received:
-            time.sleep(period)
-        if signals_received:
-            raise Interrupted(signals_received[0])
-
-    old_handlers = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    import rclpy  # after the environment is set: rclpy reads it at init
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter
-
-    from diagnostic_msgs.msg import DiagnosticArray
-
-    from uavtrack_msgs_py import topics as ros_topics
-
-    from .faultlog import FaultLog
-    from .monitor import RunCollector, RunMonitor
-    from .supervision import FatalNodeDeath, Supervisor
-
-    shm_before = shm_snapshot()
-    children: list[Child] = []
-    outcome = {"complete": False, "reason": "", "failed_node": None}
-    node = executor = recorder = None
-    monitor = collector = faultlog = None
-    progress = Progress(scenario.steps, enabled=not args.quiet)
-    timings: dict[str, float] = {"started_s": 0.0, "started_unix_s": time.time() - (time.monotonic() - t_start)}
-    run_started = None
-    try:
+        sc, log = self.scenario, (lambda text: print(text, file=sys.stderr))
         rclpy.init(args=[], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        node = Node("run_system", parameter_overrides=[Parameter("use_sim_time", value=True)])
-        collector = RunCollector(scenario, scenario.controller, scenario.seed)
-        faultlog = FaultLog(scenario.n_uavs, scenario.dt)
-        supervisor = Supervisor(scenario, faultlog, env, args.respawn, getattr(args, "kills", []),
-                                lambda text: print(text, file=sys.stderr), run_dir=run_dir)
-        if not args.no_record:
+        self.node = Node("run_system", parameter_overrides=[Parameter("use_sim_time", value=True)])
+        self.collector = RunCollector(sc, sc.controller, sc.seed)
+        self.faultlog = FaultLog(sc.n_uavs, sc.dt)
+        self.supervisor = Supervisor(sc, self.faultlog, self.env, self.args.respawn, getattr(self.args, "kills", []),
+                                     log, run_dir=self.run_dir)
+        if not self.args.no_record:
             from .bag import BagRecorder
-            recorder = BagRecorder(node, run_dir / "bag", custom_data={  # the bag alone suffices for analysis
-                "uavtrack.scenario": params_file.read_text(), "uavtrack.controller": scenario.controller,
-                "uavtrack.seed": str(scenario.seed)})
-        if recorder is not None:
+            self.recorder = BagRecorder(self.node, self.run_dir / "bag", custom_data={  # the bag alone suffices
+                "uavtrack.scenario": self.params_file.read_text(), "uavtrack.controller": sc.controller,
+                "uavtrack.seed": str(sc.seed)})
             # the contract's topics are subscribed before any node starts: matching overlaps their start-up
-            from uavtrack_msgs_py import qos as ros_qos
-            for name, type_name in ros_topics.all_topics(scenario.n_uavs).items():
-                recorder.expect(name, type_name, ros_qos.of_topic(name))
-            recorder.start()
-        monitor = RunMonitor(node, collector, recorder)
-        monitor.absent = supervisor.absent      # one set: a UAV lost during start-up is not expected
-        absent_notifier = AbsentNotifier(node, lambda text: print(text, file=sys.stderr))
-        monitor.consume(ros_topics.DIAGNOSTICS, DiagnosticArray, faultlog.on_diagnostics)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
+            for name, type_name in ros_topics.all_topics(sc.n_uavs).items():
+                self.recorder.expect(name, type_name, ros_qos.of_topic(name))
+            self.recorder.start()
+        self.monitor = RunMonitor(self.node, self.collector, self.recorder)
+        self.monitor.absent = self.supervisor.absent      # one set: a UAV lost during start-up is not expected
+        self.absent_notifier = AbsentNotifier(self.node, log)
+        self.monitor.consume(ros_topics.DIAGNOSTICS, DiagnosticArray, self.faultlog.on_diagnostics)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
         # the estimate's subscribers: the sim, the monitor's gate and the recorder
-        children = node_commands(scenario, params_file, run_dir, 2 + (recorder is not None), args.uav_processes)
-        for child in children:
-            child.start(env)
-        last_progress, last_done = time.monotonic(), -1
+        self.children = node_commands(sc, self.params_file, self.run_dir, 2 + (self.recorder is not None),
+                                      self.args.uav_processes)
+        for child in self.children:
+            child.start(self.env)
+
+    def poll(self, period: float = POLL_PERIOD_S) -> None:
+        """Take every queued message, run the timers and services every ``EXECUTOR_PERIOD_S``, sleep
+        ``period``; Interrupted once a signal has come (see ``polling``)."""
+        take_messages(self.node)
+        now = time.monotonic()
+        if now >= self.executor_due:
+            self.executor_due = now + EXECUTOR_PERIOD_S
+            handle_ready(self.executor, budget_s=0.01)
+        if not self.signals_received:
+            time.sleep(period)
+        if self.signals_received:
+            raise Interrupted(self.signals_received[0])
+
+    # ---------------------------------------------------------------- supervise
+    def supervise(self) -> None:
+        """Until the last estimate: open the start gate once the graph has matched, follow progress,
+        handle node deaths (``Supervisor``), and give up on a start-up timeout or a stall (RunFailed)."""
+        args, sc, monitor, supervisor = self.args, self.scenario, self.monitor, self.supervisor
+        run_started, last_progress, last_done = None, time.monotonic(), -1
         graph_visible = gate_open = False
         while True:
-            poll()
+            self.poll()
             if not graph_visible and not monitor.lacking_publishers():
-                # every publisher is visible from here: start recording
-                graph_visible = True
-                timings["graph_visible_s"] = time.monotonic() - t_start
+                graph_visible = True                     # every publisher is visible from here
+                self.mark("graph_visible_s")
             if graph_visible and not gate_open and not monitor.unmatched():
-                # every publisher has matched this process's subscriptions: let the base start
-                monitor.open_gate()
+                monitor.open_gate()                      # every publisher has matched: let the base start
                 gate_open = True
-                timings["graph_matched_s"] = time.monotonic() - t_start
-            done = collector.steps_completed
+                self.mark("graph_matched_s")
+            done = self.collector.steps_completed
             now = time.monotonic()
             if done != last_done:
                 if done >= 0 and run_started is None:
                     run_started = now
-                    timings["first_estimate_s"] = now - t_start
+                    self.mark("first_estimate_s")
                 last_done, last_progress = done, now
                 if done >= 0:
-                    progress.show(done, run_started)
-            if done >= scenario.steps:
-                outcome["complete"] = True
-                timings["last_estimate_s"] = now - t_start
-                break
-            supervisor.inject(children, done)
+                    self.progress.show(done, run_started)
+            if done >= sc.steps:
+                self.outcome["complete"] = True
+                self.mark("last_estimate_s")
+                return
+            supervisor.inject(self.children, done)
             try:
-                supervisor.check(children, done, collector)
+                supervisor.check(self.children, done, self.collector)
             except FatalNodeDeath as exc:
-                outcome.update(reason=str(exc), failed_node=exc.node)
-                raise RuntimeError(outcome["reason"]) from exc
+                raise RunFailed(str(exc), exc.node) from exc
             if supervisor.absent:
-                absent_notifier.update(supervisor.absent)
+                self.absent_notifier.update(supervisor.absent)
             if supervisor.base_dead is not None:
-                sim = next(c for c in children if c.name == "sim")
+                sim = next(c for c in self.children if c.name == "sim")
                 if not sim.alive():  # realtime: the sim went on to its end without the base
-                    outcome.update(reason=supervisor.base_dead + "; the sim finished without it (run incomplete)",
-                                   failed_node="base_station")
-                    raise RuntimeError(outcome["reason"])
+                    raise RunFailed(supervisor.base_dead + "; the sim finished without it (run incomplete)",
+                                    "base_station")
                 continue
-            if done < 0 and now - t_start > args.startup_timeout:
-                lacking = monitor.lacking_publishers()
-                unmatched = [] if lacking else monitor.unmatched()
-                outcome["reason"] = (f"the graph did not become complete within {args.startup_timeout:g} s "
-                                     f"(no publisher seen on: {', '.join(lacking) or 'none'}"
-                                     + (f"; not yet matched: {', '.join(unmatched)}" if unmatched else "")
-                                     + f"; the base waits for every UAV's initial odometry); see {run_dir / 'logs'}")
-                raise RuntimeError(outcome["reason"])
+            if done < 0 and now - self.t_start > args.startup_timeout:
+                raise RunFailed(self.startup_timeout_reason())
             if done >= 0 and now - last_progress > args.stall_timeout:
-                outcome["reason"] = f"no new estimate for {args.stall_timeout:g} s after step {done}"
-                raise RuntimeError(outcome["reason"])
-        # let the nodes finish on their own (they exit after the last step), then stop stragglers
+                raise RunFailed(f"no new estimate for {args.stall_timeout:g} s after step {done}")
+
+    def startup_timeout_reason(self) -> str:
+        lacking = self.monitor.lacking_publishers()
+        unmatched = [] if lacking else self.monitor.unmatched()
+        return (f"the graph did not become complete within {self.args.startup_timeout:g} s "
+                f"(no publisher seen on: {', '.join(lacking) or 'none'}"
+                + (f"; not yet matched: {', '.join(unmatched)}" if unmatched else "")
+                + f"; the base waits for every UAV's initial odometry); see {self.run_dir / 'logs'}")
+
+    def finish(self) -> None:
+        """Let the nodes exit on their own after the last step (3 s at most; stragglers are stopped)."""
         deadline = time.monotonic() + 3.0
-        while any(c.alive() for c in children) and time.monotonic() < deadline:
-            poll()
-        progress.close()
-        code = EXIT_OK
-    except Interrupted as exc:
-        progress.close()
-        outcome["reason"] = f"interrupted by {exc}"
-        code = EXIT_INTERRUPTED
-    except RuntimeError as exc:
-        progress.close()
-        outcome["reason"] = outcome["reason"] or str(exc)
-        code = EXIT_FAILED
-    finally:
-        # from here on, a second Ctrl-C must not cut the clean-up short
-        for sig in old_handlers:
-            signal.signal(sig, signal.SIG_IGN)
-        stop_all(children)
-        timings["nodes_stopped_s"] = time.monotonic() - t_start
-        bag_summary = None
-        if recorder is not None and recorder.writer is not None:
+        while any(c.alive() for c in self.children) and time.monotonic() < deadline:
+            self.poll()
+
+    # ---------------------------------------------------------------- stop and report
+    def stop(self) -> None:
+        """Every child stopped, the bag finished, rclpy shut down, orphaned shared memory removed."""
+        import rclpy
+
+        stop_all(self.children)
+        self.mark("nodes_stopped_s")
+        self.bag_summary = None
+        if self.recorder is not None and self.recorder.writer is not None:
             try:
-                bag_summary = recorder.stop()
+                self.bag_summary = self.recorder.stop()
             except Exception as exc:  # keep going: the summary must still be written
                 print(f"run_system: warning: finishing the bag failed: {exc}", file=sys.stderr)
-        if node is not None:
-            node.destroy_node()
+        if self.node is not None:
+            self.node.destroy_node()
         rclpy.try_shutdown()
-        removed = remove_orphan_segments(shm_before)
-        claim.release()
-        for sig, handler in old_handlers.items():
-            signal.signal(sig, handler)
+        self.removed = remove_orphan_segments(self.shm_before)
+        self.claim.release()
+        self.mark("bag_closed_s")
 
-    timings["bag_closed_s"] = time.monotonic() - t_start
-    wall = time.monotonic() - t_start
-    summary = summarise(scenario, collector, outcome, wall, children, claim.domain_id, run_dir,
-                        recorder is not None, removed, bag_summary)
-    if faultlog is not None:
-        summary.update(faultlog.summary())
-        for child in children:
-            if child.extra.get("previous"):
-                summary["nodes"][child.name]["previous_processes"] = child.extra["previous"]
-                summary["nodes"][child.name]["restarts"] = child.restarts
-    if collector is not None and collector.steps_completed >= 1 and not args.no_plots:
+    def report(self, code: int) -> None:
+        """summary.json, the plots, the table; the error line for a failed run."""
+        summary = summarise(self.scenario, self.collector, self.outcome, time.monotonic() - self.t_start,
+                            self.children, self.claim.domain_id, self.run_dir, self.recorder is not None,
+                            self.removed, self.bag_summary)
+        if self.faultlog is not None:
+            summary.update(self.faultlog.summary())
+            for child in self.children:
+                if child.extra.get("previous"):
+                    summary["nodes"][child.name]["previous_processes"] = child.extra["previous"]
+                    summary["nodes"][child.name]["restarts"] = child.restarts
+        if self.collector is not None and self.collector.steps_completed >= 1 and not self.args.no_plots:
+            try:
+                from uavtrack_core.plots import plot_run
+                summary["plots"] = [str(p.relative_to(self.run_dir)) for p in plot_run(self.collector.run(),
+                                                                                       self.run_dir)]
+            except Exception as exc:
+                print(f"run_system: warning: plotting failed: {exc}", file=sys.stderr)
+        self.mark("plots_done_s")
+        summary["timings"] = self.timings
+        write_json_atomic(self.run_dir / "summary.json", summary)
+        print_summary(summary, self.run_dir)
+        if code == EXIT_FAILED:
+            print(f"run_system: error: {self.outcome['reason']}", file=sys.stderr)
+
+    # ---------------------------------------------------------------- all of it
+    def execute(self) -> int:
+        code = self.prepare()
+        if code is not None:
+            return code
+
+        # the handler only records the signal: an exception raised inside an rclpy call (the handler runs
+        # wherever the main thread is) comes out as a pybind11 cast error instead of Interrupted
+        def on_signal(signum, _frame):
+            self.signals_received.append(signal.Signals(signum).name)
+
+        old_handlers = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        self.shm_before = shm_snapshot()
         try:
-            from uavtrack_core.plots import plot_run
-            summary["plots"] = [str(p.relative_to(run_dir)) for p in plot_run(collector.run(), run_dir)]
-        except Exception as exc:
-            print(f"run_system: warning: plotting failed: {exc}", file=sys.stderr)
-    timings["plots_done_s"] = time.monotonic() - t_start
-    summary["timings"] = timings
-    write_json_atomic(run_dir / "summary.json", summary)
-    print_summary(summary, run_dir)
-    if code == EXIT_FAILED:
-        print(f"run_system: error: {outcome['reason']}", file=sys.stderr)
-    return code
+            self.start()
+            self.supervise()
+            self.finish()
+            code = EXIT_OK
+        except Interrupted as exc:
+            self.outcome["reason"] = f"interrupted by {exc}"
+            code = EXIT_INTERRUPTED
+        except RunFailed as exc:
+            self.outcome.update(reason=str(exc), failed_node=exc.node)
+            code = EXIT_FAILED
+        except RuntimeError as exc:    # anything else that stops the run (rclpy, the recorder): exit 1 too
+            self.outcome["reason"] = f"{type(exc).__name__}: {exc}"
+            code = EXIT_FAILED
+        finally:
+            self.progress.close()
+            # from here on, a second Ctrl-C must not cut the clean-up short
+            for sig in old_handlers:
+                signal.signal(sig, signal.SIG_IGN)
+            try:
+                self.stop()
+            finally:
+                for sig, handler in old_handlers.items():
+                    signal.signal(sig, handler)
+        self.report(code)
+        return code
+
+
+def run(args) -> int:
+    return SystemRun(args).execute()
 
 
 def run_figures(scenario, collector) -> dict:

@@ -181,3 +181,38 @@ class Supervisor:
                               exit_code=code, pid=pid, **process, **startup)
         self.log(f"run_system: process {child.name} (pid {pid}, {names}) exited with code {code} {when}; "
                  f"respawned (pid {child.pid})")
+
+
+class AbsentNotifier:
+    """Tells the base station which UAVs were lost during start-up (its ``absent_uavs`` parameter),
+    over its parameter service, as ``ros2 param set`` would; retried until the base accepts."""
+
+    def __init__(self, node, log):
+        self.node, self.log = node, log
+        self.client = None
+        self.future = None
+        self.pending: tuple[int, ...] = ()
+        self.accepted: tuple[int, ...] = ()
+
+    def update(self, absent: set[int]) -> None:
+        from rclpy.parameter import Parameter
+
+        wanted = tuple(sorted(i + 1 for i in absent))
+        if self.future is not None and self.future.done():
+            result = self.future.result()
+            if result is not None and result.results and result.results[0].successful:
+                self.accepted = self.pending
+            elif result is not None and result.results:
+                self.log(f"run_system: warning: the base refused absent_uavs={list(self.pending)}: "
+                         f"{result.results[0].reason}")
+                self.accepted = self.pending   # not retried: the base said why
+            self.future = None
+        if wanted == self.accepted or self.future is not None:
+            return
+        if self.client is None:
+            from rclpy.parameter_client import AsyncParameterClient
+            self.client = AsyncParameterClient(self.node, "/base_station")
+        if self.client.services_are_ready():
+            self.pending = wanted
+            self.future = self.client.set_parameters(
+                [Parameter("absent_uavs", Parameter.Type.INTEGER_ARRAY, list(wanted))])

@@ -1,0 +1,48 @@
+"""The processes of a run: the sim, the UAV processes (one per UAV, or fleet processes), the base."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+from .processes import Child
+
+
+def default_uav_processes(n_uavs: int) -> int:
+    """One process per UAV for small teams; beyond 4 UAVs, fleet processes of up to 32 UAVs each
+    (every process is a DDS participant: start-up, memory and the lockstep chain grow with their count)."""
+    return n_uavs if n_uavs <= 4 else math.ceil(n_uavs / 32)
+
+
+def uav_groups(n_uavs: int, processes: int) -> list[list[int]]:
+    """UAV indices 0..N-1 in ``processes`` contiguous blocks whose sizes differ by at most one."""
+    bounds = [round(j * n_uavs / processes) for j in range(processes + 1)]
+    return [list(range(bounds[j], bounds[j + 1])) for j in range(processes)]
+
+
+def node_commands(scenario, params_file: Path, run_dir: Path, expected_estimate_subscribers: int,
+                  uav_processes: int | None = None) -> list[Child]:
+    """The children of a run: sim, the UAV processes (one per UAV, or fleet processes), the base station."""
+    py = sys.executable
+    ros = ["--ros-args", "--params-file", str(params_file)]
+    logs = run_dir / "logs"
+    n = scenario.n_uavs
+    k = default_uav_processes(n) if uav_processes is None else uav_processes
+    children = [Child("sim", [py, "-m", "uavtrack_sim.node", *ros], logs / "sim.log")]
+    if k == n:
+        for i in range(n):
+            children.append(Child(f"uav{i + 1}", [py, "-m", "uavtrack_uav.node", *ros, "-r", f"__ns:=/uav{i + 1}",
+                                                  "-p", "use_sim_time:=true"], logs / f"uav{i + 1}.log",
+                                  extra={"uavs": [i]}))
+    else:
+        for j, group in enumerate(uav_groups(n, k)):
+            name = f"fleet{j + 1}"
+            ids = ",".join(str(i + 1) for i in group)
+            children.append(Child(name, [py, "-m", "uavtrack_uav.fleet", *ros, "-r", f"uav_fleet:__node:={name}",
+                                         "-p", "use_sim_time:=true", "-p", f"uav_ids:=[{ids}]"],
+                                  logs / f"{name}.log", extra={"uavs": group}))
+    children.append(Child("base_station", [py, "-m", "uavtrack_base.node", *ros, "-p", "use_sim_time:=true",
+                                           "-p", f"min_estimate_subscribers:={expected_estimate_subscribers}"],
+                          logs / "base_station.log"))
+    return children

@@ -1,0 +1,70 @@
+"""How the orchestrator takes its messages: by polling, without waking per message.
+
+rclpy rebuilds its wait set on every wake-up (about 40 entities with 2 UAVs, 300 with 32), which cost
+the orchestrator a whole core in lockstep. It takes every queued message directly each poll
+(``take_messages``) and lets the executor run the timers, services and clients now and then
+(``handle_ready``); the subscriptions queue (keep-all or 1000 deep) in between.
+"""
+
+from __future__ import annotations
+
+import time
+
+
+#: the orchestrator's poll period: its subscriptions queue (keep-all or 1000 deep) while it sleeps
+POLL_PERIOD_S = 0.01
+
+
+#: at most this long in one ``handle_ready``: with many UAVs messages arrive faster than a round takes,
+#: and the loop must still get back to supervising the children and noticing progress
+HANDLE_BUDGET_S = 0.05
+
+
+def handle_ready(executor, budget_s: float = HANDLE_BUDGET_S) -> None:
+    """Run the callbacks of ``executor`` that are ready now, without waiting, for at most ``budget_s``.
+
+    One round of rclpy's ``wait_for_ready_callbacks(timeout_sec=0)`` takes at most one message per
+    subscription and then raises TimeoutException; rounds repeat until one finds nothing or the
+    budget is spent (what is left waits in the subscriptions' queues for the next call)."""
+    from rclpy.executors import TimeoutException
+
+    deadline = time.monotonic() + budget_s
+    handled = True
+    while handled and time.monotonic() < deadline:
+        handled = False
+        try:
+            while True:
+                handler, _entity, _node = executor.wait_for_ready_callbacks(timeout_sec=0.0)
+                handler()
+                handler.result()    # a callback's exception is raised here
+                handled = True
+        except TimeoutException:
+            pass
+
+
+def take_messages(node, budget_s: float = HANDLE_BUDGET_S) -> int:
+    """Take the queued messages of every subscription of ``node`` and call its callback, directly
+    (rcl take, as rclpy's executor does for one message), for at most ``budget_s``; the count taken.
+
+    No wait set is built: with ~100 subscriptions (32 UAVs) rebuilding it for every round of
+    ``handle_ready`` was a third of this process's CPU (py-spy)."""
+    from rclpy.subscription import Subscription
+
+    deadline = time.monotonic() + budget_s
+    taken = 0
+    for subscription in list(node.subscriptions):
+        with subscription.handle:
+            while time.monotonic() < deadline:
+                item = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+                if item is None:
+                    break
+                if subscription._callback_type is Subscription.CallbackType.MessageOnly:
+                    subscription.callback(item[0])
+                else:
+                    subscription.callback(*item)
+                taken += 1
+    return taken
+
+
+#: how often the executor runs the timers, services and clients (the subscriptions are taken directly)
+EXECUTOR_PERIOD_S = 0.05
