@@ -232,13 +232,15 @@ def main() -> int:
     from uavtrack_tools.layout import default_uav_processes
 
     def steps_for(n, k):
-        base = 300 if n <= 8 else (200 if k < n else 100)
+        base = 300 if n <= 8 else 200
         return max(20, base // 10) if args.quick else base
 
     cases = []
     for n in sizes:
-        layouts = sorted({n, 1 if n <= 8 else default_uav_processes(n)}, reverse=True)
-        cases += [(n, k) for k in layouts]
+        # one process per UAV only for small teams: with 34 DDS participants discovery on this machine
+        # completed in 10 s once and stalled (23 of 36 nodes visible after 5 minutes) another time
+        layouts = {n, 1} if n <= 8 else {default_uav_processes(n), 1}
+        cases += [(n, k) for k in sorted(layouts, reverse=True)]
     rounds: dict[tuple[int, int], dict[str, list]] = {c: {"system": [], "bare": []} for c in cases}
     make_runs = []
     results: dict = {"machine": {"cores": os.cpu_count(), "python": sys.version.split()[0]}, "repeat": args.repeat,

@@ -100,7 +100,7 @@ class BaseStationNode(Node):
             self.create_subscription(Odometry, topics.uav_topic(i, topics.UAV_ODOM),
                                      lambda msg, i=i: self.on_odometry(i, msg), qos.CONTROL)
             self.create_subscription(Vector3Stamped, topics.uav_topic(i, topics.UAV_MEASUREMENT),
-                                     lambda msg, i=i: self.on_measurement(i, msg), qos.CONTROL)
+                                     lambda msg, info, i=i: self.on_measurement(i, msg, info), qos.CONTROL)
         if sc.mode == "realtime":
             self.create_subscription(ClockMsg, topics.CLOCK, self.on_clock, qos.CLOCK)
         self.start_timer = self.create_timer(0.02, self.try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -156,7 +156,7 @@ class BaseStationNode(Node):
         elif k == self.step:
             self.try_close()
 
-    def on_measurement(self, i: int, msg: Vector3Stamped) -> None:
+    def on_measurement(self, i: int, msg: Vector3Stamped, info) -> None:
         tau, doppler, k, frame = conversions.measurement_from_message(msg, self.dt)
         reason = validation.check_arrival(tau, doppler, frame, k, topics.uav_frame(i), max(self.step, 1),
                                           self.scenario.future_steps)
@@ -167,8 +167,8 @@ class BaseStationNode(Node):
                 if k == self.step:
                     self.try_close()
             return
-        # its arrival (wall clock): the step's latency runs from its last measurement's arrival to the commands
-        self.measurements[i][k] = (tau, doppler, time.time_ns())
+        source_ns = int(info.get("source_timestamp", 0)) if isinstance(info, dict) else 0
+        self.measurements[i][k] = (tau, doppler, source_ns)
         if k == self.step:
             self.try_close()
 
@@ -252,10 +252,10 @@ class BaseStationNode(Node):
         z = np.full(2 * self.n, np.nan)
         positions = np.zeros((self.n, 2))
         headings = np.zeros(self.n)
-        newest_arrival_ns = 0
+        newest_source_ns = 0
         used = []
         for i in arrived:
-            tau, doppler, arrival_ns = self.measurements[i][k]
+            tau, doppler, source_ns = self.measurements[i][k]
             positions[i], headings[i] = self.fleet.state_at(i, k)
             if validation.check_range(tau, doppler, positions[i], *self.noise_std, self.scenario.max_target_speed,
                                       self.scenario.uav_speed) is not None:
@@ -263,7 +263,7 @@ class BaseStationNode(Node):
                 continue
             z[i], z[self.n + i] = tau, doppler
             used.append(i)
-            newest_arrival_ns = max(newest_arrival_ns, arrival_ns)
+            newest_source_ns = max(newest_source_ns, source_ns)
         self.counts["missing"] += self.n - len(used)
         for i in range(self.n):
             self.measurements[i] = {s: m for s, m in self.measurements[i].items() if s > k}
@@ -292,7 +292,7 @@ class BaseStationNode(Node):
         last = k >= self.scenario.steps
         if not last:
             self.command_next(k)
-        self.publish_reports(k, result, [int(i) for i in result.used], newest_arrival_ns)
+        self.publish_reports(k, result, [int(i) for i in result.used], newest_source_ns)
         self.rejected_step = []
         if last:
             self.finish()
@@ -320,7 +320,7 @@ class BaseStationNode(Node):
         tr = self.tracker
         self.estimate_pub.publish(conversions.estimate_message(tr.state, tr.covariance, k, self.dt))
 
-    def publish_reports(self, k: int, result, used, newest_arrival_ns: int = 0) -> None:
+    def publish_reports(self, k: int, result, used, newest_source_ns: int = 0) -> None:
         """/diagnostics and /visualization of step k (after its commands have gone out)."""
         tr = self.tracker
         values = {
@@ -340,8 +340,8 @@ class BaseStationNode(Node):
             "covariance_repairs_total": tr.covariance_repairs,
             "nis_window_normalised": self.nis_window.mean_normalised,
             "diverging": int(self.diverging),
-            "measurement_to_command_ms": (self.commands_sent_ns - newest_arrival_ns) / 1e6
-            if newest_arrival_ns and self.commands_sent_ns > newest_arrival_ns else 0.0,
+            "measurement_to_command_ms": (self.commands_sent_ns - newest_source_ns) / 1e6
+            if newest_source_ns and self.commands_sent_ns > newest_source_ns else 0.0,
             "plan_ms": tr.plan_seconds * 1e3,
             "state_covariance": diagnostics.covariance_text(tr.covariance),
         }
@@ -380,7 +380,7 @@ class BaseStationNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(BaseStationNode, args)
+    return run_node(BaseStationNode, args, executor="single")   # its measurement callback takes the message info
 
 
 if __name__ == "__main__":

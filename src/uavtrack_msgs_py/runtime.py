@@ -39,18 +39,21 @@ def wait_for_acknowledgements(node, publishers, timeout_s: float) -> list[str]:
     return pending
 
 
-#: ``UAVTRACK_EXECUTOR``: ``events`` rclpy's EventsExecutor, ``single`` SingleThreadedExecutor
-EXECUTORS = ("events", "single")
+#: ``UAVTRACK_EXECUTOR``: ``single`` (default) SingleThreadedExecutor, ``events`` rclpy's EventsExecutor
+EXECUTORS = ("single", "events")
 
 
-def make_executor(default: str = "events"):
-    """The nodes' executor (``UAVTRACK_EXECUTOR`` overrides a default of ``events``). rclpy 7.1's experimental
-    EventsExecutor dispatches from the middleware's events instead of rebuilding a wait set on every
-    wake-up, where SingleThreadedExecutor spent about half of the base's and the UAVs' CPU (py-spy,
-    32 UAVs). It cannot call a subscription callback that takes the message info, nor a raw one
-    ("SystemError: null argument to internal routine"): no node takes either (the orchestrator's
-    recorder does, and polls its own SingleThreadedExecutor)."""
-    kind = os.environ.get("UAVTRACK_EXECUTOR", default) if default == "events" else default
+def make_executor(required: str | None = None):
+    """The nodes' executor: ``required`` if the node needs one kind, else ``UAVTRACK_EXECUTOR`` or ``single``.
+
+    rclpy 7.1's experimental EventsExecutor dispatches from the middleware's events instead of
+    rebuilding a wait set on every wake-up, where SingleThreadedExecutor spends about half of the base's
+    and the UAVs' CPU (py-spy, 32 UAVs), and a lockstep loop runs 1.3-1.6x faster with it. It is not the
+    default: in 1 of 6 runs of the bare loop (9 processes) the graph never started, every process idle
+    in spin with the step-0 messages delivered but their callbacks never called (a lost event), and it
+    cannot call a callback that takes the message info, nor a raw one ("SystemError: null argument to
+    internal routine"). Its spin also needs a finite timeout (the infinite-deadline wait never returns)."""
+    kind = required or os.environ.get("UAVTRACK_EXECUTOR", "single")
     if kind not in EXECUTORS:
         raise ScenarioError(f"UAVTRACK_EXECUTOR must be one of {', '.join(EXECUTORS)}, got {kind!r}", "UAVTRACK_EXECUTOR")
     if kind == "events":
@@ -59,12 +62,12 @@ def make_executor(default: str = "events"):
     return SingleThreadedExecutor()
 
 
-def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, executor: str = "events") -> int:
+def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, executor: str | None = None) -> int:
     """Init rclpy, build the node, spin until it reports done (``node.done`` Future) or a signal."""
     return run_nodes(lambda: iter([make_node()]), args, executor)
 
 
-def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor: str = "events") -> int:
+def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor: str | None = None) -> int:
     """Init rclpy, build the nodes ``make_nodes()`` yields (one context, one executor: the composition
     pattern), spin until every node with a ``done`` Future has completed it, or a signal.
     Nodes built before one that fails to build are destroyed too."""

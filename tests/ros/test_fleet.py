@@ -82,3 +82,24 @@ def test_a_fleet_process_started_by_hand_refuses_bad_uav_ids(ros_env, tmp_path):
                               env=ros_env, cwd=ROOT, capture_output=True, text=True, timeout=60)
         assert proc.returncode == 2, (ids, proc.stdout, proc.stderr)
         assert words in proc.stderr, (ids, proc.stderr)
+
+
+def test_a_layout_that_does_not_fit_the_team_is_refused(ros_env, tmp_path):
+    for k in ("0", "3"):
+        result = run_system(ros_env, tmp_path / f"k{k}", "--uav-processes", k)
+        assert result.returncode == 2, result.stderr
+        assert "--uav-processes must be in [1, N = 2]" in result.stderr
+        assert not (tmp_path / f"k{k}").exists()     # refused before anything started
+
+
+def test_uav_groups_cover_the_team_in_near_equal_blocks():
+    from uavtrack_tools.layout import default_uav_processes, uav_groups
+
+    for n in range(1, 70):
+        for k in {1, 2, 3, n}:
+            if k > n:
+                continue
+            groups = uav_groups(n, k)
+            assert [i for g in groups for i in g] == list(range(n))
+            assert max(map(len, groups)) - min(map(len, groups)) <= 1
+    assert [default_uav_processes(n) for n in (1, 2, 4, 5, 32, 33, 64)] == [1, 2, 4, 1, 1, 2, 2]
