@@ -183,18 +183,22 @@ def bare_run(n: int, k: int, steps: int) -> dict:
 
 
 def median_figures(runs: list[dict]) -> dict:
-    """Median of each numeric figure over repetitions (nested dicts alike)."""
+    """Median of each numeric figure over the repetitions that have it (nested dicts alike; a process
+    kind the sampler missed in one repetition is the median of the others)."""
     out = {}
-    for key, value in runs[0].items():
-        if key == "summary":
+    keys = list(dict.fromkeys(key for r in runs for key in r))
+    for key in keys:
+        present = [r[key] for r in runs if r.get(key) is not None]
+        if key == "summary" or not present:
             continue
-        if isinstance(value, dict):
-            out[key] = median_figures([r[key] for r in runs])
-        elif isinstance(value, (int, float)) and value is not None and not isinstance(value, bool):
-            values = [r[key] for r in runs if r.get(key) is not None]
-            out[key] = statistics.median(values) if values else None
+        if isinstance(present[0], dict):
+            out[key] = median_figures(present)
+        elif isinstance(present[0], (int, float)) and not isinstance(present[0], bool):
+            out[key] = statistics.median(present)
+            if len(present) < len(runs):
+                out[f"{key}_repetitions"] = len(present)
         else:
-            out[key] = value
+            out[key] = present[0]
     return out
 
 
@@ -260,6 +264,9 @@ def main() -> int:
                 print(f"round {r + 1}: N={n} K={k} ({steps} steps)", file=sys.stderr, flush=True)
                 rounds[(n, k)]["system"].append(system_run(n, k, steps, tmp / f"sys_{n}_{k}_{r}", "--no-plots"))
                 rounds[(n, k)]["bare"].append(bare_run(n, k, steps))
+        raw = {f"N{n}_K{k}": {side: [{key: v for key, v in run.items() if key != "summary"} for run in runs]
+                              for side, runs in sides.items()} for (n, k), sides in rounds.items()}
+        results["raw_repetitions"] = raw
         for (n, k), runs in rounds.items():
             system, bare = median_figures(runs["system"]), median_figures(runs["bare"])
             ratios = [s["loop_steps_per_s"] / b["loop_steps_per_s"] for s, b in zip(runs["system"], runs["bare"])]

@@ -380,7 +380,7 @@ class BaseStationNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(BaseStationNode, args, executor="single")   # its measurement callback takes the message info
+    return run_node(BaseStationNode, args, executor_kind="single")   # its measurement callback takes the message info
 
 
 if __name__ == "__main__":

@@ -62,22 +62,23 @@ def make_executor(required: str | None = None):
     return SingleThreadedExecutor()
 
 
-def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, executor: str | None = None) -> int:
+def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, executor_kind: str | None = None) -> int:
     """Init rclpy, build the node, spin until it reports done (``node.done`` Future) or a signal."""
-    return run_nodes(lambda: iter([make_node()]), args, executor)
+    return run_nodes(lambda: iter([make_node()]), args, executor_kind)
 
 
-def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor: str | None = None) -> int:
+def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor_kind: str | None = None) -> int:
     """Init rclpy, build the nodes ``make_nodes()`` yields (one context, one executor: the composition
     pattern), spin until every node with a ``done`` Future has completed it, or a signal.
     Nodes built before one that fails to build are destroyed too."""
     rclpy.init(args=args if args is not None else sys.argv)
     nodes: list = []
+    executor = None
     code = 0
     try:
         for node in make_nodes():
             nodes.append(node)
-        executor = make_executor(executor)
+        executor = make_executor(executor_kind)
         for node in nodes:
             executor.add_node(node)
         futures = [node.done for node in nodes if getattr(node, "done", None) is not None]
@@ -105,6 +106,10 @@ def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor: str | Non
     finally:
         # a node that hangs while closing says where (in its log) instead of waiting silently for SIGKILL
         faulthandler.dump_traceback_later(EXIT_HANG_REPORT_S, exit=False)
+        if executor is not None:
+            # drops the executor's suspended wait generator, which holds the nodes' handles: without it
+            # destroy_node can wait forever for them (seen: a bare-loop sim hung 60 s in destroy_node)
+            executor.shutdown(timeout_sec=1.0)
         for node in reversed(nodes):
             closing = getattr(node, "close", None)
             if closing is not None:

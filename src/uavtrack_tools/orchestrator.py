@@ -350,6 +350,8 @@ class SystemRun:
                 self.bag_summary = self.recorder.stop()
             except Exception as exc:  # keep going: the summary must still be written
                 print(f"run_system: warning: finishing the bag failed: {exc}", file=sys.stderr)
+        if self.executor is not None:
+            self.executor.shutdown(timeout_sec=1.0)   # releases the node's handles its wait generator holds
         if self.node is not None:
             self.node.destroy_node()
         rclpy.try_shutdown()
