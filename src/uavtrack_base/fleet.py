@@ -15,6 +15,11 @@ import numpy as np
 from uavtrack_core.uav import fly, limit_heading
 
 
+#: reports kept per UAV, in steps behind its newest: a realtime base that falls behind its UAVs (seen:
+#: 5 steps, the base closing step 9 when the UAVs were at 14) still finds the state of the step it closes
+HISTORY_STEPS = 100
+
+
 class FleetView:
     def __init__(self, n_uavs: int, speed: float, dt: float, turn_limit: float):
         self.n = n_uavs
@@ -30,7 +35,7 @@ class FleetView:
         self.reports[index][step] = (position, heading)
         if step > self.last_step[index]:
             self.last_step[index] = step
-        for old in [s for s in self.reports[index] if s < self.last_step[index] - 2]:
+        for old in [s for s in self.reports[index] if s < self.last_step[index] - HISTORY_STEPS]:
             del self.reports[index][old]
 
     def mark_absent(self, index: int, position: np.ndarray, heading: float) -> None:
@@ -62,7 +67,9 @@ class FleetView:
         if last > step:  # reported later steps too: the newest kept report at or before step
             earlier = [s for s in self.reports[index] if s <= step]
             if not earlier:
-                raise LookupError(f"no state of UAV {index + 1} at or before step {step}")
+                # the base lags its UAVs by more than the history kept: their oldest state kept is the
+                # best there is (a crash of the base would be worse)
+                return self.reports[index][min(self.reports[index])]
             last = max(earlier)
         position, heading = self.reports[index][last]
         for s in range(last + 1, step + 1):

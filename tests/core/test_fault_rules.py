@@ -117,3 +117,21 @@ def test_lockstep_waits_only_for_live_uavs():
     # reports of later steps do not hide an earlier one
     position, _ = fleet.state_at(1, 1)
     np.testing.assert_array_equal(position, [10.0, 0.0])
+
+
+def test_a_base_that_lags_its_uavs_still_finds_their_states():
+    """Realtime: the base closed step 9 while both UAVs had reported up to step 14 (it crashed with
+    LookupError when only the last 2 steps were kept); beyond the history kept, the oldest state kept."""
+    from uavtrack_base.fleet import HISTORY_STEPS
+
+    fleet = FleetView(2, 10.0, 1.0, C)
+    for k in range(15):
+        for i in range(2):
+            fleet.report(i, k, np.array([float(k), float(i)]), 0.0)
+    positions, _ = fleet.states_at(9)
+    np.testing.assert_array_equal(positions, [[9.0, 0.0], [9.0, 1.0]])
+    newest = 14 + HISTORY_STEPS + 5
+    for k in range(15, newest + 1):
+        fleet.report(0, k, np.array([float(k), 0.0]), 0.0)
+    position, _ = fleet.state_at(0, 3)      # pruned: the oldest kept, newest - HISTORY_STEPS
+    np.testing.assert_array_equal(position, [float(newest - HISTORY_STEPS), 0.0])
