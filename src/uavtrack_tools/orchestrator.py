@@ -266,7 +266,7 @@ class SystemRun:
     def poll(self, period: float = POLL_PERIOD_S) -> None:
         """Take every queued message, run the timers and services every ``EXECUTOR_PERIOD_S``, sleep
         ``period``; Interrupted once a signal has come (see ``polling``)."""
-        take_messages(self.node)
+        take_messages(self.node.subscriptions)
         now = time.monotonic()
         if now >= self.executor_due:
             self.executor_due = now + EXECUTOR_PERIOD_S

@@ -42,8 +42,8 @@ def handle_ready(executor, budget_s: float = HANDLE_BUDGET_S) -> None:
             pass
 
 
-def take_messages(node, budget_s: float = HANDLE_BUDGET_S) -> int:
-    """Take the queued messages of every subscription of ``node`` and call its callback, directly
+def take_messages(subscriptions, budget_s: float = HANDLE_BUDGET_S) -> int:
+    """Take the queued messages of every one of ``subscriptions`` and call its callback, directly
     (rcl take, as rclpy's executor does for one message), for at most ``budget_s``; the count taken.
 
     No wait set is built: with ~100 subscriptions (32 UAVs) rebuilding it for every round of
@@ -52,7 +52,7 @@ def take_messages(node, budget_s: float = HANDLE_BUDGET_S) -> int:
 
     deadline = time.monotonic() + budget_s
     taken = 0
-    for subscription in list(node.subscriptions):
+    for subscription in list(subscriptions):
         with subscription.handle:
             while time.monotonic() < deadline:
                 item = subscription.handle.take_message(subscription.msg_type, subscription.raw)

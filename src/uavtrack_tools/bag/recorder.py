@@ -62,7 +62,6 @@ class BagRecorder:
         self.on_subscribed = on_subscribed
         self.writer: BagWriter | None = None
         self._subscriptions: dict[str, object] = {}
-        self._callbacks: dict[str, Callable] = {}
         self._skipped: set[str] = set()
         self._listeners: dict[str, list[Callable[[bytes], None]]] = {}
         self._timer = None
@@ -121,7 +120,6 @@ class BagRecorder:
             write(data, info)
 
         self._subscriptions[topic] = self.node.create_subscription(msg_type, topic, on_message, qos, raw=True)
-        self._callbacks[topic] = on_message
         if self.on_subscribed is not None:
             self.on_subscribed(topic, type_name, qos)
 
@@ -180,7 +178,6 @@ class BagRecorder:
         qos = adapted_subscription_qos([p.qos_profile for p in publishers], depth=self.queue_depth)
         on_message = self._writer_callback(topic)
         self._subscriptions[topic] = self.node.create_subscription(msg_type, topic, on_message, qos, raw=True)
-        self._callbacks[topic] = on_message
         if self.on_subscribed is not None:
             self.on_subscribed(topic, type_name, qos)
 
@@ -199,13 +196,9 @@ class BagRecorder:
 
     def drain(self) -> int:
         """Write every message already delivered to a subscription but not yet taken by the executor."""
-        taken = 0
-        for topic, subscription in self._subscriptions.items():
-            with subscription.handle:
-                while (item := subscription.handle.take_message(subscription.msg_type, True)) is not None:
-                    self._callbacks[topic](*item)
-                    taken += 1
-        return taken
+        from ..polling import take_messages
+
+        return take_messages(self._subscriptions.values(), budget_s=float("inf"))
 
     def stop(self):
         """Stop recording, record what is queued, finalise the bag; returns its BagSummary (idempotent)."""
@@ -217,5 +210,4 @@ class BagRecorder:
         for subscription in self._subscriptions.values():
             self.node.destroy_subscription(subscription)
         self._subscriptions.clear()
-        self._callbacks.clear()
         return None if self.writer is None else self.writer.close()
