@@ -23,6 +23,9 @@ the read-write parameter ``absent_uavs`` (the orchestrator sets it; by hand:
 ``ros2 param set /base_station absent_uavs [2]``): the base starts without it,
 places it from the scenario's initial state by dead reckoning, and waits for it
 no longer, as for a UAV lost mid-run; if it reports later it is used again.
+A UAV being restarted mid-run is named in ``respawning_uavs`` (lockstep): the base
+waits for it at every step, without a step timeout, until the orchestrator clears
+it (the UAV has caught up, or has not within its deadline).
 """
 
 from __future__ import annotations
@@ -53,7 +56,7 @@ from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parame
 from uavtrack_msgs_py.runtime import run_node, wait_for_acknowledgements
 from uavtrack_msgs_py.stamps import stamp_step
 
-NODE_PARAMETERS = ("min_estimate_subscribers", "absent_uavs")
+NODE_PARAMETERS = ("min_estimate_subscribers", "absent_uavs", "respawning_uavs")
 
 
 class BaseStationNode(Node):
@@ -77,6 +80,15 @@ class BaseStationNode(Node):
                         "them from their initial state and does not wait for them (unset: none)",
             additional_constraints=f"integer array of UAV ids in [1, {self.n}]"))
         self.mark_absent(absent)
+        respawning = declare_checked(self, "respawning_uavs", Parameter.Type.INTEGER_ARRAY, ParameterDescriptor(
+            name="respawning_uavs", type=ParameterType.PARAMETER_INTEGER_ARRAY,
+            description="lockstep: UAV ids being restarted mid-run: the base waits for them at every step, "
+                        "without a step timeout, until they are removed from this list (unset: none)",
+            additional_constraints=f"integer array of UAV ids in [1, {self.n}]"))
+        error = self.uav_ids_error("respawning_uavs", respawning or [])
+        if error is not None:
+            raise ScenarioError(error, "respawning_uavs")
+        self.respawning = {int(i) - 1 for i in respawning or []}
         self.done = Future()
         self.step = 0               # the step being collected (0: not started)
         # step -> (tau, f, source ns), or None: arrived but dropped at the boundary
@@ -111,26 +123,39 @@ class BaseStationNode(Node):
                                f"waiting for every UAV's initial odometry")
 
     # ---------------------------------------------------------------- parameters
-    def absent_ids_error(self, ids) -> str | None:
-        """Why ``ids`` is not a valid ``absent_uavs`` value (None: valid)."""
+    def uav_ids_error(self, name: str, ids) -> str | None:
+        """Why ``ids`` is not a valid value of the UAV-list parameter ``name`` (None: valid)."""
         bad = [i for i in ids if not 1 <= i <= self.n]
-        return f"absent_uavs: there is no UAV {bad[0]} (UAV ids are 1..{self.n})" if bad else None
+        return f"{name}: there is no UAV {bad[0]} (UAV ids are 1..{self.n})" if bad else None
 
     def on_set_parameters(self, parameters) -> SetParametersResult:
         for parameter in parameters:
-            if parameter.name == "absent_uavs":
-                error = self.absent_ids_error(list(parameter.value or []))
+            if parameter.name in ("absent_uavs", "respawning_uavs"):
+                error = self.uav_ids_error(parameter.name, list(parameter.value or []))
                 if error is not None:
                     return SetParametersResult(successful=False, reason=error)
-                if not hasattr(self, "fleet"):
-                    continue
+        for parameter in parameters:
+            if parameter.name == "absent_uavs" and hasattr(self, "fleet"):
                 self.mark_absent(parameter.value)
+            elif parameter.name == "respawning_uavs" and hasattr(self, "respawning"):
+                self.mark_respawning(parameter.value)
         return SetParametersResult(successful=True)
+
+    def mark_respawning(self, ids) -> None:
+        """Wait (lockstep, no step timeout) for the UAVs ``ids`` (1-based) being restarted; others as usual."""
+        wanted = {int(i) - 1 for i in ids or []}
+        for index in sorted(wanted - self.respawning):
+            self.get_logger().warn(f"UAV {index + 1} is being respawned: waiting for it to catch up")
+        for index in sorted(self.respawning - wanted):
+            self.get_logger().info(f"UAV {index + 1} is no longer waited for as respawning")
+        self.respawning = wanted
+        if self.scenario.mode == "lockstep" and hasattr(self, "step"):
+            self.try_close()
 
     def mark_absent(self, ids) -> None:
         """Take the UAVs ``ids`` (1-based) as lost before the run and start without them."""
         ids = sorted({int(i) for i in (ids or [])})
-        error = self.absent_ids_error(ids)
+        error = self.uav_ids_error("absent_uavs", ids)
         if error is not None:
             raise ScenarioError(error, "absent_uavs")
         sc = self.scenario
@@ -225,14 +250,24 @@ class BaseStationNode(Node):
         k = self.step
         if k == 0:
             return
-        expected = self.fleet.live(k) if self.scenario.mode == "lockstep" else range(self.n)
-        if expected and all(k in self.measurements[i] and self.fleet.reported(i, k) for i in expected):
+        expected = self.waited_for(k) if self.scenario.mode == "lockstep" else range(self.n)
+        if expected and all(self.arrived(i, k) for i in expected):
             self.close_step(k)
 
+    def arrived(self, i: int, k: int) -> bool:
+        return k in self.measurements[i] and self.fleet.reported(i, k)
+
+    def waited_for(self, k: int) -> list[int]:
+        """Lockstep: the live UAVs and the ones being respawned."""
+        return sorted(set(self.fleet.live(k)) | (self.respawning - self.fleet.absent))
+
     def on_watchdog(self) -> None:
-        """Lockstep: close the step without the UAVs still missing once ``system.step_timeout`` has passed."""
+        """Lockstep: close the step without the UAVs still missing once ``system.step_timeout`` has passed
+        (not while a UAV being respawned is among them)."""
         if (self.scenario.mode == "lockstep" and self.step > 0 and not self.done.done()
-                and time.monotonic() - self.step_started > self.scenario.step_timeout):
+                and time.monotonic() - self.step_started > self.scenario.step_timeout
+                and not any(i in self.respawning for i in self.waited_for(self.step)
+                            if not self.arrived(i, self.step))):
             self.on_step_timeout()
 
     def on_step_timeout(self) -> None:

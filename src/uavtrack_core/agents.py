@@ -74,6 +74,11 @@ class UavAgent:
         clean = np.array([r0 + ri, (vx * x + vy * y) / r0 + ((vx - ux) * dx + (vy - uy) * dy) / ri])
         return clean + self.noise_std * self.rng.standard_normal(2)
 
+    def skip_measurements(self, steps: int) -> None:
+        """Consume the noise draws of ``steps`` unmeasured steps, so later measurements keep their draws."""
+        if steps > 0:
+            self.rng.standard_normal(2 * steps)
+
 
 def initial_estimate(scenario, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """``x0 + L n`` with ``L L^T = P0``, ``n`` from stream INITIAL_ESTIMATE; and ``P0``."""

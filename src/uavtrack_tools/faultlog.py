@@ -29,6 +29,7 @@ UAV_COUNTERS = {
     "clamped_commands": ("command_clamped", "clamped to the turn limit"),
     "ignored_commands": ("nonfinite_command", "ignored; heading held"),
     "failsafe_engagements": ("command_loss", "failsafe: orbiting at the turn limit"),
+    "unmeasured_steps": ("truth_lost", "flown without measuring: its truth was no longer in the history"),
     "injected_outlier": ("injected_outlier", "injected (test fault)"),
     "injected_nan": ("injected_nan", "injected (test fault)"),
     "injected_dropout": ("injected_dropout", "injected (test fault)"),

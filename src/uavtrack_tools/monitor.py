@@ -79,6 +79,12 @@ class RunCollector:
         for topic, data, msg_type in deferred:
             self.feed(topic, deserialize_message(data, msg_type))
 
+    def last_odometry_step(self, i: int) -> int:
+        """The newest step of UAV ``i``'s odometry received (-1: none)."""
+        self.sync()
+        have = np.flatnonzero(np.isfinite(self.headings[:, i]))
+        return int(have[-1]) if have.size else -1
+
     def _valid(self, k: int) -> bool:
         return 0 <= k <= self.scenario.steps
 

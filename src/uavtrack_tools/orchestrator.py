@@ -80,7 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--respawn", action="store_true",
                    help="restart a UAV node that dies; it resumes from its last odometry the orchestrator saw "
-                        "(resume_step/resume_x/resume_y/resume_heading) and rejoins the run")
+                        "(resume_step/resume_x/resume_y/resume_heading) and rejoins the run; in lockstep the base waits "
+                        "for it until it has caught up (at most half the stall timeout)")
     p.add_argument("--kill", action="append", default=[], metavar="NODE@STEP",
                    help="fault injection: SIGKILL NODE (sim, base_station, uavK) once STEP steps are complete; "
                         "repeatable")
@@ -233,7 +234,7 @@ class SystemRun:
 
         from .faultlog import FaultLog
         from .monitor import RunCollector, RunMonitor
-        from .supervision import AbsentNotifier, Supervisor
+        from .supervision import Supervisor, UavListParameter
 
         sc, log = self.scenario, (lambda text: print(text, file=sys.stderr))
         rclpy.init(args=[], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
@@ -241,7 +242,7 @@ class SystemRun:
         self.collector = RunCollector(sc, sc.controller, sc.seed)
         self.faultlog = FaultLog(sc.n_uavs, sc.dt)
         self.supervisor = Supervisor(sc, self.faultlog, self.env, self.args.respawn, getattr(self.args, "kills", []),
-                                     log, run_dir=self.run_dir)
+                                     log, run_dir=self.run_dir, catch_up_timeout=self.args.stall_timeout / 2)
         if not self.args.no_record:
             from .bag import BagRecorder
             self.recorder = BagRecorder(self.node, self.run_dir / "bag", custom_data={  # the bag alone suffices
@@ -253,7 +254,8 @@ class SystemRun:
             self.recorder.start()
         self.monitor = RunMonitor(self.node, self.collector, self.recorder)
         self.monitor.absent = self.supervisor.absent      # one set: a UAV lost during start-up is not expected
-        self.absent_notifier = AbsentNotifier(self.node, log)
+        self.absent_parameter = UavListParameter(self.node, log, "absent_uavs")
+        self.respawning_parameter = UavListParameter(self.node, log, "respawning_uavs")
         self.monitor.consume(ros_topics.DIAGNOSTICS, DiagnosticArray, self.faultlog.on_diagnostics)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
@@ -311,7 +313,10 @@ class SystemRun:
             except FatalNodeDeath as exc:
                 raise RunFailed(str(exc), exc.node) from exc
             if supervisor.absent:
-                self.absent_notifier.update(supervisor.absent)
+                self.absent_parameter.update(supervisor.absent)
+            if args.respawn:
+                supervisor.caught_up(self.collector, done)
+                self.respawning_parameter.update(supervisor.respawning)
             if supervisor.base_dead is not None:
                 sim = next(c for c in self.children if c.name == "sim")
                 if not sim.alive():  # realtime: the sim went on to its end without the base

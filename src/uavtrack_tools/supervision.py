@@ -11,6 +11,10 @@
   without ``--respawn`` it is *absent*: the graph is complete without its topics,
   and the base is told (its ``absent_uavs`` parameter) to start without it. With
   ``--respawn`` it is started afresh from the scenario's initial state and joins.
+* Lockstep, a UAV respawned mid-run: simulated time can wait, so the base is told
+  (its ``respawning_uavs`` parameter) to keep waiting for it, without a step
+  timeout, until its odometry has caught up with the step being collected or
+  ``startup_timeout`` has passed since the restart; then the usual rules apply.
 * The base station dies: in lockstep nothing can advance, so the run stops at
   once; in realtime the sim and the UAVs go on (the UAVs apply their command-loss
   failsafe) until the sim finishes. Either way the run is incomplete (exit 1,
@@ -25,6 +29,7 @@ from __future__ import annotations
 import math
 import re
 import signal
+import time
 from pathlib import Path
 
 import numpy as np
@@ -89,8 +94,8 @@ def hosted_uavs(child) -> list[int]:
 
 class Supervisor:
     def __init__(self, scenario, faultlog, env: dict, respawn: bool, kills: list[tuple[str, int]], log,
-                 run_dir: Path | None = None):
-        self.run_dir = run_dir
+                 run_dir: Path | None = None, catch_up_timeout: float = 60.0):
+        self.run_dir, self.catch_up_timeout = run_dir, catch_up_timeout
         self.scenario, self.faultlog, self.env = scenario, faultlog, env
         self.respawn, self.kills = respawn, list(kills)
         self.log = log
@@ -98,6 +103,21 @@ class Supervisor:
         self.handled: set[tuple[str, int]] = set()
         self.respawns: dict[str, int] = {}
         self.absent: set[int] = set()      # UAV indices lost during start-up and not respawned
+        # lockstep: UAV index -> (the step its new process must report, monotonic deadline)
+        self.respawning: dict[int, tuple[int, float]] = {}
+
+    def caught_up(self, collector, done: int) -> None:
+        """Stop waiting for the respawned UAVs that have flown two steps past the one completed when they
+        died (from then on the base waits for them as for any live UAV), or whose deadline passed (then
+        they are waited for no longer)."""
+        for i, (step, deadline) in list(self.respawning.items()):
+            last = collector.last_odometry_step(i)
+            if last >= step:
+                del self.respawning[i]
+            elif time.monotonic() > deadline:
+                del self.respawning[i]
+                self.log(f"run_system: warning: respawned uav{i + 1} has not caught up within "
+                         f"{self.catch_up_timeout:g} s (odometry at step {last}, run at {done}); not waited for")
 
     def inject(self, children, done: int) -> None:
         for name, step in list(self.kills):
@@ -173,6 +193,10 @@ class Supervisor:
         child.start(self.env)
         child.restarts += 1
         self.respawns[child.name] = count + 1
+        if done >= 0 and self.scenario.mode == "lockstep":
+            deadline = time.monotonic() + self.catch_up_timeout
+            # the dead process may have flown step done + 1 already: the new one has caught up at done + 2
+            self.respawning.update({i: (min(done + 2, self.scenario.steps), deadline) for i in indices})
         for i in indices:
             resume = resumes[i]
             how = (f"resuming after step {resume['resume_step']}" if resume
@@ -183,27 +207,28 @@ class Supervisor:
                  f"respawned (pid {child.pid})")
 
 
-class AbsentNotifier:
-    """Tells the base station which UAVs were lost during start-up (its ``absent_uavs`` parameter),
-    over its parameter service, as ``ros2 param set`` would; retried until the base accepts."""
+class UavListParameter:
+    """Keeps one of the base station's UAV-list parameters (``absent_uavs``: lost during start-up;
+    ``respawning_uavs``: restarted, waited for) equal to a set of UAV indices, over its parameter
+    service, as ``ros2 param set`` would; retried until the base accepts."""
 
-    def __init__(self, node, log):
-        self.node, self.log = node, log
+    def __init__(self, node, log, name: str):
+        self.node, self.log, self.name = node, log, name
         self.client = None
         self.future = None
         self.pending: tuple[int, ...] = ()
         self.accepted: tuple[int, ...] = ()
 
-    def update(self, absent: set[int]) -> None:
+    def update(self, indices) -> None:
         from rclpy.parameter import Parameter
 
-        wanted = tuple(sorted(i + 1 for i in absent))
+        wanted = tuple(sorted(i + 1 for i in indices))
         if self.future is not None and self.future.done():
             result = self.future.result()
             if result is not None and result.results and result.results[0].successful:
                 self.accepted = self.pending
             elif result is not None and result.results:
-                self.log(f"run_system: warning: the base refused absent_uavs={list(self.pending)}: "
+                self.log(f"run_system: warning: the base refused {self.name}={list(self.pending)}: "
                          f"{result.results[0].reason}")
                 self.accepted = self.pending   # not retried: the base said why
             self.future = None
@@ -215,4 +240,4 @@ class AbsentNotifier:
         if self.client.services_are_ready():
             self.pending = wanted
             self.future = self.client.set_parameters(
-                [Parameter("absent_uavs", Parameter.Type.INTEGER_ARRAY, list(wanted))])
+                [Parameter(self.name, Parameter.Type.INTEGER_ARRAY, list(wanted))])

@@ -15,7 +15,13 @@ FAULTS (``faults``). Respawn: parameters ``resume_step`` R > 0 and
 ``resume_x/resume_y/resume_heading`` (its last published odometry) start the node
 at step R with its noise and fault streams advanced past steps 1..R, so it
 continues exactly where it left off; it then catches up from the transient-local
-history of truth and commands. The counters are logged at exit and published,
+history of truth and commands. That history holds the last ``qos.CONTROL_DEPTH``
+steps: a node that comes back further behind than that finds the oldest truth it
+receives beyond its next step. Samples of one writer arrive in order, so the
+steps in between will never come: it flies them without measuring (the heading
+as when commands are late, ``uav.failsafe_steps`` included) and counts them
+(``unmeasured_steps``). A missing command with a later one received is lost the
+same way and the step is flown as with a late command. The counters are logged at exit and published,
 when they change, as status ``uavN: flight`` on /diagnostics.
 """
 
@@ -81,6 +87,8 @@ class UavNode(Node):
         self.missed_commands = 0          # consecutive steps flown without a command
         self.failsafe_steps_flown = 0
         self.failsafe_engagements = 0
+        self.unmeasured_steps = 0         # flown without their truth (lost from the history)
+        self.last_unmeasured: int | None = None
         self.reported_counts: dict | None = None
 
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
@@ -146,11 +154,15 @@ class UavNode(Node):
     def try_fly(self) -> None:
         while True:
             k = self.agent.step_index + 1
-            if k not in self.truths:
+            truth_lost = k not in self.truths and any(s > k for s in self.truths)
+            if k not in self.truths and not truth_lost:
                 return
             has = k in self.commands
-            if not has and self.scenario.mode != "realtime":
+            command_lost = not has and any(s > k for s in self.commands)
+            if not has and self.scenario.mode != "realtime" and not (truth_lost or command_lost):
                 return
+            if truth_lost:
+                self.warn_truth_lost(k)
             latest = self.latest_command[1] if self.latest_command else None
             heading, self.missed_commands, mode = step_heading(
                 self.agent.heading, self.commands.get(k), has, latest, self.missed_commands,
@@ -168,8 +180,16 @@ class UavNode(Node):
                 self.get_logger().info(f"step {k}: commands are back; failsafe released")
             self.fly_step(k, heading, mode == "failsafe")
 
+    def warn_truth_lost(self, k: int) -> None:
+        """Once per gap: the truths of steps k .. (oldest received) - 1 are gone from the history."""
+        if self.last_unmeasured == k - 1:
+            return  # the same gap
+        first = min(s for s in self.truths if s > k)
+        self.get_logger().warn(f"steps {k}..{first - 1}: their truth is no longer in the history "
+                               f"({first - k} steps behind the run); flying them without measuring")
+
     def fly_step(self, k: int, heading: float, failsafe: bool = False) -> None:
-        truth = self.truths.pop(k)
+        truth = self.truths.pop(k, None)
         self.commands = {s: h for s, h in self.commands.items() if s > k}
         self.truths = {s: t for s, t in self.truths.items() if s > k}
         clamped = self.agent.clamped_commands
@@ -177,11 +197,18 @@ class UavNode(Node):
         if self.agent.clamped_commands > clamped and self.agent.clamped_commands <= 10:
             self.get_logger().warn(f"step {k}: command beyond the turn limit, clamped "
                                    f"[{self.agent.clamped_commands} so far]")
-        tau, doppler = self.agent.measure(truth)
-        tau, doppler, fault = self.faults.apply(tau, doppler)
-        self.publish_odometry()
-        if fault != "dropout":
-            self.meas_pub.publish(conversions.measurement_message(self.index, tau, doppler, k, self.dt))
+        if truth is None:
+            self.agent.skip_measurements(1)
+            self.faults.skip(1)
+            self.unmeasured_steps += 1
+            self.last_unmeasured = k
+            self.publish_odometry()
+        else:
+            tau, doppler = self.agent.measure(truth)
+            tau, doppler, fault = self.faults.apply(tau, doppler)
+            self.publish_odometry()
+            if fault != "dropout":
+                self.meas_pub.publish(conversions.measurement_message(self.index, tau, doppler, k, self.dt))
         self.publish_counts(k, failsafe)
         if k >= self.scenario.steps:
             self.finish()
@@ -190,7 +217,7 @@ class UavNode(Node):
         return {"clamped_commands": self.agent.clamped_commands, "ignored_commands": self.ignored_commands,
                 "late_commands": self.late_commands, "failsafe_active": int(failsafe),
                 "failsafe_engagements": self.failsafe_engagements,
-                "failsafe_steps_flown": self.failsafe_steps_flown,
+                "failsafe_steps_flown": self.failsafe_steps_flown, "unmeasured_steps": self.unmeasured_steps,
                 **{f"injected_{kind}": n for kind, n in self.faults.counts.items()}}
 
     def publish_counts(self, k: int, failsafe: bool) -> None:
@@ -212,7 +239,8 @@ class UavNode(Node):
             self.get_logger().info(f"UAV {self.index + 1} finished: {self.agent.step_index} steps, "
                                    f"{self.agent.clamped_commands} commands clamped, {self.late_commands} late, "
                                    f"{self.ignored_commands} non-finite ignored, {self.failsafe_steps_flown} steps "
-                                   f"in failsafe; injected {self.faults.counts}; all counts {counts}")
+                                   f"in failsafe, {self.unmeasured_steps} unmeasured; injected {self.faults.counts}; "
+                                   f"all counts {counts}")
             self.done.set_result(0)
 
 

@@ -83,7 +83,7 @@ def test_a_dead_uav_is_tracked_without_and_marked_stale(ros_env, tmp_path):
     assert "UAV 2 is stale" in (out / "logs" / "base_station.log").read_text()
 
 
-def test_a_respawned_uav_rejoins(ros_env, tmp_path):
+def test_a_respawned_uav_rejoins_and_lockstep_waits_for_it(ros_env, tmp_path):
     out = tmp_path / "run"
     proc = run_system(ros_env, out, "--uavs", "3", "--steps", "300", "--kill", "uav2@100", "--respawn")
     assert proc.returncode == 0, proc.stderr
@@ -94,12 +94,14 @@ def test_a_respawned_uav_rejoins(ros_env, tmp_path):
     assert s["nodes"]["uav2"]["restarts"] == 1 and s["nodes"]["uav2"]["exit_code"] == 0
     log = (out / "logs" / "uav2.log").read_text()
     assert "resuming after step" in log
-    if s["uav_last_used_step"]["uav2"] < 300 and "UAV 2 finished" not in log:
-        # known, not yet fixed (about 1 suite run in 10 on a 2-core machine): the respawned process
-        # started and resumed but never flew a step, and the base never heard from it; most likely its
-        # new DDS participant and the running ones never discovered each other (README, "The tests")
-        pytest.xfail("respawned UAV process never exchanged messages with the base (known discovery failure)")
-    assert s["uav_last_used_step"]["uav2"] == 300          # its measurements are used again
+    assert "UAV 2 is being respawned: waiting for it" in (out / "logs" / "base_station.log").read_text()
+    # lockstep waited for the restart (however long it took), so no step was closed without uav2 ...
+    assert "step_timeout" not in s["fault_counts"] and "uav_stale" not in s["fault_counts"]
+    assert s["uav_last_used_step"]["uav2"] == 300
+    # ... and the resumed UAV continued exactly where it left off: the run is the fault-free one
+    estimates = bag_estimates(out)
+    ros = np.array([estimates[k] for k in range(301)])
+    assert np.max(np.abs(ros - offline_estimates(out))) <= 1e-6
 
 
 def test_a_uav_killed_during_start_up_is_dropped_and_the_run_completes(ros_env, tmp_path):
