@@ -175,8 +175,10 @@ class SystemRun:
     ``report`` (summary.json, plots, the table). ``execute`` runs them and maps the outcome to an exit code.
     """
 
-    def __init__(self, args):
-        self.args = args
+    def __init__(self, args, launcher=None):
+        """``launcher``: child -> argv prefix that starts it (for example inside a network
+        namespace: ``uavtrack_tools.multihost``); None starts each node directly."""
+        self.args, self.launcher = args, launcher
         self.t_start = time.monotonic()
         # seconds since the command started (and when that was, Unix time, to line up with the nodes' logs)
         self.timings: dict[str, float] = {"started_s": 0.0, "started_unix_s": time.time()}
@@ -261,6 +263,8 @@ class SystemRun:
         self.children = node_commands(sc, self.params_file, self.run_dir, 2 + (self.recorder is not None),
                                       self.args.uav_processes)
         for child in self.children:
+            if self.launcher is not None:
+                child.argv = [*self.launcher(child), *child.argv]
             child.start(self.env)
 
     def poll(self, period: float = POLL_PERIOD_S) -> None:
