@@ -1,0 +1,141 @@
+"""The virtual network of the multi-host harness (issue 11), without ROS: hosts reach each other over
+the bridge, multicast crosses it only when enabled, everything is deleted afterwards, and the UDP-only
+Fast DDS profile keeps uavtrack's timing."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+
+import pytest
+
+from uavtrack_tools import ddsnet, netns
+from uavtrack_tools.domains import FASTDDS_PROFILE
+
+needs_netns = pytest.mark.skipif(netns.unavailable_reason() is not None,
+                                 reason=f"virtual network unavailable: {netns.unavailable_reason()}")
+
+RECEIVER = r"""
+import socket, struct, sys
+group, port, own = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+s.bind(("", port))
+s.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, struct.pack("4s4s", socket.inet_aton(group),
+             socket.inet_aton(own)))
+s.settimeout(30)
+print("ready", flush=True)
+multicast = unicast = 0
+while True:
+    data = s.recv(100)
+    if data == b"END":
+        break
+    multicast += data == b"M"
+    unicast += data == b"U"
+print(f"multicast={multicast} unicast={unicast}", flush=True)
+"""
+
+SENDER = r"""
+import socket, sys
+group, port, own, peer = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(own))
+for _ in range(20):
+    s.sendto(b"M", (group, port))
+    s.sendto(b"U", (peer, port))
+s.sendto(b"END", (peer, port))
+"""
+
+
+def exchange(net: netns.VirtualNetwork) -> str:
+    """Host a sends 20 multicast and 20 unicast datagrams to host b, then END (unicast, after them on the
+    same path); b's count of each."""
+    group, port = "239.255.0.1", 17400
+    a, b = net.hosts["a"], net.hosts["b"]
+    receiver = subprocess.Popen([*b.exec_prefix(), sys.executable, "-c", RECEIVER, group, str(port), b.address],
+                                stdout=subprocess.PIPE, text=True)
+    try:
+        assert receiver.stdout.readline().strip() == "ready"
+        net.run("a", [sys.executable, "-c", SENDER, group, str(port), a.address, b.address], check=True, timeout=30)
+        out, _ = receiver.communicate(timeout=30)
+    finally:
+        if receiver.poll() is None:
+            receiver.kill()
+            receiver.wait()
+    return out.strip()
+
+
+@needs_netns
+@pytest.mark.parametrize("multicast", [True, False], ids=["multicast", "no-multicast"])
+def test_hosts_talk_over_the_bridge_and_multicast_only_when_enabled(multicast):
+    net = netns.VirtualNetwork(multicast=multicast)
+    try:
+        net.create()
+        net.add_host("a")
+        net.add_host("b")
+        assert net.hosts["a"].address != net.hosts["b"].address
+        assert exchange(net) == ("multicast=20 unicast=20" if multicast else "multicast=0 unicast=20")
+        created = {net.hub, net.hosts["a"].netns, net.hosts["b"].netns}
+        assert created <= set(netns.namespaces())
+    finally:
+        net.close()
+    assert not created & set(netns.namespaces())
+
+
+@needs_netns
+def test_a_host_is_not_on_the_machines_network():
+    with netns.VirtualNetwork() as net:
+        net.add_host("a")
+        links = net.run("a", ["ip", "-o", "link"], capture_output=True, text=True, check=True).stdout
+        assert sorted(line.split(":")[1].strip().split("@")[0] for line in links.splitlines()) == ["eth0", "lo"]
+        hub = subprocess.run(["ip", "-n", net.hub, "-o", "addr"], capture_output=True, text=True, check=True).stdout
+        assert "inet " not in hub.replace("inet 127.0.0.1", "")   # the bridge has no address
+
+
+@needs_netns
+def test_namespaces_of_a_dead_harness_are_removed_as_stale():
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    name = f"uavtrack-{dead.pid}-orphan"
+    subprocess.run(["ip", "netns", "add", name], check=True)
+    try:
+        removed = netns.remove_stale()
+        assert name in removed and name not in netns.namespaces()
+    finally:
+        subprocess.run(["ip", "netns", "del", name], capture_output=True)
+
+
+def test_bad_host_names_are_refused_before_anything_is_built():
+    net = netns.VirtualNetwork()
+    for bad in ("Uav1", "a b", "x" * 40, ""):
+        with pytest.raises(ValueError, match="host name"):
+            net.add_host(bad)
+    assert net.hosts == {}
+
+
+def test_the_udp_only_profile_keeps_the_default_profile_and_turns_shared_memory_off(tmp_path):
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    profile = ET.parse(ddsnet.udp_only_profile(tmp_path / "p.xml", peers_range=6)).getroot()
+    default = ET.parse(FASTDDS_PROFILE).getroot()
+    rtps = profile.find("f:participant/f:rtps", ns)
+    assert rtps.find("f:useBuiltinTransports", ns).text == "false"
+    (transport,) = profile.findall("f:transport_descriptors/f:transport_descriptor", ns)
+    assert transport.find("f:type", ns).text == "UDPv4"
+    assert transport.find("f:maxInitialPeersRange", ns).text == "6"
+    assert rtps.find("f:userTransports/f:transport_id", ns).text == transport.find("f:transport_id", ns).text
+    # the default profile's discovery and writer settings, unchanged
+    for path in ("f:participant/f:rtps/f:builtin", "f:data_writer"):
+        assert ET.tostring(profile.find(path, ns)) == ET.tostring(default.find(path, ns))
+
+
+def test_dds_ports_follow_the_rtps_port_mapping():
+    for domain in (0, 42, 232):
+        ports = ddsnet.dds_ports(domain, participants=3)
+        assert ports["discovery_multicast"] == 7400 + 250 * domain
+        assert ports["user_multicast"] == ports["discovery_multicast"] + 1
+        assert ports["discovery_unicast"] == [ports["discovery_multicast"] + 10 + 2 * p for p in range(3)]
+        assert ports["user_unicast"] == [u + 1 for u in ports["discovery_unicast"]]
+        assert len(ddsnet.all_ports(domain, 3)) == 8
+    out = subprocess.run([sys.executable, "-m", "uavtrack_tools.ddsnet", "42", "2"], capture_output=True, text=True)
+    assert out.returncode == 0 and '"discovery_unicast": [17910, 17912]' in out.stdout
