@@ -64,18 +64,23 @@ def all_ports(domain_id: int, participants: int = 1) -> list[int]:
 
 
 def main(argv=None) -> int:
-    """``python -m uavtrack_tools.ddsnet DOMAIN [PARTICIPANTS]``: the UDP ports to open on a host."""
+    """``python -m uavtrack_tools.ddsnet DOMAIN [--participants N] [--write-profile PATH]``."""
     import argparse
     import json
 
     p = argparse.ArgumentParser(prog="python -m uavtrack_tools.ddsnet",
-                                description="The UDP ports a ROS 2 domain uses with Fast DDS on one host.")
+                                description="Print the UDP ports a ROS 2 domain uses with Fast DDS on one host "
+                                            "(JSON); optionally write uavtrack's UDP-only Fast DDS profile.")
     p.add_argument("domain_id", type=int)
-    p.add_argument("participants", type=int, nargs="?", default=1,
-                   help="ROS processes on the host (each is one participant)")
+    p.add_argument("--participants", type=int, default=1,
+                   help="ROS processes on the host (each is one participant, ids 0, 1, ...)")
+    p.add_argument("--write-profile", type=Path, default=None, metavar="PATH",
+                   help="write the UDP-only profile here (for FASTRTPS_DEFAULT_PROFILES_FILE)")
     args = p.parse_args(argv)
     if not 0 <= args.domain_id <= 232 or args.participants < 1:
-        p.error("domain_id must be in [0, 232] and participants at least 1")
+        p.error("domain_id must be in [0, 232] and --participants at least 1")
+    if args.write_profile is not None:
+        udp_only_profile(args.write_profile, max(4, args.participants))
     print(json.dumps(dds_ports(args.domain_id, args.participants)))
     return 0
 

@@ -38,7 +38,7 @@ from uavtrack_core.scenario import ScenarioError
 
 from . import linkfaults, netns
 from .ddsnet import all_ports, udp_only_profile
-from .domains import PROFILE_VARIABLES
+from .domains import PROFILE_VARIABLES, claim_domain_id
 from .layout import node_commands
 from .orchestrator import EXIT_USAGE, SystemRun, build_parser, configure
 
@@ -189,8 +189,11 @@ def run(argv=None) -> int:
         return usage(str(exc))
     if (drops or cuts or args.firewall) and linkfaults.unavailable_reason():
         return usage(linkfaults.unavailable_reason())
-    if args.firewall and args.domain_id is None:
-        return usage("--firewall needs --domain-id (the ports it opens depend on the domain)")
+    try:   # claimed here: the firewall's ports depend on it (the run then uses it as given)
+        claim = claim_domain_id(args.domain_id)
+    except RuntimeError as exc:
+        return usage(str(exc))
+    args.domain_id = claim.domain_id
 
     def on_term(signum, _frame):          # during set-up and tear-down: unwind through the finally
         raise KeyboardInterrupt(signal.Signals(signum).name)
@@ -233,28 +236,31 @@ def run(argv=None) -> int:
     except KeyboardInterrupt:
         code = 130
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        # no signal may cut the tear-down short
+        handlers = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+        handlers[signal.SIGTERM] = previous
         try:
             if scheduler is not None:
                 scheduler.stop()
-            if system is not None and getattr(system, "run_dir", None) is not None and (system.run_dir / "summary.json").exists():
-                record_network(system.run_dir, net, drops, cuts, scheduler)
+            run_dir = getattr(system, "run_dir", None)
+            if run_dir is not None and (run_dir / "summary.json").exists():
+                record_network(run_dir, net, args.discovery, drops, cuts, scheduler)
         finally:
             net.close()
             shutil.rmtree(workdir, ignore_errors=True)
-            signal.signal(signal.SIGTERM, previous)
+            for sig, handler in handlers.items():
+                signal.signal(sig, handler)
+            claim.release()
     return code
 
 
-def record_network(run_dir: Path, net, drops, cuts, scheduler) -> None:
-    """network.json and summary.json's ``network``: hosts, link faults, packet counts."""
-    info = dict(net.describe())
+def record_network(run_dir: Path, net, discovery: str, drops, cuts, scheduler) -> None:
+    """network.json and summary.json's ``network``: hosts, discovery, link faults, packet counts."""
+    info = dict(net.describe(), discovery=discovery)
     info["drops"] = {host: {"probability": p, **linkfaults.input_counts(net, host)} for host, p in drops.items()}
     info["cuts"] = [{"host": c.host, "step": c.step, "steps": c.steps, "events": c.events} for c in cuts]
     if scheduler is not None and scheduler.errors:
         info["errors"] = scheduler.errors
-    previous = json.loads((run_dir / "network.json").read_text()) if (run_dir / "network.json").exists() else {}
-    info["discovery"] = previous.get("discovery")
     write_json_atomic(run_dir / "network.json", info)
     summary = json.loads((run_dir / "summary.json").read_text())
     summary["network"] = info

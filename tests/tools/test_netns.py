@@ -4,13 +4,14 @@ Fast DDS profile keeps uavtrack's timing."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
 import pytest
 
-from uavtrack_tools import ddsnet, netns
+from uavtrack_tools import ddsnet, linkfaults, netns
 from uavtrack_tools.domains import FASTDDS_PROFILE
 
 needs_netns = pytest.mark.skipif(netns.unavailable_reason() is not None,
@@ -137,5 +138,55 @@ def test_dds_ports_follow_the_rtps_port_mapping():
         assert ports["discovery_unicast"] == [ports["discovery_multicast"] + 10 + 2 * p for p in range(3)]
         assert ports["user_unicast"] == [u + 1 for u in ports["discovery_unicast"]]
         assert len(ddsnet.all_ports(domain, 3)) == 8
-    out = subprocess.run([sys.executable, "-m", "uavtrack_tools.ddsnet", "42", "2"], capture_output=True, text=True)
-    assert out.returncode == 0 and '"discovery_unicast": [17910, 17912]' in out.stdout
+
+def test_ddsnet_prints_the_ports_and_writes_the_profile(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "uavtrack_tools.ddsnet", "42", "--participants", "2",
+                          "--write-profile", str(tmp_path / "udp.xml")], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout) == ddsnet.dds_ports(42, 2)
+    assert '"discovery_unicast": [17910, 17912]' in out.stdout
+    assert "<useBuiltinTransports>false</useBuiltinTransports>" in (tmp_path / "udp.xml").read_text()
+    bad = subprocess.run([sys.executable, "-m", "uavtrack_tools.ddsnet", "300"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "domain_id must be in [0, 232]" in bad.stderr
+
+
+COUNTER = r"""
+import select, socket, sys
+socks = []
+for port in sys.argv[1:]:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("", int(port)))
+    socks.append(s)
+print("ready", flush=True)
+counts = {s.getsockname()[1]: 0 for s in socks}
+done = False
+while not done:
+    for s in select.select(socks, [], [], 30)[0]:
+        data = s.recv(100)
+        done = done or data == b"END"
+        counts[s.getsockname()[1]] += data == b"X"
+print(counts, flush=True)
+"""
+
+
+@needs_netns
+@pytest.mark.skipif(linkfaults.unavailable_reason() is not None, reason=str(linkfaults.unavailable_reason()))
+def test_the_port_firewall_lets_through_only_the_listed_udp_ports():
+    with netns.VirtualNetwork() as net:
+        net.add_host("a")
+        b = net.add_host("b")
+        linkfaults.allow_only_udp_ports(net, "b", [17411, 17413])
+        receiver = subprocess.Popen([*b.exec_prefix(), sys.executable, "-c", COUNTER, "17411", "17412", "17413"],
+                                    stdout=subprocess.PIPE, text=True)
+        try:
+            assert receiver.stdout.readline().strip() == "ready"
+            send = ("import socket; s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)\n"
+                    f"for p in (17411, 17412, 17413) * 10: s.sendto(b'X', ('{b.address}', p))\n"
+                    f"s.sendto(b'END', ('{b.address}', 17413))")
+            net.run("a", [sys.executable, "-c", send], check=True, timeout=30)
+            out, _ = receiver.communicate(timeout=30)
+        finally:
+            if receiver.poll() is None:
+                receiver.kill()
+                receiver.wait()
+    assert out.strip() == str({17411: 10, 17412: 0, 17413: 10})
