@@ -23,7 +23,10 @@ from uavtrack_core.scenario import DEFAULT_SCENARIO_FILE, load_scenario
 from uavtrack_core.uav import heading_vector
 from uavtrack_msgs_py import conversions, qos, topics
 
-RESUME, FIRST, LAST = 10, 150, 160     # resumes after step 10; the history starts at step 150
+# resumes after step 70; the history starts at step 150. The UAV publishes 91 odometry messages, within
+# the keep-last depth of 100, so the test's reader receives every one however loaded the machine is.
+RESUME, FIRST, LAST = 70, 150, 160
+assert LAST - RESUME + 1 <= qos.CONTROL_DEPTH
 
 
 def test_a_uav_behind_the_history_flies_the_lost_steps_unmeasured_and_measures_again(ros_env, tmp_path):
