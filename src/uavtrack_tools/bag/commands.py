@@ -9,8 +9,29 @@ import time
 from .metadata import NotABag
 
 
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be greater than 0, not {text}")
+    return value
+
+
+def _nonnegative_float(text: str) -> float:
+    value = float(text)
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be at least 0, not {text}")
+    return value
+
+
+def _nonnegative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be at least 0, not {text}")
+    return value
+
+
 def register_bag_commands(subparsers, common: argparse.ArgumentParser) -> None:
-    """Add ``record``, ``info``, ``reindex`` and ``analyze`` to the ``bag`` subparsers (``common``: shared options)."""
+    """Add ``record``, ``play``, ``info``, ``reindex`` and ``analyze`` to the ``bag`` subparsers (``common``: shared options)."""
     record = subparsers.add_parser(
         "record", parents=[common], help="record topics into a rosbag2 MCAP bag",
         description="Record topics into a rosbag2-layout bag directory with one MCAP file, like "
@@ -28,6 +49,29 @@ def register_bag_commands(subparsers, common: argparse.ArgumentParser) -> None:
     record.add_argument("--custom-data", action="append", metavar="KEY=VALUE", default=[],
                         help="store this string in the bag (metadata.yaml custom_data and MCAP metadata); repeatable")
     record.set_defaults(handler=_record, command_parser=record)
+
+    play = subparsers.add_parser(
+        "play", parents=[common], help="publish a bag's messages onto the graph",
+        description="Publish a bag's serialized messages (as recorded, not re-encoded) with the QoS their "
+                    "publishers offered and the recorded spacing, like 'ros2 bag play'. SIGINT stops it.")
+    play.add_argument("bag", metavar="BAG", help="bag directory")
+    play.add_argument("-r", "--rate", type=_positive_float, default=1.0, metavar="R",
+                      help="playback speed factor (default 1: the recorded spacing)")
+    play.add_argument("--topics", nargs="+", metavar="TOPIC", help="play only these topics (default: all)")
+    play.add_argument("--clock", type=_positive_float, nargs="?", const=40.0, default=0.0, metavar="HZ",
+                      help="publish /clock from the bag's time at HZ (default 40 when given without a value); "
+                           "the bag's own /clock is then not played")
+    play.add_argument("--start-offset", type=_nonnegative_float, default=0.0, metavar="S",
+                      help="start S seconds (of bag time) after the bag's start")
+    play.add_argument("-l", "--loop", action="store_true", help="start again at the end, until SIGINT")
+    play.add_argument("-d", "--delay", type=_nonnegative_float, default=0.0, metavar="S",
+                      help="wait S seconds before playing (each loop)")
+    play.add_argument("-w", "--wait-for-subscribers", type=_nonnegative_int, default=0, metavar="N",
+                      help="start only once every topic with messages has N matched subscriptions (uavtrack's)")
+    play.add_argument("--wait-for-all-acked", type=_nonnegative_float, default=5000.0, metavar="MS",
+                      help="at the end, wait at most MS milliseconds for reliable subscribers to acknowledge "
+                           "every message (default 5000; 0: exit at once)")
+    play.set_defaults(handler=_play)
 
     info = subparsers.add_parser("info", parents=[common], help="summarise a bag",
                                  description="Print a bag's files, size, duration, time range and topics.")
@@ -90,6 +134,38 @@ def _record(args, parser) -> int:
         finally:
             summary = recorder.stop()
     print(f"Recorded {summary.message_count} messages on {len(summary.topics)} topics to '{output}'", flush=True)
+    return 0
+
+
+def _play(args, parser) -> int:
+    from ..introspection_session import RosSession
+    from .player import BagPlayer, PlayOptions
+    from .playlist import load_playlist
+
+    exclude = ("/clock",) if args.clock else ()
+    try:
+        playlist = load_playlist(args.bag, args.topics, exclude=exclude)
+    except NotABag as error:
+        print(f"uavtrack bag play: {error}", file=sys.stderr)
+        return 2
+    if "/clock" in playlist.skipped:
+        print("[INFO] [uavtrack bag play]: not playing the bag's /clock: --clock publishes it", file=sys.stderr)
+    options = PlayOptions(rate=args.rate, clock_hz=args.clock, start_offset_s=args.start_offset, loop=args.loop,
+                          delay_s=args.delay, wait_for_subscribers=args.wait_for_subscribers,
+                          wait_for_acked_s=args.wait_for_all_acked / 1000.0)
+    with RosSession("bag_play") as session:
+        player = BagPlayer(session, playlist, options)
+        print(f"Playing '{args.bag}': {playlist.message_count} messages on {len(playlist.topics)} topics, "
+              f"{max(0.0, playlist.duration_ns / 1e9 - args.start_offset):.3f} s of bag time at rate {args.rate:g}",
+              flush=True)
+        result = player.play()
+    if result.interrupted:
+        print(f"Interrupted after {result.published} messages", flush=True)
+        return 0
+    print(f"Played {result.published} messages" + (f" ({result.loops} loops)" if args.loop else ""), flush=True)
+    if result.unacknowledged:
+        print(f"uavtrack bag play: not every subscriber acknowledged the messages of "
+              f"{', '.join(result.unacknowledged)} within {args.wait_for_all_acked:g} ms", file=sys.stderr)
     return 0
 
 

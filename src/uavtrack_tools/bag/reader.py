@@ -33,12 +33,14 @@ def _mcap_files(bag_dir) -> list[Path]:
     return files
 
 
-def iter_raw_messages(bag_dir, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
-    """Messages in log-time order with ``message`` as CDR bytes (needs a finished MCAP)."""
+def iter_raw_messages(bag_dir, topics: Iterable[str] | None = None,
+                      start_ns: int | None = None) -> Iterator[BagMessage]:
+    """Messages in log-time order (ties in file order) with ``message`` as CDR bytes, from log time
+    ``start_ns`` on if given (needs a finished MCAP)."""
     wanted = None if topics is None else list(topics)
     for path in _mcap_files(bag_dir):
         with open(path, "rb") as stream:
-            for schema, channel, message in make_reader(stream).iter_messages(topics=wanted):
+            for schema, channel, message in make_reader(stream).iter_messages(topics=wanted, start_time=start_ns):
                 yield BagMessage(channel.topic, schema.name if schema else "", message.data,
                                  message.log_time, message.publish_time)
 
