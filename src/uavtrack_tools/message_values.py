@@ -16,7 +16,11 @@ from typing import Callable
 
 from .bag.msgdefs import UnknownMessageType, message_class
 
-INTEGER_TYPES = frozenset({"int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64"})
+#: each integer type's range (rclpy's setters do not check it; the serializer would wrap the value)
+INTEGER_RANGES = {f"{sign}int{bits}": ((0, 2 ** bits - 1) if sign else (-2 ** (bits - 1), 2 ** (bits - 1) - 1))
+                  for sign in ("", "u") for bits in (8, 16, 32, 64)}
+INTEGER_TYPES = frozenset(INTEGER_RANGES)
+FLOAT32_MAX = 3.4028234663852886e38
 FLOAT_TYPES = frozenset({"float", "double"})
 HEADER = "std_msgs/Header"
 TIME = "builtin_interfaces/Time"
@@ -60,10 +64,15 @@ def scalar(kind: str, value, where: str):
     if base in INTEGER_TYPES:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value):
             raise wrong("an integer")
+        low, high = INTEGER_RANGES[base]
+        if not low <= int(value) <= high:
+            raise wrong(f"an integer in {low}..{high}")
         return int(value)
     if base in FLOAT_TYPES:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise wrong("a number")
+        if base == "float" and abs(value) > FLOAT32_MAX and abs(value) != float("inf"):
+            raise wrong("a number within float32's range")
         return float(value)
     if base in ("string", "wstring"):
         if isinstance(value, (list, dict)) or value is None:

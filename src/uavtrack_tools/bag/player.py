@@ -12,6 +12,7 @@ subscriber has acknowledged every message, so exiting loses nothing in flight.
 
 from __future__ import annotations
 
+import itertools
 import sys
 import time
 from dataclasses import dataclass
@@ -107,15 +108,18 @@ class BagPlayer:
         self._next_tick += period * max(1, int((now - self._next_tick) / period) + 1)
 
     def wait_for_subscribers(self) -> bool:
-        """Hold until every topic with messages has ``wait_for_subscribers`` matched subscriptions."""
+        """Hold until every topic with messages (and /clock, if published) has ``wait_for_subscribers``
+        matched subscriptions."""
         wanted = self.options.wait_for_subscribers
-        names = [t.name for t in self.playlist.topics if t.message_count > 0]
-        if wanted <= 0 or not names:
+        publishers = [self.publishers[t.name] for t in self.playlist.topics if t.message_count > 0]
+        if self.clock_publisher is not None:
+            publishers.append(self.clock_publisher)
+        if wanted <= 0 or not publishers:
             return True
-        print(f"Waiting for at least {wanted} matching subscription(s) on each of {len(names)} topics...", flush=True)
+        print(f"Waiting for at least {wanted} matching subscription(s) on each of {len(publishers)} topics...",
+              flush=True)
         while not self.session.stopping:
-            short = [n for n in names if self.publishers[n].get_subscription_count() < wanted]
-            if not short:
+            if all(p.get_subscription_count() >= wanted for p in publishers):
                 return True
             self.session.spin_once(_SLICE_S)
         return False
@@ -137,12 +141,14 @@ class BagPlayer:
         options = self.options
         if options.delay_s > 0 and not self._sleep_until(time.monotonic() + options.delay_s, None):
             return 0, False
+        publishers = self.publishers
+        messages = iter_raw_messages(self.playlist.bag_dir, topics=list(publishers), start_ns=self.origin_ns)
+        first = next(messages, None)   # the file is opened and the first chunk read before the clock starts
         start = time.monotonic()
         self._next_tick = start
         clock_start = start if self.clock_publisher is not None else None
-        publishers = self.publishers
         published = 0
-        for message in iter_raw_messages(self.playlist.bag_dir, topics=list(publishers), start_ns=self.origin_ns):
+        for message in itertools.chain([first] if first is not None else [], messages):
             due = start + wall_offset_s(message.log_time_ns, self.origin_ns, options.rate)
             if time.monotonic() < due or clock_start is not None:
                 if not self._sleep_until(due, clock_start):

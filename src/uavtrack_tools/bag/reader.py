@@ -40,7 +40,7 @@ def iter_raw_messages(bag_dir, topics: Iterable[str] | None = None,
     wanted = None if topics is None else list(topics)
     for path in _mcap_files(bag_dir):
         with open(path, "rb") as stream:
-            for schema, channel, message in make_reader(stream).iter_messages(topics=wanted, start_time=start_ns):
+            for schema, channel, message in make_reader(stream).iter_messages(topics=wanted, starting_at=start_ns):
                 yield BagMessage(channel.topic, schema.name if schema else "", message.data,
                                  message.log_time, message.publish_time)
 
