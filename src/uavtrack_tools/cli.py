@@ -149,7 +149,7 @@ def _register_param_commands(subparsers, common) -> None:
         parser.add_argument("node_name", metavar="NODE", nargs="?" if optional else None,
                             help="node name (e.g. /base_station)" + (" (default: every node)" if optional else ""))
         parser.add_argument("--timeout", type=float, default=5.0, metavar="S",
-                            help="wait at most S seconds for the node to appear (default 5)")
+                            help="wait at most S seconds for the node, its parameter services and each answer (default 5)")
         parser.add_argument("--include-hidden-nodes", action="store_true", help="consider hidden nodes too")
 
     listing = subparsers.add_parser("list", parents=[common], help="list a node's parameters",

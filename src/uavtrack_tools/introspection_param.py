@@ -128,7 +128,7 @@ def param_list(session: RosSession, node_name: str | None, regex: str | None, pr
     lines = []
     for full in nodes:
         try:
-            client = ParameterClient(session, full)
+            client = ParameterClient(session, full, timeout)
         except CommandFailed as error:
             if node_name is not None:
                 raise
@@ -146,7 +146,7 @@ def param_list(session: RosSession, node_name: str | None, regex: str | None, pr
 def param_get(session: RosSession, node_name: str, name: str, hide_type: bool, timeout: float) -> str:
     full = absolute_node_name(node_name)
     wait_for_node(session, full, timeout)
-    values = ParameterClient(session, full).values([name])
+    values = ParameterClient(session, full, timeout).values([name])
     if not values:
         raise CommandFailed(f"Parameter not set: '{name}' is not a parameter of {full}")
     return format_get(values[0], hide_type)
@@ -156,7 +156,7 @@ def param_set(session: RosSession, node_name: str, name: str, text: str, timeout
     """Print ros2's success line (stdout) or failure line with the node's reason (stderr); True if set."""
     full = absolute_node_name(node_name)
     wait_for_node(session, full, timeout)
-    result = ParameterClient(session, full).set(name, text)
+    result = ParameterClient(session, full, timeout).set(name, text)
     if result.successful:
         print("Set parameter successful" + (f": {result.reason}" if result.reason else ""))
         return True
@@ -167,8 +167,16 @@ def param_set(session: RosSession, node_name: str, name: str, text: str, timeout
 def param_dump(session: RosSession, node_name: str, timeout: float) -> str:
     full = absolute_node_name(node_name)
     wait_for_node(session, full, timeout)
-    client = ParameterClient(session, full)
+    client = ParameterClient(session, full, timeout)
     names = client.names()
     values = client.values(names) if names else []
+    if len(values) != len(names):
+        # the service answers nothing when one name has no value (declared without a default, never set):
+        # ask one by one and leave those out, saying so
+        values = [(client.values([name]) or [None])[0] for name in names]
+        unset = [n for n, v in zip(names, values) if v is None or v.type == 0]
+        print(f"not dumped (declared, no value set): {', '.join(unset)}", file=sys.stderr)
+        names, values = zip(*[(n, v) for n, v in zip(names, values) if n not in unset]) if len(unset) < len(names) \
+            else ((), ())
     document = {full: {"ros__parameters": nested(zip(names, (python_value(v) for v in values)))}}
     return yaml.safe_dump(document, default_flow_style=False)
