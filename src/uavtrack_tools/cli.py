@@ -176,6 +176,13 @@ def _register_param_commands(subparsers, common) -> None:
     put.add_argument("value", metavar="VALUE", help="new value (YAML)")
     put.set_defaults(handler=_param_set)
 
+    describe = subparsers.add_parser("describe", parents=[common], help="print parameters' descriptors",
+                                     description="Print each parameter's type, description and constraints "
+                                                 "(read-only, range), like 'ros2 param describe'.")
+    node_options(describe)
+    describe.add_argument("parameter_names", metavar="NAME", nargs="+", help="parameter names")
+    describe.set_defaults(handler=_param_describe)
+
     dump = subparsers.add_parser("dump", parents=[common], help="print a node's parameters as a params file",
                                  description="Print every parameter of a node as a ROS 2 params file (YAML).")
     node_options(dump)
@@ -190,7 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name, help_text, register in (
         ("topic", "topics: list, echo, hz, bw, info, pub", _register_topic_commands),
         ("node", "nodes: list, info", _register_node_commands),
-        ("param", "parameters of running nodes: list, get, set, dump", _register_param_commands),
+        ("param", "parameters of running nodes: list, get, set, describe, dump", _register_param_commands),
         ("bag", "bags: record, play, info, reindex, analyze", register_bag_commands),
     ):
         group = groups.add_parser(name, parents=[common], help=help_text, description=help_text)
@@ -308,6 +315,14 @@ def _param_set(args, parser) -> int:
 
     with _session("param_set") as session:
         return 0 if param_set(session, args.node_name, args.parameter_name, args.value, args.timeout) else 1
+
+
+def _param_describe(args, parser) -> int:
+    from .introspection_param import param_describe
+
+    with _session("param_describe") as session:
+        print("\n".join(param_describe(session, args.node_name, args.parameter_names, args.timeout)))
+    return 0
 
 
 def _param_dump(args, parser) -> int:

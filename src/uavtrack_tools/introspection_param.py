@@ -1,6 +1,7 @@
-"""``uavtrack param list|get|set|dump``: a running node's parameters over its parameter services.
+"""``uavtrack param list|get|set|describe|dump``: a running node's parameters over its parameter services.
 
-Output as ``ros2 param``: ``list`` prints ``  name`` lines (under ``/node:`` headers when no node
+Output as ``ros2 param``: ``describe`` prints each descriptor (type, description, read-only,
+range, additional constraints), ``list`` prints ``  name`` lines (under ``/node:`` headers when no node
 is given), ``get`` prints ``Double value is: 0.5``, ``set`` prints ``Set parameter successful``
 or, on stderr, ``Setting parameter failed: <the node's reason>`` (a read-only parameter, a value
 out of range, or what the node's own callback says), ``dump`` prints a params file
@@ -69,9 +70,11 @@ class ParameterClient:
     def values(self, names: list[str]) -> list:
         return list(self._call(self.client.get_parameters(names), "get_parameters").values)
 
+    def descriptors(self, names: list[str]) -> list:
+        return list(self._call(self.client.describe_parameters(names), "describe_parameters").descriptors)
+
     def types(self, names: list[str]) -> dict[str, int]:
-        descriptors = self._call(self.client.describe_parameters(names), "describe_parameters").descriptors
-        return {d.name: d.type for d in descriptors}
+        return {d.name: d.type for d in self.descriptors(names)}
 
     def set(self, name: str, text: str):
         """Set ``name`` from ``text`` read as YAML (the type guessed as ros2 does); the SetParametersResult."""
@@ -162,6 +165,33 @@ def param_set(session: RosSession, node_name: str, name: str, text: str, timeout
         return True
     print("Setting parameter failed" + (f": {result.reason}" if result.reason else ""), file=sys.stderr)
     return False
+
+
+def format_descriptor(descriptor) -> list[str]:
+    """``ros2 param describe``'s lines for one ParameterDescriptor."""
+    lines = [f"Parameter name: {descriptor.name}", f"  Type: {TYPE_NAMES.get(descriptor.type, 'unknown')}"]
+    if descriptor.description:
+        lines.append(f"  Description: {descriptor.description}")
+    lines.append("  Constraints:")
+    if descriptor.read_only:
+        lines.append("    Read only: true")
+    ranges = list(descriptor.floating_point_range) + list(descriptor.integer_range)
+    if ranges:
+        lines += [f"    Min value: {ranges[0].from_value}", f"    Max value: {ranges[0].to_value}"]
+        if ranges[0].step:
+            lines.append(f"    Step: {ranges[0].step}")
+    if descriptor.additional_constraints:
+        lines.append(f"    Additional constraints: {descriptor.additional_constraints}")
+    return lines
+
+
+def param_describe(session: RosSession, node_name: str, names: list[str], timeout: float) -> list[str]:
+    full = absolute_node_name(node_name)
+    wait_for_node(session, full, timeout)
+    descriptors = ParameterClient(session, full, timeout).descriptors(names)
+    if not descriptors:   # the service answers nothing when one of the names is not declared
+        raise CommandFailed(f"Parameter not declared: one of {', '.join(names)} is not a parameter of {full}")
+    return [line for descriptor in descriptors for line in format_descriptor(descriptor)]
 
 
 def param_dump(session: RosSession, node_name: str, timeout: float) -> str:

@@ -53,6 +53,14 @@ def test_param_list_get_and_dump_show_the_declared_parameters(base_station):
     missing = run_uavtrack(["param", "get", BASE, "no.such.parameter", *WAIT], env)
     assert missing.returncode == 1 and "Parameter not set" in missing.stderr, missing
 
+    describe = run_uavtrack(["param", "describe", BASE, "uav.turn_limit", "absent_uavs", *WAIT], env)
+    assert describe.returncode == 0, describe.stderr
+    lines = describe.stdout.splitlines()
+    spec = PARAMETER_SPECS["uav.turn_limit"]
+    assert lines[:3] == ["Parameter name: uav.turn_limit", "  Type: double", f"  Description: {spec.description}"]
+    assert lines[3:5] == ["  Constraints:", "    Read only: true"]
+    assert "Parameter name: absent_uavs" in lines and "  Type: integer array" in lines
+
     dump = run_uavtrack(["param", "dump", BASE, *WAIT], env)
     assert dump.returncode == 0, dump.stderr
     document = yaml.safe_load(dump.stdout)
