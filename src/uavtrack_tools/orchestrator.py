@@ -67,8 +67,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "one process per UAV (uavtrack-uav), K < N spreads them over K fleet processes "
                         "(uavtrack-fleet, one DDS participant each) (default: N for N <= 4, else "
                         "ceil(N / 32))")
-    p.add_argument("--discovery-range", choices=("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT"), default="LOCALHOST",
-                   help="ROS_AUTOMATIC_DISCOVERY_RANGE for the run's nodes")
+    p.add_argument("--discovery-range", choices=("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT"), default=None,
+                   help="ROS_AUTOMATIC_DISCOVERY_RANGE for the run's nodes (default: LOCALHOST; SUBNET with "
+                        "--secure, which refuses LOCALHOST: rmw_fastrtps then adds UDP and shared memory)")
+    p.add_argument("--secure", action="store_true",
+                   help="every node over TLS on TCPv4 only: a new CA and one certificate per process in "
+                        "<run dir>/secure/keystore, each process's Fast DDS profile with its port plan "
+                        "(see uavtrack_tools.secure)")
+    p.add_argument("--keystore", type=Path, default=None, metavar="DIR",
+                   help="use the certificates in DIR (from `uavtrack keystore create`) instead of new ones; "
+                        "implies --secure")
     p.add_argument("--out", type=Path, default=None,
                    help="run directory (default: runs/<UTC time>_<controller>_seed<seed>/)")
     p.add_argument("--no-record", action="store_true", help="do not record the run's topics into <run dir>/bag/")
@@ -103,6 +111,13 @@ def configure(args):
     if args.uav_processes is not None and not 1 <= args.uav_processes <= scenario.n_uavs:
         raise ScenarioError(f"--uav-processes must be in [1, N = {scenario.n_uavs}], got {args.uav_processes}",
                             "uav-processes")
+    args.secure = args.secure or args.keystore is not None
+    if args.secure and args.discovery_range == "LOCALHOST":
+        raise ScenarioError("--secure cannot run with --discovery-range LOCALHOST: rmw_fastrtps then adds "
+                            "shared-memory and UDP transports beside TLS (use SUBNET, the default with --secure)",
+                            "discovery-range")
+    if args.discovery_range is None:
+        args.discovery_range = "SUBNET" if args.secure else "LOCALHOST"
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise ScenarioError(f"--domain-id must be in [0, 232], got {args.domain_id}", "domain-id")
     for name in ("startup_timeout", "stall_timeout"):
@@ -205,12 +220,28 @@ class SystemRun:
             self.claim = claim_domain_id(self.args.domain_id)
         except RuntimeError as exc:
             return self.usage_error(str(exc))
+        # the estimate's subscribers: the sim, the monitor's gate and the recorder
+        self.children = node_commands(self.scenario, self.run_dir / "params.yaml", self.run_dir,
+                                      2 + (not self.args.no_record), self.args.uav_processes)
+        self.secure = None
+        if self.args.secure:
+            from .secure.plan import SecureSetupError, plan_for_run
+            try:
+                self.secure = plan_for_run(self.run_dir, self.claim.domain_id, [c.name for c in self.children],
+                                           self.args.keystore)
+            except SecureSetupError as exc:
+                return self.usage_error(str(exc))
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.params_file = write_params_file(self.scenario, self.run_dir / "params.yaml")
         self.env = isolated_environment(self.claim.domain_id)
         self.env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = self.args.discovery_range
+        if self.secure is not None:   # each process its own profile; this one's too (its recorder and monitor)
+            self.secure.write()
+            for child in self.children:
+                child.extra["env"] = self.secure.env(child.name)
+            self.env.update(self.secure.env("run_system"))
         os.environ.update({name: self.env[name] for name in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
-                                                             *PROFILE_VARIABLES) if name in self.env})
+                                                             "OPENSSL_CONF", *PROFILE_VARIABLES) if name in self.env})
         self.progress = Progress(self.scenario.steps, enabled=not self.args.quiet)
         return None
 
@@ -257,9 +288,6 @@ class SystemRun:
         self.monitor.consume(ros_topics.DIAGNOSTICS, DiagnosticArray, self.faultlog.on_diagnostics)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
-        # the estimate's subscribers: the sim, the monitor's gate and the recorder
-        self.children = node_commands(sc, self.params_file, self.run_dir, 2 + (self.recorder is not None),
-                                      self.args.uav_processes)
         for child in self.children:
             child.start(self.env)
 
@@ -379,6 +407,7 @@ class SystemRun:
                 print(f"run_system: warning: plotting failed: {exc}", file=sys.stderr)
         self.mark("plots_done_s")
         summary["timings"] = self.timings
+        summary["transport"] = self.secure.summary() if self.secure is not None else {"transport": "default"}
         write_json_atomic(self.run_dir / "summary.json", summary)
         print_summary(summary, self.run_dir)
         if code == EXIT_FAILED:

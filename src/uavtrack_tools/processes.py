@@ -33,6 +33,8 @@ class Child:
     extra: dict = field(default_factory=dict)
 
     def start(self, env: dict) -> None:
+        """Start it with ``env`` plus its own variables (``extra["env"]``: e.g. its secure transport profile)."""
+        env = {**env, **self.extra.get("env", {})}
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         log = open(self.log_path, "ab")
         try:

@@ -1,0 +1,125 @@
+"""The secure transport of one graph: which process listens where, who connects to whom, and the
+files and environment each process gets.
+
+Port plan: process i of the plan listens on ``PORT_BASE + PORTS_PER_DOMAIN * domain_id + i``
+(below Linux's ephemeral range; domain ids are claimed machine-wide, so concurrent runs never
+share a port) and connects to every process before it (each pair of processes in exactly one
+side's initial peers). The plan's order is the start order: ``run_system`` (the orchestrator's
+recorder and monitor), the sim, the UAV processes, the base station, then ``tool`` (the
+``uavtrack`` command run by hand).
+"""
+
+from __future__ import annotations
+
+import socket
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..layout import default_uav_processes
+from . import keystore as ks
+from .profiles import SECURE_DISCOVERY_RANGE, Endpoint, openssl_config_text, profile_xml, tls_block
+
+PORT_BASE, PORTS_PER_DOMAIN = 20000, 50
+ORCHESTRATOR, TOOL = "run_system", "tool"
+PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+OPENSSL_FILE = "openssl.cnf"
+
+
+class SecureSetupError(ValueError):
+    """The secure transport cannot be set up (a bad keystore, a port in use, too many processes)."""
+
+
+def process_names(n_uavs: int, uav_processes: int | None = None) -> list[str]:
+    """The node processes of a graph in start order: sim, uav1..uavN or fleet1..fleetK, base_station."""
+    k = default_uav_processes(n_uavs) if uav_processes is None else uav_processes
+    uavs = [f"uav{i + 1}" for i in range(n_uavs)] if k == n_uavs else [f"fleet{j + 1}" for j in range(k)]
+    return ["sim", *uavs, "base_station"]
+
+
+def port_of(domain_id: int, index: int) -> int:
+    return PORT_BASE + PORTS_PER_DOMAIN * domain_id + index
+
+
+def endpoints(domain_id: int, names: list[str], addresses: dict[str, str] | None = None,
+              default_address: str = "127.0.0.1") -> list[Endpoint]:
+    if len(names) > PORTS_PER_DOMAIN:
+        raise SecureSetupError(f"a secure graph has at most {PORTS_PER_DOMAIN} processes, this one {len(names)} "
+                               f"(use fleet processes: --uav-processes)")
+    addresses = addresses or {}
+    return [Endpoint(name, addresses.get(name, default_address), port_of(domain_id, i))
+            for i, name in enumerate(names)]
+
+
+def check_port_free(endpoint: Endpoint) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((endpoint.address, endpoint.port))
+        except OSError as exc:
+            raise SecureSetupError(f"TCP port {endpoint.port} on {endpoint.address} for {endpoint.name} cannot be "
+                                   f"used: {exc.strerror}") from exc
+
+
+@dataclass
+class SecurePlan:
+    """Where everything goes: ``keystore`` (certificates), ``directory`` (profiles, OpenSSL config)."""
+
+    keystore: Path
+    directory: Path
+    endpoints: list[Endpoint]
+    created_keystore: bool = False
+    written: list[Path] = field(default_factory=list)
+
+    @property
+    def names(self) -> list[str]:
+        return [e.name for e in self.endpoints]
+
+    def profile_path(self, name: str) -> Path:
+        return self.directory / f"{name}.xml"
+
+    def env(self, name: str) -> dict[str, str]:
+        """The variables process ``name`` runs with (on top of its ROS_DOMAIN_ID)."""
+        profile = str(self.profile_path(name).resolve())
+        return {**{v: profile for v in PROFILE_VARIABLES}, "OPENSSL_CONF": str((self.directory / OPENSSL_FILE).resolve()),
+                "ROS_AUTOMATIC_DISCOVERY_RANGE": SECURE_DISCOVERY_RANGE}
+
+    def write(self) -> "SecurePlan":
+        """Create the keystore (unless given), then each process's profile and the OpenSSL config."""
+        if self.created_keystore:
+            ks.create_keystore(self.keystore, self.names)
+        self.directory.mkdir(parents=True, exist_ok=True)
+        keystore = self.keystore.resolve()
+        for i, own in enumerate(self.endpoints):
+            tls = tls_block(ks.key_path(keystore, own.name), ks.cert_path(keystore, own.name), keystore / ks.CA_FILE)
+            path = self.profile_path(own.name)
+            path.write_text(profile_xml(own, self.endpoints[:i], tls))
+            self.written.append(path)
+        (self.directory / OPENSSL_FILE).write_text(openssl_config_text())
+        return self
+
+    def summary(self) -> dict:
+        return {"transport": "TCPv4+TLS", "keystore": str(self.keystore), "profiles": str(self.directory),
+                "ports": {e.name: e.port for e in self.endpoints}}
+
+
+def plan_secure_graph(directory: Path, domain_id: int, names: list[str], keystore: Path | None = None,
+                      addresses: dict[str, str] | None = None, check_ports: bool = True) -> SecurePlan:
+    """A checked plan (nothing written yet): ``keystore`` None makes a new one in ``directory/keystore``
+    at ``write``; a given one must hold a usable certificate for every name. SecureSetupError otherwise."""
+    eps = endpoints(domain_id, names, addresses)
+    if keystore is not None:
+        try:
+            ks.check_keystore(keystore, names)
+        except ks.KeystoreError as exc:
+            raise SecureSetupError(f"--keystore: {exc}") from exc
+    if check_ports:
+        for e in eps:
+            check_port_free(e)
+    directory = Path(directory)
+    return SecurePlan(keystore=Path(keystore) if keystore is not None else directory / "keystore",
+                      directory=directory / "transport", endpoints=eps, created_keystore=keystore is None)
+
+
+def plan_for_run(run_dir: Path, domain_id: int, child_names: list[str], keystore: Path | None) -> SecurePlan:
+    """run_system's plan: its own participant first, then the children in start order."""
+    return plan_secure_graph(Path(run_dir) / "secure", domain_id, [ORCHESTRATOR, *child_names], keystore)
