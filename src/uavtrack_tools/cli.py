@@ -12,6 +12,7 @@ import os
 import sys
 
 from .bag.commands import register_bag_commands
+from .secure.commands import register_keystore_commands
 
 
 def _common_options() -> argparse.ArgumentParser:
@@ -74,11 +75,12 @@ def build_parser() -> argparse.ArgumentParser:
     common = _common_options()
     parser = argparse.ArgumentParser(prog="uavtrack", parents=[common],
                                      description="Introspection and recording tools for uavtrack's ROS 2 graph.")
-    groups = parser.add_subparsers(dest="group", metavar="{topic,node,bag}", required=True)
+    groups = parser.add_subparsers(dest="group", metavar="{topic,node,bag,keystore}", required=True)
     for name, help_text, register in (
         ("topic", "topics: list, echo, hz, info", _register_topic_commands),
         ("node", "nodes: list", _register_node_commands),
         ("bag", "bags: record, info, reindex, analyze", register_bag_commands),
+        ("keystore", "the secure transport: create", register_keystore_commands),
     ):
         group = groups.add_parser(name, parents=[common], help=help_text, description=help_text)
         register(group.add_subparsers(dest="command", metavar="COMMAND", required=True), common)

@@ -4,7 +4,7 @@ Fed by the orchestrator (a node died, was killed on request, respawned) and by
 /diagnostics: the base's filter status (boundary drops per reason, NIS-gated
 UAVs, step timeouts, covariance repairs, divergence), its link statuses (a UAV
 going stale, reporting again) and the UAVs' own ``uavN: flight`` statuses
-(clamped and ignored commands, failsafe, injected faults). A counter that grows
+(clamped, ignored, refused and duplicate commands, failsafe, injected faults). A counter that grows
 becomes one entry per step it grew in.
 """
 
@@ -28,6 +28,8 @@ BASE_COUNTERS = {
 UAV_COUNTERS = {
     "clamped_commands": ("command_clamped", "clamped to the turn limit"),
     "ignored_commands": ("nonfinite_command", "ignored; heading held"),
+    "refused_commands": ("command_refused", "not for a step still to fly: dropped"),
+    "duplicate_commands": ("command_duplicate", "a second command for the same step: the later one is flown"),
     "failsafe_engagements": ("command_loss", "failsafe: orbiting at the turn limit"),
     "injected_outlier": ("injected_outlier", "injected (test fault)"),
     "injected_nan": ("injected_nan", "injected (test fault)"),

@@ -9,7 +9,10 @@ k have arrived. Realtime: step k is flown when its truth arrives, with the newes
 command received; if that is not the command for step k it counts as late.
 
 Faults (issue 5): a non-finite command is ignored (the UAV holds its heading for
-that step); an out-of-limit one is clamped; after ``uav.failsafe_steps`` steps
+that step); an out-of-limit one is clamped; one for a step already flown is refused,
+and a second one for the same step replaces the first (issue 11: both counted, as
+``refused_commands`` and ``duplicate_commands``: the base sends one command per step,
+so a duplicate means a second publisher on the topic); after ``uav.failsafe_steps`` steps
 without a command the UAV orbits (``failsafe``). Faults are injected from stream
 FAULTS (``faults``). Respawn: parameters ``resume_step`` R > 0 and
 ``resume_x/resume_y/resume_heading`` (its last published odometry) start the node
@@ -65,7 +68,9 @@ class UavNode(Node):
         self.agent = UavAgent(sc, self.index, sc.seed)
         self.faults = FaultInjector(sc.faults, self.agent.noise_std, sc.seed, self.index)
         resume = self.declare_resume()
+        self.resumed_after = 0            # steps flown by a previous process of this UAV (their commands are history)
         if resume is not None:
+            self.resumed_after = resume[0]
             step, x, y, heading = resume
             a = self.agent
             a.position, a.heading, a.step_index = np.array([x, y]), heading, step
@@ -78,6 +83,9 @@ class UavNode(Node):
         self.latest_command: tuple[int, float] | None = None
         self.late_commands = 0
         self.ignored_commands = 0
+        self.refused_commands = 0         # for a step already flown (not replayed history, not late)
+        self.flown_without_command: set[int] = set()   # realtime: steps whose command may still come, late
+        self.duplicate_commands = 0       # a second command for a step that already had one
         self.missed_commands = 0          # consecutive steps flown without a command
         self.failsafe_steps_flown = 0
         self.failsafe_engagements = 0
@@ -131,7 +139,22 @@ class UavNode(Node):
     def on_command(self, msg: QuaternionStamped) -> None:
         heading, k = conversions.command_from_message(msg, self.dt)
         if k <= self.agent.step_index:
-            return  # its step was flown without it (realtime) and counted late then
+            # not for a step still to fly: refused, and counted unless it is the late command of a step
+            # flown without one (realtime: counted late then) or the transient-local history of the steps
+            # a previous process of this UAV flew
+            if k in self.flown_without_command:
+                self.flown_without_command.discard(k)
+            elif k > self.resumed_after:
+                self.refused_commands += 1
+                if self.refused_commands <= 10:
+                    self.get_logger().warn(f"refused a heading command for step {k}: step {self.agent.step_index} "
+                                           f"is flown [{self.refused_commands} refused so far]")
+            return
+        if k in self.commands:
+            self.duplicate_commands += 1
+            if self.duplicate_commands <= 10:
+                self.get_logger().warn(f"a second heading command for step {k}: a second publisher on "
+                                       f"{self.get_namespace()}/cmd_heading? [{self.duplicate_commands} so far]")
         if not math.isfinite(heading):
             self.ignored_commands += 1
             self.get_logger().warn(f"ignored a non-finite heading command for step {k}: holding the heading "
@@ -155,6 +178,8 @@ class UavNode(Node):
             heading, self.missed_commands, mode = step_heading(
                 self.agent.heading, self.commands.get(k), has, latest, self.missed_commands,
                 self.scenario.failsafe_steps, self.agent.turn_limit)
+            if not has:
+                self.flown_without_command = {s for s in self.flown_without_command if s > k - 100} | {k}
             if mode == "late":
                 self.late_commands += 1
             elif mode == "failsafe":
@@ -188,6 +213,7 @@ class UavNode(Node):
 
     def counts(self, failsafe: bool) -> dict:
         return {"clamped_commands": self.agent.clamped_commands, "ignored_commands": self.ignored_commands,
+                "refused_commands": self.refused_commands, "duplicate_commands": self.duplicate_commands,
                 "late_commands": self.late_commands, "failsafe_active": int(failsafe),
                 "failsafe_engagements": self.failsafe_engagements,
                 "failsafe_steps_flown": self.failsafe_steps_flown,
@@ -211,7 +237,8 @@ class UavNode(Node):
             counts = self.counts(False)
             self.get_logger().info(f"UAV {self.index + 1} finished: {self.agent.step_index} steps, "
                                    f"{self.agent.clamped_commands} commands clamped, {self.late_commands} late, "
-                                   f"{self.ignored_commands} non-finite ignored, {self.failsafe_steps_flown} steps "
+                                   f"{self.ignored_commands} non-finite ignored, {self.refused_commands} refused, "
+                                   f"{self.duplicate_commands} duplicate, {self.failsafe_steps_flown} steps "
                                    f"in failsafe; injected {self.faults.counts}; all counts {counts}")
             self.done.set_result(0)
 

@@ -1,0 +1,107 @@
+"""The secure transport (issue 11): run_system --secure runs every node over TLS on TCPv4 only;
+rogue participants with the stock profile, plain TCP, TLS with no certificate or another CA's get
+no message in or out; a plain run lets the same rogue steer a UAV, and the UAV counts it."""
+
+from __future__ import annotations
+
+import json
+import stat
+import subprocess
+import sys
+import time
+from collections import Counter
+
+import pytest
+
+from uavtrack_msgs_py import topics
+from uavtrack_tools.bag import iter_messages
+from uavtrack_tools.secure import keystore as ks
+
+from .helpers import run_system, start_run_system, summary, wait_for_line
+from .secure_helpers import (insider_environment, rogue_environments, run_pids, sockets_by_protocol, start_rogue,
+                             stop_rogue)
+from .test_system import assert_equals_offline
+
+STEPS = 40
+
+
+def bag_counts(out):
+    return Counter(m.topic for m in iter_messages(out / "bag"))
+
+
+def test_secure_lockstep_equals_offline(ros_env, tmp_path):
+    out = tmp_path / "run"
+    result = run_system(ros_env, out, "--secure", "--steps", "60", "--seed", "2", timeout=180)
+    assert result.returncode == 0, result.stdout + result.stderr
+    s = summary(out)
+    assert s["complete"] and s["transport"]["transport"] == "TCPv4+TLS"
+    assert set(s["transport"]["ports"]) == {"run_system", "sim", "uav1", "uav2", "base_station"}
+    assert_equals_offline(out, 60)
+    keystore = out / "secure" / "keystore"
+    for name in s["transport"]["ports"]:
+        assert stat.S_IMODE(ks.key_path(keystore, name).stat().st_mode) == 0o600
+    ks.check_keystore(keystore, list(s["transport"]["ports"]))
+
+
+def test_rogues_get_nothing_in_or_out_of_a_secure_run(ros_env, tmp_path):
+    """Five outsiders on the run's host and domain, started before it and running through it: none
+    receives a message or matches a subscription; the control (the same TLS set-up with a certificate
+    of the run's CA, listening only) does receive, so the attackers' set-up is not what stops them. Every
+    process of the run holds TCP sockets only: no UDP, no shared memory."""
+    domain = int(ros_env["ROS_DOMAIN_ID"])
+    store = tmp_path / "store"
+    created = subprocess.run([sys.executable, "-m", "uavtrack_tools.cli", "keystore", "create", str(store),
+                              "--uavs", "2", "--domain-id", str(domain)], env=ros_env, capture_output=True, text=True)
+    assert created.returncode == 0, created.stderr
+    other = ks.create_keystore(tmp_path / "other_ca", ["rogue"])
+    rogues = {name: start_rogue(env, "--inject", "1", "--steps", str(STEPS))
+              for name, env in rogue_environments(ros_env, tmp_path, domain, 2, other).items()}
+    insider = start_rogue(insider_environment(ros_env, tmp_path, domain, 2, store / "keystore", "tool"),
+                          "--steps", str(STEPS))
+    out = tmp_path / "run"
+    try:
+        proc = start_run_system(ros_env, out, "--keystore", str(store / "keystore"), "--mode", "realtime",
+                                "--rate", "10", "--steps", str(STEPS), quiet=False)
+        lines = wait_for_line(proc, "progress: ", 120)
+        pids = [proc.pid, *run_pids(out)]
+        transports = {pid: sockets_by_protocol(pid) for pid in pids}
+        assert proc.wait(timeout=120) == 0, "".join(lines)
+    finally:
+        counts = {name: stop_rogue(p) for name, p in rogues.items()}
+        control = stop_rogue(insider)
+    assert len(pids) == 5, pids             # run_system, sim, uav1, uav2, base_station
+    for pid, t in transports.items():
+        assert t["udp"] == t["udp6"] == t["shm"] == 0 and t["tcp"] + t["tcp6"] > 0, (pid, t)
+    for name, c in counts.items():
+        assert c["published"] > 0, name
+        assert c["received"] == {} and c["matched"] == 0, (name, c)
+    assert control["received"].get(topics.CLOCK, 0) > 0, control
+    s = summary(out)
+    assert s["complete"] and s["transport"]["keystore"] == str(store / "keystore")
+    bag = bag_counts(out)
+    assert bag[topics.uav_topic(0, topics.UAV_CMD_HEADING)] == bag[topics.uav_topic(1, topics.UAV_CMD_HEADING)]
+    # the rogue's yaw = pi would be clamped, and its commands refused or duplicates of the base's
+    for kind in ("command_clamped", "command_refused", "command_duplicate"):
+        assert kind not in s["fault_counts"], s["fault_counts"]
+
+
+def test_a_plain_run_is_steered_by_the_rogue_and_the_uav_counts_it(ros_env, tmp_path):
+    """The control of the test above: on the default transport, the same rogue process reads every
+    topic and its commands reach uav1, which refuses those for steps it has flown and counts those
+    that duplicate the base's (summary faults command_refused, command_duplicate); uav2 counts none."""
+    env = {k: v for k, v in ros_env.items()}
+    rogue = start_rogue(env, "--inject", "1", "--steps", str(STEPS))
+    out = tmp_path / "run"
+    try:
+        result = run_system(ros_env, out, "--mode", "realtime", "--rate", "10", "--steps", str(STEPS), timeout=180)
+    finally:
+        counts = stop_rogue(rogue)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert counts["received"].get(topics.CLOCK, 0) > 0 and counts["matched"] > 0, counts
+    s = summary(out)
+    assert s["transport"] == {"transport": "default"}
+    bag = bag_counts(out)
+    assert bag[topics.uav_topic(0, topics.UAV_CMD_HEADING)] > bag[topics.uav_topic(1, topics.UAV_CMD_HEADING)]
+    by_node = Counter((f["kind"], f["node"]) for f in s["faults"])
+    assert by_node[("command_refused", "uav1")] > 0 and by_node[("command_duplicate", "uav1")] > 0, by_node
+    assert by_node[("command_refused", "uav2")] == by_node[("command_duplicate", "uav2")] == 0, by_node
