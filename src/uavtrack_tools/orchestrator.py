@@ -317,6 +317,8 @@ class SystemRun:
                 graph_visible = True                     # every publisher is visible from here
                 self.mark("graph_visible_s")
             if graph_visible and not gate_open and not monitor.unmatched():
+                if self.secure is not None:              # nothing may run beside TLS (raises RunFailed)
+                    self.check_secure_transport()
                 monitor.open_gate()                      # every publisher has matched: let the base start
                 gate_open = True
                 self.mark("graph_matched_s")
@@ -350,6 +352,13 @@ class SystemRun:
                 raise RunFailed(self.startup_timeout_reason())
             if done >= 0 and now - last_progress > args.stall_timeout:
                 raise RunFailed(f"no new estimate for {args.stall_timeout:g} s after step {done}")
+
+    def check_secure_transport(self) -> None:
+        from .secure.verify import not_tcp_only
+        problems = not_tcp_only({"run_system": os.getpid(), **{c.name: c.pid for c in self.children if c.alive()}})
+        if problems:
+            raise RunFailed("the secure transport is not the only one: " + "; ".join(problems)
+                            + " (a Fast DDS profile it could not parse? see the node logs)")
 
     def startup_timeout_reason(self) -> str:
         lacking = self.monitor.lacking_publishers()

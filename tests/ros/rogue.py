@@ -6,7 +6,8 @@ also steers UAV K the way the issue's attacker did: on every /clock tick k it pu
 geometry_msgs/QuaternionStamped yaw = pi on /uavK/cmd_heading stamped k and k + 1, and, since a
 rogue that hears no clock must still try, every 50 ms one stamped for the next step of a cycle
 over 1..steps. It prints ``rogue ready`` once its endpoints exist and, when stopped (SIGINT or
-SIGTERM) or after ``--duration`` s, one JSON line: ``received`` per topic, ``published``, and the
+SIGTERM) or after ``--duration`` s, one JSON line (``rogue first message on TOPIC`` when the first
+arrives): ``received`` per topic, ``published``, and the
 most subscriptions its command publisher ever matched.
 """
 
@@ -53,6 +54,8 @@ def main() -> int:
 
     def counter(name):
         def on_message(msg):
+            if not received:
+                print(f"rogue first message on {name}", flush=True)
             received[name] = received.get(name, 0) + 1
             if name == topics.CLOCK:
                 k = round(msg.clock.sec + msg.clock.nanosec * 1e-9)

@@ -7,12 +7,14 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from uavtrack_tools.domains import PROFILE_VARIABLES
 from uavtrack_tools.secure import keystore as ks
 from uavtrack_tools.secure.plan import ORCHESTRATOR, endpoints, process_names
 from uavtrack_tools.secure.profiles import profile_xml, tls_block
+from uavtrack_tools.secure.verify import transport_usage  # noqa: F401 (re-exported for the tests)
 
 from .helpers import wait_for_line
 
@@ -61,10 +63,19 @@ def insider_environment(base: dict, tmp: Path, domain_id: int, n_uavs: int, keys
 
 
 def start_rogue(env: dict, *args: str) -> subprocess.Popen:
+    """A rogue process, once it says ``rogue ready``; ``proc.lines`` keeps filling (one reader thread)."""
     proc = subprocess.Popen([sys.executable, str(ROGUE), *args], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
     proc.lines = wait_for_line(proc, "rogue ready", 60.0)
     return proc
+
+
+def wait_for_rogue_line(proc: subprocess.Popen, text: str, timeout: float) -> None:
+    """Until a line of ``proc`` (from ``start_rogue``) contains ``text``; AssertionError on exit or timeout."""
+    deadline = time.monotonic() + timeout
+    while not any(text in line for line in list(proc.lines)):
+        assert proc.poll() is None and time.monotonic() < deadline, f"no {text!r} in: {''.join(proc.lines)}"
+        time.sleep(0.05)
 
 
 def stop_rogue(proc: subprocess.Popen) -> dict:
@@ -80,30 +91,6 @@ def stop_rogue(proc: subprocess.Popen) -> dict:
         if line.startswith("{"):
             return json.loads(line)
     raise AssertionError("the rogue printed no counts: " + "".join(proc.lines))
-
-
-def socket_inodes(pid: int) -> set[str]:
-    inodes = set()
-    for fd in Path(f"/proc/{pid}/fd").iterdir():
-        try:
-            target = os.readlink(fd)
-        except OSError:
-            continue
-        if target.startswith("socket:["):
-            inodes.add(target[8:-1])
-    return inodes
-
-
-def sockets_by_protocol(pid: int) -> dict[str, int]:
-    """How many of ``pid``'s sockets are UDP, TCP (from /proc/net/*), and whether it maps Fast DDS
-    shared memory (``shm``: mapped /dev/shm/fastrtps_* files)."""
-    mine = socket_inodes(pid)
-    counts = {}
-    for proto in ("udp", "udp6", "tcp", "tcp6"):
-        lines = Path(f"/proc/{pid}/net/{proto}").read_text().splitlines()[1:]
-        counts[proto] = sum(1 for line in lines if line.split()[9] in mine)
-    counts["shm"] = sum(1 for line in Path(f"/proc/{pid}/maps").read_text().splitlines() if "/dev/shm/fastrtps" in line)
-    return counts
 
 
 def run_pids(run_dir: Path) -> list[int]:

@@ -4,11 +4,9 @@ no message in or out; a plain run lets the same rogue steer a UAV, and the UAV c
 
 from __future__ import annotations
 
-import json
 import stat
 import subprocess
 import sys
-import time
 from collections import Counter
 
 import pytest
@@ -18,8 +16,8 @@ from uavtrack_tools.bag import iter_messages
 from uavtrack_tools.secure import keystore as ks
 
 from .helpers import run_system, start_run_system, summary, wait_for_line
-from .secure_helpers import (insider_environment, rogue_environments, run_pids, sockets_by_protocol, start_rogue,
-                             stop_rogue)
+from .secure_helpers import (insider_environment, rogue_environments, run_pids, start_rogue, stop_rogue,
+                             transport_usage, wait_for_rogue_line)
 from .test_system import assert_equals_offline
 
 STEPS = 40
@@ -64,7 +62,7 @@ def test_rogues_get_nothing_in_or_out_of_a_secure_run(ros_env, tmp_path):
                                 "--rate", "10", "--steps", str(STEPS), quiet=False)
         lines = wait_for_line(proc, "progress: ", 120)
         pids = [proc.pid, *run_pids(out)]
-        transports = {pid: sockets_by_protocol(pid) for pid in pids}
+        transports = {pid: transport_usage(pid) for pid in pids}
         assert proc.wait(timeout=120) == 0, "".join(lines)
     finally:
         counts = {name: stop_rogue(p) for name, p in rogues.items()}
@@ -105,3 +103,48 @@ def test_a_plain_run_is_steered_by_the_rogue_and_the_uav_counts_it(ros_env, tmp_
     by_node = Counter((f["kind"], f["node"]) for f in s["faults"])
     assert by_node[("command_refused", "uav1")] > 0 and by_node[("command_duplicate", "uav1")] > 0, by_node
     assert by_node[("command_refused", "uav2")] == by_node[("command_duplicate", "uav2")] == 0, by_node
+
+
+@pytest.mark.parametrize("openssl_conf", [True, False], ids=["with-openssl-conf", "without"])
+def test_openssl_conf_is_what_makes_a_listener_demand_a_certificate(ros_env, tmp_path, openssl_conf):
+    """Fast DDS 2.14 alone lets a TLS client with no certificate into a listening participant (the
+    ``without`` case shows it, so this test would notice a Fast DDS that changed); with the OpenSSL
+    config every secure process gets, the client is refused. Both clients start together; the one with a
+    certificate of the CA takes longer to get in than an admitted client without one would (its chain is
+    verified: 3 s against 0.3 s here), so once it has a message the other has had its chance."""
+    from uavtrack_tools.secure.plan import port_of
+    from uavtrack_tools.secure.profiles import Endpoint, openssl_config_text, profile_xml, tls_block
+
+    domain = int(ros_env["ROS_DOMAIN_ID"])
+    store = ks.create_keystore(tmp_path / "ks", ["server", "client"])
+    server = Endpoint("server", "127.0.0.1", port_of(domain, 49))
+    tls = lambda name: tls_block(ks.key_path(store, name), ks.cert_path(store, name), store / ks.CA_FILE)
+    stock = {k: v for k, v in ros_env.items() if "PROFILES_FILE" not in k and k != "OPENSSL_CONF"}
+    stock["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
+
+    def env_with(xml: str, name: str, conf: bool) -> dict:
+        path = tmp_path / f"{name}.xml"
+        path.write_text(xml)
+        env = {**stock, "FASTRTPS_DEFAULT_PROFILES_FILE": str(path), "FASTDDS_DEFAULT_PROFILES_FILE": str(path)}
+        if conf:
+            (tmp_path / "openssl.cnf").write_text(openssl_config_text())
+            env["OPENSSL_CONF"] = str(tmp_path / "openssl.cnf")
+        return env
+
+    listener = start_rogue(env_with(profile_xml(server, [], tls("server")), "server", openssl_conf), "--inject", "1")
+    try:
+        member = start_rogue(env_with(profile_xml(None, [server], tls("client")), "client", True))
+        outsider = start_rogue(env_with(profile_xml(None, [server], tls_block(None, None, None)), "outsider", True))
+        wait_for_rogue_line(member, "rogue first message", 60)
+        if not openssl_conf:
+            wait_for_rogue_line(outsider, "rogue first message", 60)
+    finally:
+        counts = {name: stop_rogue(p) for name, p in
+                  (("listener", listener), ("member", locals().get("member")), ("outsider", locals().get("outsider")))
+                  if p is not None}
+    cmd = topics.uav_topic(0, topics.UAV_CMD_HEADING)
+    assert counts["member"]["received"].get(cmd, 0) > 0
+    if openssl_conf:
+        assert counts["outsider"]["received"] == {}, counts
+    else:
+        assert counts["outsider"]["received"].get(cmd, 0) > 0, counts

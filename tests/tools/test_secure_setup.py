@@ -1,0 +1,130 @@
+"""The secure transport's set-up without ROS (issue 11): the keystore and its checks, the profiles'
+port plan, run_system's refusal of a bad keystore, the TCP-only check."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import stat
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from itertools import combinations
+from pathlib import Path
+
+import pytest
+
+from uavtrack_tools.secure import keystore as ks
+from uavtrack_tools.secure.plan import plan_secure_graph, process_names
+from uavtrack_tools.secure.verify import not_tcp_only
+
+ROOT = Path(__file__).resolve().parents[2]
+NS = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+NAMES = ["run_system", "sim", "uav1", "uav2", "base_station"]
+
+
+@pytest.fixture
+def store(tmp_path):
+    return ks.create_keystore(tmp_path / "ks", NAMES)
+
+
+def test_a_new_keystore_passes_its_checks_with_owner_only_keys(store):
+    assert ks.check_keystore(store, NAMES) == store
+    for name in NAMES:
+        assert stat.S_IMODE(ks.key_path(store, name).stat().st_mode) == 0o600
+    assert not list(store.glob("ca.key")) and not list(store.glob("*ca*.key"))   # the CA's key is never written
+    with pytest.raises(ks.KeystoreError, match="not overwriting"):
+        ks.create_keystore(store, ["sim"])
+
+
+def test_bad_keystores_are_refused_naming_the_file(store, tmp_path):
+    other = ks.create_keystore(tmp_path / "other", ["sim"])
+    cases = []
+    bad = shutil.copytree(store, tmp_path / "missing")
+    ks.key_path(bad, "uav1").unlink()
+    cases.append((bad, r"private key of uav1 .*uav1\.key is missing"))
+    bad = shutil.copytree(store, tmp_path / "mode")
+    os.chmod(ks.key_path(bad, "sim"), 0o644)
+    cases.append((bad, r"private key of sim .*sim\.key has mode 0644: .*owner only"))
+    bad = shutil.copytree(store, tmp_path / "garbled")
+    ks.key_path(bad, "base_station").write_text("not a key\n")
+    cases.append((bad, r"private key of base_station .* cannot be loaded"))
+    bad = shutil.copytree(store, tmp_path / "foreign")
+    shutil.copy(ks.key_path(other, "sim"), ks.key_path(bad, "sim"))
+    shutil.copy(ks.cert_path(other, "sim"), ks.cert_path(bad, "sim"))
+    cases.append((bad, r"certificate of sim .*sim\.pem is not signed by the CA"))
+    bad = shutil.copytree(store, tmp_path / "swapped")
+    shutil.copy(ks.key_path(store, "uav2"), ks.key_path(bad, "uav1"))
+    cases.append((bad, r"private key of uav1 .* does not belong to its certificate"))
+    bad = shutil.copytree(store, tmp_path / "noca")
+    (bad / "ca.pem").unlink()
+    cases.append((bad, r"CA certificate .*ca\.pem is missing"))
+    for directory, pattern in cases:
+        with pytest.raises(ks.KeystoreError, match=pattern):
+            ks.check_keystore(directory, NAMES)
+
+
+def test_each_pair_of_processes_is_connected_from_exactly_one_side(tmp_path):
+    names = ["run_system", *process_names(3), "tool"]
+    plan = plan_secure_graph(tmp_path, 7, names, check_ports=False).write()
+    ports = {e.name: e.port for e in plan.endpoints}
+    assert len(set(ports.values())) == len(names)
+    peers = {}
+    for name in names:
+        root = ET.parse(plan.profile_path(name)).getroot()
+        assert root.find(".//f:useBuiltinTransports", NS).text == "false"
+        descriptor = root.find(".//f:transport_descriptor", NS)
+        assert descriptor.find("f:type", NS).text == "TCPv4" and descriptor.find("f:tls", NS) is not None
+        assert [int(p.text) for p in descriptor.findall("f:listening_ports/f:port", NS)] == [ports[name]]
+        peers[name] = {int(p.text) for p in root.findall(".//f:initialPeersList//f:physical_port", NS)}
+    for a, b in combinations(names, 2):
+        assert (ports[b] in peers[a]) + (ports[a] in peers[b]) == 1, (a, b)
+    assert "VerifyMode = Require" in (plan.directory / "openssl.cnf").read_text()
+
+
+def run_system(*args, tmp_path):
+    return subprocess.run([sys.executable, str(ROOT / "scripts" / "run_system.py"), "--quiet", "--steps", "5",
+                           "--out", str(tmp_path / "run"), *args], capture_output=True, text=True, timeout=60)
+
+
+def test_run_system_refuses_a_bad_keystore_before_starting_anything(store, tmp_path):
+    os.chmod(ks.key_path(store, "uav2"), 0o640)
+    result = run_system("--keystore", str(store), tmp_path=tmp_path)
+    assert result.returncode == 2
+    assert f"--keystore: private key of uav2 {ks.key_path(store, 'uav2')} has mode 0640" in result.stderr
+    assert not (tmp_path / "run").exists()
+    fleet = run_system("--keystore", str(store), "--uavs", "2", "--uav-processes", "1", tmp_path=tmp_path)
+    assert fleet.returncode == 2 and "certificate of fleet1" in fleet.stderr and "is missing" in fleet.stderr
+    local = run_system("--secure", "--discovery-range", "LOCALHOST", tmp_path=tmp_path)
+    assert local.returncode == 2 and "LOCALHOST" in local.stderr and not (tmp_path / "run").exists()
+
+
+def test_uavtrack_keystore_create_writes_what_a_host_needs(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "uavtrack_tools.cli", "keystore", "create", str(tmp_path / "d"),
+                             "--uavs", "3", "--uav-processes", "1", "--domain-id", "9",
+                             "--address", "fleet1=10.0.0.5"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    d = tmp_path / "d"
+    names = ["run_system", "sim", "fleet1", "base_station", "tool"]
+    ks.check_keystore(d / "keystore", names)
+    env = (d / "env" / "sim.env").read_text()
+    assert "export ROS_DOMAIN_ID=9\n" in env and "ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET" in env
+    assert f"FASTRTPS_DEFAULT_PROFILES_FILE={(d / 'transport' / 'sim.xml').resolve()}" in env
+    assert "<address>10.0.0.5</address>" in (d / "transport" / "base_station.xml").read_text()
+    again = subprocess.run([sys.executable, "-m", "uavtrack_tools.cli", "keystore", "create", str(d)],
+                           capture_output=True, text=True, timeout=60)
+    assert again.returncode == 2 and "not empty" in again.stderr
+
+
+def test_the_tcp_only_check_finds_a_udp_socket(tmp_path):
+    code = ("import socket, sys, time; s = socket.socket(socket.AF_INET, socket.SOCK_{}); s.bind(('127.0.0.1', 0)); "
+            "print('ready', flush=True); time.sleep(60)")
+    udp = subprocess.Popen([sys.executable, "-c", code.format("DGRAM")], stdout=subprocess.PIPE, text=True)
+    tcp = subprocess.Popen([sys.executable, "-c", code.format("STREAM")], stdout=subprocess.PIPE, text=True)
+    try:
+        assert udp.stdout.readline() == tcp.stdout.readline() == "ready\n"
+        problems = not_tcp_only({"udp_user": udp.pid, "tcp_user": tcp.pid})
+        assert problems == [f"udp_user (pid {udp.pid}) has 1 UDP sockets and 0 shared-memory mappings"]
+    finally:
+        udp.kill(), tcp.kill()
+        udp.wait(), tcp.wait()
