@@ -22,8 +22,8 @@ ROGUE = Path(__file__).resolve().parent / "rogue.py"
 
 
 def run_endpoints(domain_id: int, n_uavs: int):
-    """The port plan run_system uses for an N-UAV run on ``domain_id`` (the attacker knows it)."""
-    return endpoints(domain_id, [ORCHESTRATOR, *process_names(n_uavs)])
+    """The listeners of run_system's port plan for an N-UAV run on ``domain_id`` (the attacker knows it)."""
+    return [e for e in endpoints(domain_id, [ORCHESTRATOR, *process_names(n_uavs)]) if e.port is not None]
 
 
 def rogue_profile(path: Path, targets, tls: str | None) -> Path:

@@ -68,17 +68,22 @@ def test_each_pair_of_processes_is_connected_from_exactly_one_side(tmp_path):
     names = ["run_system", *process_names(3), "tool"]
     plan = plan_secure_graph(tmp_path, 7, names, check_ports=False).write()
     ports = {e.name: e.port for e in plan.endpoints}
-    assert len(set(ports.values())) == len(names)
+    listeners = ["run_system", "sim", "base_station", "tool"]
+    assert [n for n in names if ports[n] is not None] == listeners   # the UAV processes only connect
+    assert len({ports[n] for n in listeners}) == len(listeners)
     peers = {}
     for name in names:
         root = ET.parse(plan.profile_path(name)).getroot()
         assert root.find(".//f:useBuiltinTransports", NS).text == "false"
         descriptor = root.find(".//f:transport_descriptor", NS)
         assert descriptor.find("f:type", NS).text == "TCPv4" and descriptor.find("f:tls", NS) is not None
-        assert [int(p.text) for p in descriptor.findall("f:listening_ports/f:port", NS)] == [ports[name]]
+        listening = [int(p.text) for p in descriptor.findall("f:listening_ports/f:port", NS)]
+        assert listening == ([ports[name]] if ports[name] is not None else [])
         peers[name] = {int(p.text) for p in root.findall(".//f:initialPeersList//f:physical_port", NS)}
     for a, b in combinations(names, 2):
-        assert (ports[b] in peers[a]) + (ports[a] in peers[b]) == 1, (a, b)
+        sides = (ports[b] is not None and ports[b] in peers[a]) + (ports[a] is not None and ports[a] in peers[b])
+        # every pair with a listener is connected from exactly one side; two UAV processes never talk
+        assert sides == (0 if ports[a] is None and ports[b] is None else 1), (a, b)
     assert "VerifyMode = Require" in (plan.directory / "openssl.cnf").read_text()
 
 
@@ -102,7 +107,7 @@ def test_run_system_refuses_a_bad_keystore_before_starting_anything(store, tmp_p
 def test_uavtrack_keystore_create_writes_what_a_host_needs(tmp_path):
     result = subprocess.run([sys.executable, "-m", "uavtrack_tools.cli", "keystore", "create", str(tmp_path / "d"),
                              "--uavs", "3", "--uav-processes", "1", "--domain-id", "9",
-                             "--address", "fleet1=10.0.0.5"], capture_output=True, text=True, timeout=60)
+                             "--address", "base_station=10.0.0.5"], capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
     d = tmp_path / "d"
     names = ["run_system", "sim", "fleet1", "base_station", "tool"]
@@ -110,7 +115,11 @@ def test_uavtrack_keystore_create_writes_what_a_host_needs(tmp_path):
     env = (d / "env" / "sim.env").read_text()
     assert "export ROS_DOMAIN_ID=9\n" in env and "ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET" in env
     assert f"FASTRTPS_DEFAULT_PROFILES_FILE={(d / 'transport' / 'sim.xml').resolve()}" in env
-    assert "<address>10.0.0.5</address>" in (d / "transport" / "base_station.xml").read_text()
+    assert "<address>10.0.0.5</address>" in (d / "transport" / "fleet1.xml").read_text()
+    assert "<listening_ports>" not in (d / "transport" / "fleet1.xml").read_text()
+    uav_address = subprocess.run([sys.executable, "-m", "uavtrack_tools.cli", "keystore", "create", str(tmp_path / "e"),
+                                  "--address", "uav1=10.0.0.9"], capture_output=True, text=True, timeout=60)
+    assert uav_address.returncode == 2 and "only the processes that listen" in uav_address.stderr
     again = subprocess.run([sys.executable, "-m", "uavtrack_tools.cli", "keystore", "create", str(d)],
                            capture_output=True, text=True, timeout=60)
     assert again.returncode == 2 and "not empty" in again.stderr

@@ -8,7 +8,7 @@ import os
 import shlex
 from pathlib import Path
 
-from .plan import ORCHESTRATOR, TOOL, SecureSetupError, plan_secure_graph, process_names
+from .plan import LISTENERS, ORCHESTRATOR, TOOL, SecureSetupError, plan_secure_graph, process_names
 
 
 def _address(text: str) -> tuple[str, str]:
@@ -23,7 +23,7 @@ def register_keystore_commands(subparsers, common) -> None:
         "create", parents=[common], help="create a CA, a certificate per process and their TLS profiles",
         description="Create DIR/keystore (a new CA; one private key, mode 0600, and certificate per process), "
                     "DIR/transport/<name>.xml (each process's Fast DDS profile: TCPv4 + TLS only, its "
-                    "listening port and the peers it connects to) and DIR/env/<name>.env (the variables to "
+                    "listening port if it listens (run_system, sim, base_station, tool) and the peers it connects to) and DIR/env/<name>.env (the variables to "
                     "export before starting that process). Processes: run_system, sim, uav1..uavN or "
                     "fleet1..fleetK, base_station, tool (for the uavtrack command itself).")
     create.add_argument("directory", type=Path, metavar="DIR")
@@ -31,7 +31,8 @@ def register_keystore_commands(subparsers, common) -> None:
     create.add_argument("--uav-processes", type=int, default=None, metavar="K",
                         help="as run_system's: fleet processes fleet1..fleetK when K < N")
     create.add_argument("--address", type=_address, action="append", default=[], metavar="NAME=ADDRESS",
-                        help="the IPv4 address the other processes reach process NAME at (repeatable; default --default-address)")
+                        help="the IPv4 address where the others reach listener NAME (run_system, sim, base_station, tool; "
+                             "repeatable; default --default-address)")
     create.add_argument("--default-address", default="127.0.0.1", metavar="ADDRESS")
     create.set_defaults(handler=_create)
 
@@ -45,9 +46,11 @@ def _create(args, parser) -> int:
     if directory.exists() and any(directory.iterdir()):
         parser.error(f"{directory} exists and is not empty")
     names = [ORCHESTRATOR, *process_names(args.uavs, args.uav_processes), TOOL]
-    unknown = sorted(set(dict(args.address)) - set(names))
+    listeners = [n for n in names if n in LISTENERS]
+    unknown = sorted(set(dict(args.address)) - set(listeners))
     if unknown:
-        parser.error(f"--address for unknown processes {unknown}; the processes are {names}")
+        parser.error(f"--address for {unknown}: only the processes that listen ({', '.join(listeners)}) have an "
+                     f"address the others need (the UAV processes connect to them)")
     try:
         plan = plan_secure_graph(directory, domain_id, names, check_ports=False,
                                  addresses={n: dict(args.address).get(n, args.default_address) for n in names})
@@ -61,6 +64,7 @@ def _create(args, parser) -> int:
             "".join(f"export {k}={shlex.quote(v)}\n" for k, v in env.items()))
     print(f"keystore {plan.keystore.resolve()} (CA {plan.keystore.resolve() / 'ca.pem'}), domain {domain_id}")
     for endpoint in plan.endpoints:
-        print(f"  {endpoint.name:<14} listens on port {endpoint.port}, reached at {endpoint.address}   "
-              f"source {(directory / 'env' / (endpoint.name + '.env')).resolve()}")
+        where = (f"listens on {endpoint.address}:{endpoint.port}" if endpoint.port is not None
+                 else "connects to the listeners")
+        print(f"  {endpoint.name:<14} {where:<30} source {(directory / 'env' / (endpoint.name + '.env')).resolve()}")
     return 0

@@ -1,12 +1,18 @@
 """The secure transport of one graph: which process listens where, who connects to whom, and the
 files and environment each process gets.
 
-Port plan: process i of the plan listens on ``PORT_BASE + PORTS_PER_DOMAIN * domain_id + i``
-(below Linux's ephemeral range; domain ids are claimed machine-wide, so concurrent runs never
-share a port) and connects to every process before it (each pair of processes in exactly one
-side's initial peers). The plan's order is the start order: ``run_system`` (the orchestrator's
-recorder and monitor), the sim, the UAV processes, the base station, then ``tool`` (the
-``uavtrack`` command run by hand).
+Two kinds of process. A *listener* (the orchestrator ``run_system``, the sim, the base station, and
+``tool``, the ``uavtrack`` command run by hand) has a port: listener i listens on
+``PORT_BASE + PORTS_PER_DOMAIN * domain_id + i`` (below Linux's ephemeral range; domain ids are
+claimed machine-wide, so concurrent runs never share a port) and connects to every listener
+before it. A *connector* (a UAV or fleet process) has no port and connects to every listener.
+So each pair of processes that talk is in exactly one side's initial peers, and UAV processes,
+which do not talk to each other, are not connected to each other.
+
+Why the UAV processes do not listen: a process killed with SIGKILL and started again on the same
+port got no message for as long as it was watched (15 s; Fast DDS's peers keep the dead
+connection under that locator), while one with no port of its own reconnects at once. A UAV
+process is the one the orchestrator respawns.
 """
 
 from __future__ import annotations
@@ -21,6 +27,8 @@ from .profiles import SECURE_DISCOVERY_RANGE, Endpoint, openssl_config_text, pro
 
 PORT_BASE, PORTS_PER_DOMAIN = 20000, 50
 ORCHESTRATOR, TOOL = "run_system", "tool"
+#: the processes that listen (the others connect to them)
+LISTENERS = (ORCHESTRATOR, "sim", "base_station", TOOL)
 PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 OPENSSL_FILE = "openssl.cnf"
 
@@ -30,10 +38,10 @@ class SecureSetupError(ValueError):
 
 
 def process_names(n_uavs: int, uav_processes: int | None = None) -> list[str]:
-    """The node processes of a graph in start order: sim, uav1..uavN or fleet1..fleetK, base_station."""
+    """The node processes of a graph: sim, base_station, uav1..uavN or fleet1..fleetK."""
     k = default_uav_processes(n_uavs) if uav_processes is None else uav_processes
     uavs = [f"uav{i + 1}" for i in range(n_uavs)] if k == n_uavs else [f"fleet{j + 1}" for j in range(k)]
-    return ["sim", *uavs, "base_station"]
+    return ["sim", "base_station", *uavs]
 
 
 def port_of(domain_id: int, index: int) -> int:
@@ -42,12 +50,18 @@ def port_of(domain_id: int, index: int) -> int:
 
 def endpoints(domain_id: int, names: list[str], addresses: dict[str, str] | None = None,
               default_address: str = "127.0.0.1") -> list[Endpoint]:
-    if len(names) > PORTS_PER_DOMAIN:
-        raise SecureSetupError(f"a secure graph has at most {PORTS_PER_DOMAIN} processes, this one {len(names)} "
-                               f"(use fleet processes: --uav-processes)")
+    """The listeners among ``names`` first (in ``LISTENERS`` order, each with its port), then the
+    connectors (port None) in the order given."""
     addresses = addresses or {}
-    return [Endpoint(name, addresses.get(name, default_address), port_of(domain_id, i))
-            for i, name in enumerate(names)]
+    listeners = [n for n in LISTENERS if n in names]
+    eps = [Endpoint(n, addresses.get(n, default_address), port_of(domain_id, i)) for i, n in enumerate(listeners)]
+    return eps + [Endpoint(n, addresses.get(n, default_address), None) for n in names if n not in listeners]
+
+
+def peers_of(plan_endpoints: list[Endpoint], own: Endpoint) -> list[Endpoint]:
+    """Whom ``own`` connects to: the listeners before it (a listener), every listener (a connector)."""
+    listeners = [e for e in plan_endpoints if e.port is not None]
+    return listeners[:listeners.index(own)] if own.port is not None else listeners
 
 
 def check_port_free(endpoint: Endpoint) -> None:
@@ -89,17 +103,18 @@ class SecurePlan:
             ks.create_keystore(self.keystore, self.names)
         self.directory.mkdir(parents=True, exist_ok=True)
         keystore = self.keystore.resolve()
-        for i, own in enumerate(self.endpoints):
+        for own in self.endpoints:
             tls = tls_block(ks.key_path(keystore, own.name), ks.cert_path(keystore, own.name), keystore / ks.CA_FILE)
             path = self.profile_path(own.name)
-            path.write_text(profile_xml(own, self.endpoints[:i], tls))
+            path.write_text(profile_xml(own, peers_of(self.endpoints, own), tls))
             self.written.append(path)
         (self.directory / OPENSSL_FILE).write_text(openssl_config_text())
         return self
 
     def summary(self) -> dict:
         return {"transport": "TCPv4+TLS", "keystore": str(self.keystore), "profiles": str(self.directory),
-                "ports": {e.name: e.port for e in self.endpoints}}
+                "ports": {e.name: e.port for e in self.endpoints if e.port is not None},
+                "connect_only": [e.name for e in self.endpoints if e.port is None]}
 
 
 def plan_secure_graph(directory: Path, domain_id: int, names: list[str], keystore: Path | None = None,
@@ -114,7 +129,8 @@ def plan_secure_graph(directory: Path, domain_id: int, names: list[str], keystor
             raise SecureSetupError(f"--keystore: {exc}") from exc
     if check_ports:
         for e in eps:
-            check_port_free(e)
+            if e.port is not None:
+                check_port_free(e)
     directory = Path(directory)
     return SecurePlan(keystore=Path(keystore) if keystore is not None else directory / "keystore",
                       directory=directory / "transport", endpoints=eps, created_keystore=keystore is None)

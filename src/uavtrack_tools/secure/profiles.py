@@ -11,9 +11,9 @@ What this rests on (Fast DDS 2.14 from the PyPI wheels, OpenSSL 1.1.1k bundled; 
   certificate (its ``verify_mode`` is applied to the connecting side only): ``OPENSSL_CONF``
   pointing at ``openssl_config_text()`` (``VerifyMode = Require``) does, for every SSL context
   of the process.
-* Every process listens on a port of its own; DDS does not relay discovery, so each pair of
-  processes that talk is connected directly, and listed in exactly one side's initial peers
-  (listing both ways stalled): a process connects to every process before it in the plan.
+* A process that accepts connections listens on a port of its own; DDS does not relay discovery,
+  so each pair of processes that talk is connected directly, and listed in exactly one side's
+  initial peers (listing both ways stalled). Who connects to whom is ``plan``'s.
 """
 
 from __future__ import annotations
@@ -29,11 +29,12 @@ NAMESPACE = "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"
 
 @dataclass(frozen=True)
 class Endpoint:
-    """One process of the plan: its name (its certificate's), host address and listening port."""
+    """One process of the plan: its name (its certificate's), host address and listening port (None:
+    it listens nowhere and only connects)."""
 
     name: str
     address: str
-    port: int
+    port: int | None
 
 
 def tcp_locator(endpoint: Endpoint) -> str:
@@ -63,10 +64,10 @@ def tls_block(key_file: Path | None, cert_file: Path | None, ca_file: Path | Non
 
 def profile_xml(own: Endpoint | None, peers: list[Endpoint], tls: str | None) -> str:
     """A participant profile (the default one) on TCPv4 only: listening on ``own.port`` (no listener
-    when ``own`` is None), connecting to ``peers``, over TLS when ``tls`` is a ``tls_block`` (plain
+    when ``own`` or its port is None), connecting to ``peers``, over TLS when ``tls`` is a ``tls_block`` (plain
     TCP when None: only the tests' rogues use that). Discovery and heartbeat timing as uavtrack's
     default profile (``data/fastdds_profile.xml``)."""
-    listen = f"<listening_ports><port>{own.port}</port></listening_ports>" if own is not None else ""
+    listen = f"<listening_ports><port>{own.port}</port></listening_ports>" if own and own.port is not None else ""
     # an empty <initialPeersList/> is an XML error, and on any XML error Fast DDS silently falls back to
     # its default transports (UDP and shared memory): the element is left out when there are no peers
     peers_xml = (f"<initialPeersList>{''.join(tcp_locator(p) for p in peers)}</initialPeersList>"
