@@ -12,6 +12,7 @@ import os
 import sys
 
 from .bag.commands import register_bag_commands
+from .live.command import register_live_command
 
 
 def _common_options() -> argparse.ArgumentParser:
@@ -74,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     common = _common_options()
     parser = argparse.ArgumentParser(prog="uavtrack", parents=[common],
                                      description="Introspection and recording tools for uavtrack's ROS 2 graph.")
-    groups = parser.add_subparsers(dest="group", metavar="{topic,node,bag}", required=True)
+    groups = parser.add_subparsers(dest="group", metavar="{topic,node,bag,live}", required=True)
     for name, help_text, register in (
         ("topic", "topics: list, echo, hz, info", _register_topic_commands),
         ("node", "nodes: list", _register_node_commands),
@@ -82,6 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
     ):
         group = groups.add_parser(name, parents=[common], help=help_text, description=help_text)
         register(group.add_subparsers(dest="command", metavar="COMMAND", required=True), common)
+    register_live_command(groups, common)
     return parser
 
 

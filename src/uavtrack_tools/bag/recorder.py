@@ -22,13 +22,10 @@ import time
 from rclpy.clock import Clock, ClockType
 from typing import Callable, Iterable
 
-from .msgdefs import UnknownMessageType, message_class
-from .qos import adapted_subscription_qos, profile_to_dict
+from ..topic_discovery import is_hidden, new_topics, raw_subscription, type_hash
+from .msgdefs import UnknownMessageType
+from .qos import profile_to_dict
 from .writer import BagWriter
-
-
-def _is_hidden(topic: str) -> bool:
-    return any(part.startswith("_") for part in topic.split("/") if part)
 
 
 class BagRecorder:
@@ -104,8 +101,6 @@ class BagRecorder:
     def _subscribe_expected(self, topic: str, type_name: str, offered_qos) -> None:
         if topic in self._subscriptions:
             return
-        msg_type = message_class(type_name)
-        qos = adapted_subscription_qos([offered_qos], depth=self.queue_depth)
         write = self._writer_callback(topic)
         registered = []
 
@@ -114,12 +109,12 @@ class BagRecorder:
                 publishers = self.node.get_publishers_info_by_topic(topic)
                 offered = [profile_to_dict(p.qos_profile) for p in publishers] or [profile_to_dict(offered_qos)]
                 own = self.node.get_subscriptions_info_by_topic(topic)
-                type_hash = str((publishers or own)[0].topic_type_hash) if (publishers or own) else ""
-                self.writer.add_topic(topic, type_name, offered, "" if type_hash == "INVALID" else type_hash)
+                self.writer.add_topic(topic, type_name, offered, type_hash(publishers or own))
                 registered.append(True)
             write(data, info)
 
-        self._subscriptions[topic] = self.node.create_subscription(msg_type, topic, on_message, qos, raw=True)
+        self._subscriptions[topic], qos = raw_subscription(self.node, topic, type_name, [offered_qos], on_message,
+                                                           depth=self.queue_depth)
         if self.on_subscribed is not None:
             self.on_subscribed(topic, type_name, qos)
 
@@ -136,7 +131,7 @@ class BagRecorder:
     def _wanted(self, topic: str) -> bool:
         if self.topics is not None:
             return topic in self.topics
-        if not self.include_hidden and _is_hidden(topic):
+        if not self.include_hidden and is_hidden(topic):
             return False
         return not (self.exclude and self.exclude.search(topic))
 
@@ -151,16 +146,12 @@ class BagRecorder:
         """Subscribe to every wanted topic that has appeared with a publisher since the last call."""
         if self.writer is None or self.writer.closed:
             return
-        for topic, types in self.node.get_topic_names_and_types():
-            if topic in self._subscriptions or topic in self._skipped or not self._wanted(topic):
-                continue
-            if len(types) != 1:
-                self._skip(topic, f"it has {len(types)} types {types}")
-                continue
-            publishers = self.node.get_publishers_info_by_topic(topic)
-            if not publishers:
-                continue
-            self._subscribe(topic, types[0], publishers)
+        known = self._subscriptions.keys() | self._skipped
+        for topic in new_topics(self.node, known, self._wanted):
+            if topic.reason:
+                self._skip(topic.name, topic.reason)
+            else:
+                self._subscribe(topic.name, topic.type_name, topic.publishers)
 
     def _skip(self, topic: str, reason: str) -> None:
         self._skipped.add(topic)
@@ -168,16 +159,14 @@ class BagRecorder:
 
     def _subscribe(self, topic: str, type_name: str, publishers) -> None:
         try:
-            msg_type = message_class(type_name)
-            offered = [profile_to_dict(p.qos_profile) for p in publishers]
-            type_hash = str(publishers[0].topic_type_hash)
-            self.writer.add_topic(topic, type_name, offered, "" if type_hash == "INVALID" else type_hash)
+            self._subscriptions[topic], qos = raw_subscription(
+                self.node, topic, type_name, [p.qos_profile for p in publishers], self._writer_callback(topic),
+                depth=self.queue_depth)
         except UnknownMessageType as error:
             self._skip(topic, str(error))
             return
-        qos = adapted_subscription_qos([p.qos_profile for p in publishers], depth=self.queue_depth)
-        on_message = self._writer_callback(topic)
-        self._subscriptions[topic] = self.node.create_subscription(msg_type, topic, on_message, qos, raw=True)
+        self.writer.add_topic(topic, type_name, [profile_to_dict(p.qos_profile) for p in publishers],
+                              type_hash(publishers))
         if self.on_subscribed is not None:
             self.on_subscribed(topic, type_name, qos)
 
