@@ -31,6 +31,7 @@ from uavtrack_core.scenario import (CONTROLLER_NAMES, MODES, ScenarioError, load
 
 from .domains import PROFILE_VARIABLES, claim_domain_id, isolated_environment
 from .layout import node_commands
+from .live.launch import add_live_option, live_child, live_summary, port_taken
 from .polling import EXECUTOR_PERIOD_S, POLL_PERIOD_S, handle_ready, take_messages
 from .processes import Child, remove_orphan_segments, shm_snapshot, stop_all
 from .supervision import FatalNodeDeath
@@ -84,6 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kill", action="append", default=[], metavar="NODE@STEP",
                    help="fault injection: SIGKILL NODE (sim, base_station, uavK) once STEP steps are complete; "
                         "repeatable")
+    add_live_option(p)
     return p
 
 
@@ -182,6 +184,7 @@ class SystemRun:
         self.timings: dict[str, float] = {"started_s": 0.0, "started_unix_s": time.time()}
         self.outcome = {"complete": False, "reason": "", "failed_node": None}
         self.children: list[Child] = []
+        self.live: Child | None = None          # --live: the Foxglove server, not a node of the graph
         self.node = self.executor = self.recorder = None
         self.monitor = self.collector = self.faultlog = self.supervisor = None
         self.signals_received: list[str] = []
@@ -198,6 +201,8 @@ class SystemRun:
             self.scenario = configure(self.args)
         except ScenarioError as exc:
             return self.usage_error(str(exc))
+        if self.args.live is not None and (reason := port_taken(self.args.live)):
+            return self.usage_error(reason)
         self.run_dir = self.args.out or default_run_dir(self.scenario)
         if self.run_dir.exists() and any(self.run_dir.iterdir()):
             return self.usage_error(f"run directory {self.run_dir} exists and is not empty")
@@ -260,6 +265,10 @@ class SystemRun:
         # the estimate's subscribers: the sim, the monitor's gate and the recorder
         self.children = node_commands(sc, self.params_file, self.run_dir, 2 + (self.recorder is not None),
                                       self.args.uav_processes)
+        if self.args.live is not None:
+            self.live = live_child(self.run_dir, self.args.live)
+            self.live.start(self.env)
+            log(f"run_system: Foxglove live view on ws://localhost:{self.args.live}")
         for child in self.children:
             child.start(self.env)
 
@@ -342,7 +351,7 @@ class SystemRun:
         """Every child stopped, the bag finished, rclpy shut down, orphaned shared memory removed."""
         import rclpy
 
-        stop_all(self.children)
+        stop_all(self.children + ([self.live] if self.live else []))
         self.mark("nodes_stopped_s")
         self.bag_summary = None
         if self.recorder is not None and self.recorder.writer is not None:
@@ -378,6 +387,8 @@ class SystemRun:
             except Exception as exc:
                 print(f"run_system: warning: plotting failed: {exc}", file=sys.stderr)
         self.mark("plots_done_s")
+        if self.live is not None:
+            summary["live"] = live_summary(self.live, self.args.live)
         summary["timings"] = self.timings
         write_json_atomic(self.run_dir / "summary.json", summary)
         print_summary(summary, self.run_dir)

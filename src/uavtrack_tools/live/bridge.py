@@ -13,14 +13,21 @@ from __future__ import annotations
 import time
 from typing import Callable
 
+from uavtrack_msgs_py.qos import CONTROL_DEPTH
+
 from ..bag.msgdefs import UnknownMessageType
 from ..polling import EXECUTOR_PERIOD_S, POLL_PERIOD_S, handle_ready, take_messages
 from ..topic_discovery import is_hidden, new_topics, publishers_left, raw_subscription
 from .forwarder import LiveForwarder
 
 CLOCK_TOPIC = "/clock"
-#: the longest transient-local history kept for late viewers, per topic (uavtrack's topics keep 100)
+#: transient-local samples kept per topic for late viewers: what a late-joining subscriber to one of
+#: uavtrack's topics receives (keep-last CONTROL_DEPTH); --latched-depth chooses another, up to the maximum
+DEFAULT_LATCHED_DEPTH = CONTROL_DEPTH
 MAX_LATCHED_DEPTH = 1000
+#: a topic is unadvertised once it has had no publisher this long: the server sends data and control
+#: messages on separate queues, and the last messages must reach the viewers before the unadvertise
+VANISH_GRACE_S = 1.0
 
 
 def clock_nanoseconds(data: bytes) -> int:
@@ -51,6 +58,7 @@ class LiveBridge:
         self._skipped: set[str] = set()
         self.use_sim_time = use_sim_time
         self._sim_time_ns = 0
+        self._gone_since: dict[str, float] = {}
         self._next_discovery = 0.0
 
     def _wanted(self, topic: str) -> bool:
@@ -63,21 +71,26 @@ class LiveBridge:
                 self._skip(topic.name, topic.reason)
             else:
                 self._follow(topic.name, topic.type_name, [p.qos_profile for p in topic.publishers])
-        for topic in [t for t in self._subscriptions if publishers_left(self.node, t) == 0]:
-            self._drop(topic)
+        now = time.monotonic()
+        for topic in list(self._subscriptions):
+            if publishers_left(self.node, topic):
+                self._gone_since.pop(topic, None)
+            elif now - self._gone_since.setdefault(topic, now) >= VANISH_GRACE_S:
+                self._drop(topic)
 
     def _skip(self, topic: str, reason: str) -> None:
         self._skipped.add(topic)
         self.node.get_logger().warning(f"not forwarding '{topic}': {reason}")
 
     def _latched_depth(self, offered) -> int:
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy
+        """How many samples of a topic late viewers get: none for a volatile topic; else ``latched_depth``,
+        by default uavtrack's keep-last depth (DDS discovery does not carry a writer's depth: rclpy reports
+        history unknown, depth 0, for another process's publisher)."""
+        from rclpy.qos import DurabilityPolicy
 
         if not all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered):
             return 0
-        depth = max(MAX_LATCHED_DEPTH if p.history == HistoryPolicy.KEEP_ALL else p.depth for p in offered)
-        depth = min(depth, MAX_LATCHED_DEPTH)
-        return depth if self.latched_depth is None else min(depth, self.latched_depth)
+        return DEFAULT_LATCHED_DEPTH if self.latched_depth is None else min(self.latched_depth, MAX_LATCHED_DEPTH)
 
     def _follow(self, topic: str, type_name: str, offered) -> None:
         try:
@@ -112,6 +125,7 @@ class LiveBridge:
 
     def _drop(self, topic: str) -> None:
         subscription = self._subscriptions.pop(topic)
+        self._gone_since.pop(topic, None)
         take_messages([subscription], budget_s=float("inf"))     # what arrived before it went
         self.node.destroy_subscription(subscription)
         self.forwarder.unadvertise(topic)

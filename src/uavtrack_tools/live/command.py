@@ -37,14 +37,15 @@ def register_live_command(groups, common) -> None:
                       help="/clock drives the server's time and the messages' log times")
     live.add_argument("--include-hidden-topics", action="store_true", help="forward hidden topics too")
     live.add_argument("--latched-depth", type=int, metavar="N", default=None,
-                      help="samples of each transient-local topic a late viewer gets at once (default: the "
-                           "publishers' keep-last depth, as a late ROS subscriber; 1: the latest only)")
+                      help="samples of each transient-local topic a late viewer gets at once, the latest last "
+                           "(default: 100, what a late ROS subscriber to uavtrack's topics gets; 1: the latest "
+                           "only; at most 1000)")
     live.set_defaults(handler=run_live, command="")
 
 
 def run_live(args, parser) -> int:
-    if args.latched_depth is not None and args.latched_depth < 1:
-        parser.error(f"--latched-depth must be at least 1, not {args.latched_depth}")
+    if args.latched_depth is not None and not 1 <= args.latched_depth <= 1000:
+        parser.error(f"--latched-depth must be in [1, 1000], not {args.latched_depth}")
     import foxglove
     from foxglove.websocket import Capability
     from rclpy.executors import SingleThreadedExecutor
@@ -76,6 +77,9 @@ def run_live(args, parser) -> int:
             finally:
                 bridge.close()
                 executor.shutdown(timeout_sec=1.0)
+                total = sum(forwarder.forwarded.values())
+                print(f"forwarded {total} messages: " + ", ".join(
+                    f"{topic} {count}" for topic, count in sorted(forwarder.forwarded.items())), flush=True)
     finally:
         server.stop()
     return 0

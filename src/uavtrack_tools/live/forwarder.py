@@ -4,8 +4,8 @@ A channel carries message encoding ``cdr`` and a ``ros2msg`` schema holding the 
 text (``bag.msgdefs.schema_text``: the same text a bag's schema carries), as foxglove_bridge offers it.
 
 foxglove-sdk latches nothing, so transient-local topics are latched here: each keeps its last ``depth``
-samples (the publishers' keep-last depth, what a late-joining transient-local ROS subscriber receives;
-the latest sample last). A viewer that subscribes gets them at once, to its own sink (``sink_id``), and
+samples (by default 100, what a late-joining subscriber to one of uavtrack's transient-local topics
+receives; the latest sample last). A viewer that subscribes gets them at once, to its own sink (``sink_id``), and
 every later message after them: messages go to each subscribed viewer's sink, and one lock orders the
 replay before the next live message, so a viewer sees no sample twice and misses none.
 """
@@ -41,6 +41,8 @@ class LiveForwarder:
         self._topics: dict[str, Forwarded] = {}
         self._by_channel: dict[int, Forwarded] = {}
         self._lock = threading.Lock()
+        #: messages forwarded per topic since the start (over every advertisement of it)
+        self.forwarded: collections.Counter = collections.Counter()
 
     @property
     def topics(self) -> list[str]:
@@ -74,6 +76,7 @@ class LiveForwarder:
             if entry is None:
                 return
             entry.count += 1
+            self.forwarded[topic] += 1
             if entry.latched is not None:
                 entry.latched.append((data, log_time_ns))
             for sink in entry.sinks:

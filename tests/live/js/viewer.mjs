@@ -37,6 +37,7 @@ const emit = (object) => process.stdout.write(JSON.stringify(object, jsonValue) 
 
 const channels = new Map();        // channel id -> {topic, reader}
 const subscriptions = new Map();   // subscription id -> channel id
+const unadvertised = new Set();    // channel ids the server has withdrawn
 let received = 0;
 
 function connect() {
@@ -65,11 +66,11 @@ function follow(client) {
   // ("Unknown channel ID: N" status): subscribe again shortly, as long as the channel is advertised
   client.on("status", (status) => {
     const unknown = /^Unknown channel ID: (\d+)/.exec(status.message ?? "");
-    if (unknown && channels.has(Number(unknown[1]))) {
+    if (unknown && channels.has(Number(unknown[1])) && !unadvertised.has(Number(unknown[1]))) {
       const id = Number(unknown[1]);
       emit({ op: "resubscribe", topic: channels.get(id).topic, id });
       setTimeout(() => {
-        if (channels.has(id)) subscriptions.set(client.subscribe(id), id);
+        if (!unadvertised.has(id)) subscriptions.set(client.subscribe(id), id);
       }, 20);
       return;
     }
@@ -94,8 +95,9 @@ client.on("advertise", (list) => {
 });
 client.on("unadvertise", (ids) => {
   for (const id of ids) {
+    // kept for decoding: messages already queued on the server's data plane may still follow
+    unadvertised.add(id);
     emit({ op: "unadvertise", topic: channels.get(id)?.topic ?? null, id });
-    channels.delete(id);
   }
 });
 client.on("message", ({ subscriptionId, timestamp, data }) => {
