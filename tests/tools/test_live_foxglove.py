@@ -273,3 +273,30 @@ def test_run_system_live_serves_the_run_and_refuses_a_taken_port(ros_env, proces
         alone = subprocess.run(UAVTRACK + ["live", "--port", str(busy)], env=ros_env, capture_output=True,
                                text=True, timeout=60)
         assert alone.returncode == 1 and "cannot serve" in alone.stderr, alone.stderr
+
+
+def test_the_foxglove_layout_shows_the_graph_topics():
+    """docs/foxglove_layout.json: the 3D panel in the map frame with /visualization, the plots fed by its
+    script from topics of the graph and the base's filter status, the diagnostics panel on /diagnostics."""
+    from uavtrack_msgs_py import diagnostics
+
+    layout = json.loads((ROOT / "docs" / "foxglove_layout.json").read_text())
+    panels = layout["configById"]
+    three_d = panels["3D!uavtrack"]
+    assert three_d["followTf"] == topics.MAP_FRAME and three_d["topics"][topics.VISUALIZATION]["visible"]
+    assert panels["DiagnosticSummary!uavtrack"]["topicToRender"] == topics.DIAGNOSTICS
+    (script,) = layout["userNodes"].values()
+    source = script["sourceCode"]
+    inputs = json.loads(re.search(r"export const inputs = (\[.*?\]);", source).group(1))
+    assert set(inputs) == {topics.TARGET_TRUTH, topics.TARGET_ESTIMATE, topics.DIAGNOSTICS}
+    output = re.search(r'export const output = "(.*?)";', source).group(1)
+    assert f'"{diagnostics.FILTER_STATUS}"' in source
+    for key in ("step", "nis", "nis_dof", "trace_p", "state_covariance"):
+        assert f'values.get("{key}")' in source
+    fields = set(re.findall(r"^  (\w+): number;", source, re.M))
+    plotted = [path["value"] for name, panel in panels.items() if name.startswith("Plot!") for path in panel["paths"]]
+    assert plotted and all(p.startswith(output + ".") and p.split(".")[-1] in fields for p in plotted), plotted
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+    assert sorted(leaves(layout["layout"])) == sorted(panels)
