@@ -73,16 +73,19 @@ def one_run(config: str, n: int, steps: int, out: Path) -> dict:
         args = ["node", str(VIEWER), f"ws://127.0.0.1:{port}", "--retry", "120"]
         if config == "live_viewer":
             args.append("--no-decode")
-        viewer = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        # to a file: a pipe nobody reads fills with the advertisements' schemas and blocks the viewer
+        viewer_log = open(out.parent / f"{out.name}_viewer.jsonl", "w+")
+        viewer = subprocess.Popen(args, stdout=viewer_log, stderr=subprocess.STDOUT, text=True)
     try:
         figures = benchmark_system.system_run(n, n if n <= 4 else -(-n // 32), steps, out, *extra)
     finally:
         received = None
         if viewer is not None:
             viewer.send_signal(signal.SIGTERM)
-            output, _ = viewer.communicate(timeout=30)
-            exits = [json.loads(line) for line in output.splitlines() if line.startswith('{"op":"exit"')
-                     or line.startswith('{"op":"close"')]
+            viewer.wait(timeout=30)
+            viewer_log.seek(0)
+            exits = [json.loads(line) for line in viewer_log if line.startswith(('{"op":"exit"', '{"op":"close"'))]
+            viewer_log.close()
             received = exits[-1]["received"] if exits else None
     summary = figures.pop("summary")
     bag_counts = summary.get("bag_message_counts", {})

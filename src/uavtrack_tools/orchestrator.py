@@ -31,7 +31,7 @@ from uavtrack_core.scenario import (CONTROLLER_NAMES, MODES, ScenarioError, load
 
 from .domains import PROFILE_VARIABLES, claim_domain_id, isolated_environment
 from .layout import node_commands
-from .live.launch import add_live_option, live_child, live_summary, port_taken
+from .live.launch import add_live_option, live_child, live_summary, port_taken, recorder_view
 from .polling import EXECUTOR_PERIOD_S, POLL_PERIOD_S, handle_ready, take_messages
 from .processes import Child, remove_orphan_segments, shm_snapshot, stop_all
 from .supervision import FatalNodeDeath
@@ -184,7 +184,7 @@ class SystemRun:
         self.timings: dict[str, float] = {"started_s": 0.0, "started_unix_s": time.time()}
         self.outcome = {"complete": False, "reason": "", "failed_node": None}
         self.children: list[Child] = []
-        self.live: Child | None = None          # --live: the Foxglove server, not a node of the graph
+        self.live = None          # --live: the Foxglove server (in this process, or a Child), not a node of the graph
         self.node = self.executor = self.recorder = None
         self.monitor = self.collector = self.faultlog = self.supervisor = None
         self.signals_received: list[str] = []
@@ -255,6 +255,8 @@ class SystemRun:
             # the contract's topics are subscribed before any node starts: matching overlaps their start-up
             for name, type_name in ros_topics.all_topics(sc.n_uavs).items():
                 self.recorder.expect(name, type_name, ros_qos.of_topic(name))
+            if self.args.live is not None:        # served from the recorder's subscriptions
+                self.live = recorder_view(self.args.live, self.recorder)
             self.recorder.start()
         self.monitor = RunMonitor(self.node, self.collector, self.recorder)
         self.monitor.absent = self.supervisor.absent      # one set: a UAV lost during start-up is not expected
@@ -266,8 +268,9 @@ class SystemRun:
         self.children = node_commands(sc, self.params_file, self.run_dir, 2 + (self.recorder is not None),
                                       self.args.uav_processes)
         if self.args.live is not None:
-            self.live = live_child(self.run_dir, self.args.live)
-            self.live.start(self.env)
+            if self.live is None:                 # --no-record: no subscriptions to share, a process of its own
+                self.live = live_child(self.run_dir, self.args.live)
+                self.live.start(self.env)
             log(f"run_system: Foxglove live view on ws://localhost:{self.args.live}")
         for child in self.children:
             child.start(self.env)
@@ -351,7 +354,7 @@ class SystemRun:
         """Every child stopped, the bag finished, rclpy shut down, orphaned shared memory removed."""
         import rclpy
 
-        stop_all(self.children + ([self.live] if self.live else []))
+        stop_all(self.children + ([self.live] if isinstance(self.live, Child) else []))
         self.mark("nodes_stopped_s")
         self.bag_summary = None
         if self.recorder is not None and self.recorder.writer is not None:
@@ -359,6 +362,8 @@ class SystemRun:
                 self.bag_summary = self.recorder.stop()
             except Exception as exc:  # keep going: the summary must still be written
                 print(f"run_system: warning: finishing the bag failed: {exc}", file=sys.stderr)
+        if self.live is not None and not isinstance(self.live, Child):
+            self.live.close()
         if self.executor is not None:
             self.executor.shutdown(timeout_sec=1.0)   # releases the node's handles its wait generator holds
         if self.node is not None:

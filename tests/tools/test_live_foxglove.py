@@ -248,19 +248,33 @@ def free_port() -> int:
 
 
 def test_run_system_live_serves_the_run_and_refuses_a_taken_port(ros_env, processes, viewer_js, tmp_path):
-    port = free_port()
-    viewer = start_viewer(processes, viewer_js, f"ws://127.0.0.1:{port}", ros_env, retry_s=DEADLINE_S)
-    out = tmp_path / "run"
-    result = subprocess.run([sys.executable, str(RUN_SYSTEM), "--domain-id", ros_env["ROS_DOMAIN_ID"], "--out",
-                             str(out), "--steps", "20", "--live", str(port), "--quiet", "--no-plots"],
-                            env=ros_env, capture_output=True, text=True, timeout=180)
-    assert result.returncode == 0, result.stdout + result.stderr
-    assert f"ws://localhost:{port}" in result.stderr
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["live"]["exit_code"] == 0 and summary["live"]["url"] == f"ws://localhost:{port}"
-    viewer.wait_until(lambda: {e["channel"]["topic"] for e in viewer.of("advertise")} >= set(topics.all_topics(2)),
-                      "an advertise for every topic of the run")
-    assert "advertised '/target/estimate'" in (out / "logs" / "live.log").read_text()
+    def run_with_viewer(out, *options):
+        port = free_port()
+        viewer = start_viewer(processes, viewer_js, f"ws://127.0.0.1:{port}", ros_env, retry_s=DEADLINE_S)
+        result = subprocess.run([sys.executable, str(RUN_SYSTEM), "--domain-id", ros_env["ROS_DOMAIN_ID"], "--out",
+                                 str(out), "--steps", "20", "--live", str(port), "--quiet", "--no-plots", *options],
+                                env=ros_env, capture_output=True, text=True, timeout=180)
+        assert result.returncode == 0, result.stdout + result.stderr
+        assert f"ws://localhost:{port}" in result.stderr
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["live"]["url"] == f"ws://localhost:{port}"
+        viewer.wait_until(lambda: {e["channel"]["topic"] for e in viewer.of("advertise")} >= set(topics.all_topics(2)),
+                          "an advertise for every topic of the run")
+        return summary, viewer
+
+    # recorded: served from the orchestrator's own (the recorder's) subscriptions, every message of the bag
+    summary, viewer = run_with_viewer(tmp_path / "recorded")
+    assert summary["live"]["process"] == "orchestrator"
+    graph_topics = topics.all_topics(2)
+    counts = summary["bag_message_counts"]
+    assert {t: summary["live"]["forwarded"][t] for t in graph_topics} == {t: counts[t] for t in graph_topics}
+    viewer.wait_until(lambda: all(len(viewer.messages(t)) == counts[t] for t in graph_topics),
+                      "every message the bag holds")
+    assert int(viewer.of("time")[-1]["time"]) == 20 * 1_000_000_000       # /clock drives the server's time
+    # not recorded: uavtrack live as a process of its own
+    summary, _ = run_with_viewer(tmp_path / "unrecorded", "--no-record")
+    assert summary["live"]["process"] == "own" and summary["live"]["exit_code"] == 0
+    assert "advertised '/target/estimate'" in (tmp_path / "unrecorded" / "logs" / "live.log").read_text()
 
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))

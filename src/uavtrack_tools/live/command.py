@@ -11,9 +11,6 @@ import argparse
 import sys
 
 DEFAULT_PORT = 8765
-#: messages queued per viewer before the oldest is dropped (foxglove-sdk's default is 1024): room for a
-#: new viewer's latched samples of every topic (100 each) on top of the live stream
-MESSAGE_BACKLOG = 16384
 
 
 def port_number(text: str) -> int:
@@ -47,20 +44,15 @@ def run_live(args, parser) -> int:
     if args.latched_depth is not None and not 1 <= args.latched_depth <= 1000:
         parser.error(f"--latched-depth must be in [1, 1000], not {args.latched_depth}")
     import foxglove
-    from foxglove.websocket import Capability
     from rclpy.executors import SingleThreadedExecutor
 
     from ..introspection_session import RosSession
     from .bridge import LiveBridge
-    from .forwarder import LiveForwarder, server_listener
+    from .forwarder import LiveForwarder, open_server
 
-    context = foxglove.Context()
-    forwarder = LiveForwarder(context)
+    forwarder = LiveForwarder(foxglove.Context())
     try:
-        server = foxglove.start_server(
-            name="uavtrack", host=args.host, port=args.port, context=context,
-            capabilities=[Capability.Time] if args.use_sim_time else [],
-            server_listener=server_listener(forwarder), message_backlog_size=MESSAGE_BACKLOG)
+        server = open_server(forwarder, args.host, args.port, args.use_sim_time)
     except Exception as error:     # the SDK raises a RuntimeError-like error of its own
         print(f"uavtrack live: cannot serve on {args.host}:{args.port}: {error}", file=sys.stderr)
         return 1

@@ -112,6 +112,22 @@ class LiveForwarder:
             self.unadvertise(topic)
 
 
+#: messages queued per viewer before the oldest is dropped (foxglove-sdk's default is 1024): room for a
+#: new viewer's latched samples of every topic (100 each) on top of the live stream
+MESSAGE_BACKLOG = 16384
+
+
+def open_server(forwarder: LiveForwarder, host: str, port: int, sim_time: bool):
+    """Start the WebSocket server of ``forwarder``'s context (raises the SDK's error if it cannot bind);
+    with ``sim_time`` it advertises the ``time`` capability (``broadcast_time`` from /clock)."""
+    import foxglove
+    from foxglove.websocket import Capability
+
+    return foxglove.start_server(name="uavtrack", host=host, port=port, context=forwarder.context,
+                                 capabilities=[Capability.Time] if sim_time else [],
+                                 server_listener=server_listener(forwarder), message_backlog_size=MESSAGE_BACKLOG)
+
+
 def server_listener(forwarder: LiveForwarder):
     """A ``foxglove.websocket.ServerListener`` that tells ``forwarder`` who subscribes to what."""
     from foxglove.websocket import ServerListener

@@ -1,9 +1,9 @@
-"""``run_system.py --live [PORT]``: the orchestrator starts ``uavtrack live`` as one more child process.
+"""``run_system.py --live [PORT]``: a Foxglove live view of the run.
 
-Its own process (a DDS participant of its own, like a node) so that forwarding never takes the
-orchestrator's loop; it is stopped with the nodes. It is not part of the graph the run waits for: a run
-never waits for a viewer, and a failing live server does not fail the run (its exit code is in
-summary.json under ``live``).
+A recorded run serves it from the orchestrator, fed by the recorder's subscriptions (``recorder_view``:
+no second reader of every topic, which slowed the lockstep loop). A run with ``--no-record`` has no
+such subscriptions, and starts ``uavtrack live`` as one more child process instead (its log in
+logs/live.log), stopped with the nodes. Either way a run never waits for a viewer.
 """
 
 from __future__ import annotations
@@ -43,6 +43,18 @@ def live_child(run_dir: Path, port: int) -> Child:
     return Child("live", argv, run_dir / "logs" / "live.log")
 
 
-def live_summary(child: Child, port: int) -> dict:
-    return {"url": f"ws://localhost:{port}", "pid": child.pid, "exit_code": child.poll(), "killed": child.killed,
-            "log": "logs/live.log"}
+def recorder_view(port: int, recorder):
+    """The in-process live view of a recorded run (attach before ``recorder.start()``)."""
+    from .recorder_view import RecorderLiveView
+
+    return RecorderLiveView(recorder, HOST, port)
+
+
+def live_summary(live, port: int) -> dict:
+    """summary.json's ``live``: where it served, and (a child process) its pid and exit code, or
+    (in the orchestrator) the messages forwarded per topic."""
+    if isinstance(live, Child):
+        return {"url": f"ws://localhost:{port}", "process": "own", "pid": live.pid, "exit_code": live.poll(),
+                "killed": live.killed, "log": "logs/live.log"}
+    return {"url": f"ws://localhost:{port}", "process": "orchestrator",
+            "forwarded": dict(sorted(live.forwarder.forwarded.items()))}
