@@ -13,9 +13,11 @@ In one invocation, interleaved over ``--repeat`` rounds (medians reported), the 
   as the Foxglove app does, on this machine.
 
 Per configuration: loop steps/s (first to last estimate, from summary.json), its ratio to ``no_live``
-of the same round, CPU seconds per step of the orchestrator, the live server and the viewer (from
-/proc, ``benchmark_system.TreeSampler``), and how many messages the viewer received against the bag's
-count (the viewer connects before the first step, so it should receive all of them).
+of the same round, CPU milliseconds per step of every process kind and of all processes together (from
+/proc, ``benchmark_system.TreeSampler``; whole-process CPU, start-up included, divided by the steps) and
+its ratio to ``no_live``, and how many messages the viewer received against the bag's count (the viewer
+connects before the first step, so it should receive all of them). On a loaded machine the loop rates
+swing by tens of percent from run to run; the CPU per step is the steadier figure (the loop is CPU-bound).
 
 Needs Node and ``npm ci`` in tests/live/js for the viewer configurations.
 
@@ -26,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import signal
 import socket
@@ -92,8 +95,8 @@ def one_run(config: str, n: int, steps: int, out: Path) -> dict:
     cpu = figures["cpu_s_per_step"]
     return {"loop_steps_per_s": figures["loop_steps_per_s"],
             "command_to_first_estimate_s": figures["command_to_first_estimate_s"],
-            "cpu_ms_per_step": {kind: 1000 * cpu[kind]["total"] for kind in ("orchestrator", "live", "viewer")
-                                if kind in cpu},
+            "cpu_ms_per_step": {kind: 1000 * entry["total"] for kind, entry in cpu.items()},
+            "cpu_ms_per_step_all_processes": 1000 * sum(entry["total"] for entry in cpu.values()),
             "viewer_received": received,
             # the viewer sees every topic but /parameter_events before it subscribed (volatile)
             "bag_messages": sum(bag_counts.values()),
@@ -125,7 +128,9 @@ def main() -> int:
         values = [r[key] for r in runs[config] if r[key] is not None]
         return statistics.median(values) if values else None
 
-    result = {"uavs": args.uavs, "steps": args.steps, "repeat": args.repeat, "mode": "lockstep", "configs": {}}
+    result = {"uavs": args.uavs, "steps": args.steps, "repeat": args.repeat, "mode": "lockstep",
+              "load_average_at_end": os.getloadavg(), "configs": {}}
+    base_cpu = median("no_live", "cpu_ms_per_step_all_processes")
     for config in CONFIGS:
         ratios = [r["loop_steps_per_s"] / base["loop_steps_per_s"] for r, base in zip(runs[config], runs["no_live"])]
         cpu_kinds = {kind for r in runs[config] for kind in r["cpu_ms_per_step"]}
@@ -135,6 +140,10 @@ def main() -> int:
             "loop_rate_over_no_live_per_round": ratios,
             "cpu_ms_per_step_median": {kind: statistics.median(r["cpu_ms_per_step"].get(kind, 0.0) for r in runs[config])
                                        for kind in sorted(cpu_kinds)},
+            "cpu_ms_per_step_all_processes_median": median(config, "cpu_ms_per_step_all_processes"),
+            # the loop is CPU-bound on this machine: what a configuration adds to the CPU of a step bounds
+            # what it can take from the loop rate, and is far less sensitive to other load than the rate
+            "cpu_per_step_over_no_live": median(config, "cpu_ms_per_step_all_processes") / base_cpu,
             "viewer_received": [r["viewer_received"] for r in runs[config]],
             "bag_messages_without_parameter_events": [r["bag_messages_without_parameter_events"]
                                                       for r in runs[config]],
