@@ -31,6 +31,7 @@ from uavtrack_core.scenario import (CONTROLLER_NAMES, MODES, ScenarioError, load
 
 from .domains import PROFILE_VARIABLES, claim_domain_id, isolated_environment
 from .layout import node_commands
+from .live.launch import add_live_option, live_child, live_summary, port_taken, recorder_view
 from .polling import EXECUTOR_PERIOD_S, POLL_PERIOD_S, handle_ready, take_messages
 from .processes import Child, remove_orphan_segments, shm_snapshot, stop_all
 from .supervision import FatalNodeDeath
@@ -93,6 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kill", action="append", default=[], metavar="NODE@STEP",
                    help="fault injection: SIGKILL NODE (sim, base_station, uavK) once STEP steps are complete; "
                         "repeatable")
+    add_live_option(p)
     return p
 
 
@@ -200,6 +202,7 @@ class SystemRun:
         self.timings: dict[str, float] = {"started_s": 0.0, "started_unix_s": time.time()}
         self.outcome = {"complete": False, "reason": "", "failed_node": None}
         self.children: list[Child] = []
+        self.live = None          # --live: the Foxglove server (in this process, or a Child), not a node of the graph
         self.node = self.executor = self.recorder = None
         self.monitor = self.collector = self.faultlog = self.supervisor = None
         self.signals_received: list[str] = []
@@ -216,6 +219,8 @@ class SystemRun:
             self.scenario = configure(self.args)
         except ScenarioError as exc:
             return self.usage_error(str(exc))
+        if self.args.live is not None and (reason := port_taken(self.args.live)):
+            return self.usage_error(reason)
         self.run_dir = self.args.out or default_run_dir(self.scenario)
         if self.run_dir.exists() and any(self.run_dir.iterdir()):
             return self.usage_error(f"run directory {self.run_dir} exists and is not empty")
@@ -284,6 +289,8 @@ class SystemRun:
             # the contract's topics are subscribed before any node starts: matching overlaps their start-up
             for name, type_name in ros_topics.all_topics(sc.n_uavs).items():
                 self.recorder.expect(name, type_name, ros_qos.of_topic(name))
+            if self.args.live is not None:        # served from the recorder's subscriptions
+                self.live = recorder_view(self.args.live, self.recorder)
             self.recorder.start()
         self.monitor = RunMonitor(self.node, self.collector, self.recorder)
         self.monitor.absent = self.supervisor.absent      # one set: a UAV lost during start-up is not expected
@@ -292,6 +299,11 @@ class SystemRun:
         self.monitor.consume(ros_topics.DIAGNOSTICS, DiagnosticArray, self.faultlog.on_diagnostics)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
+        if self.args.live is not None:
+            if self.live is None:                 # --no-record: no subscriptions to share, a process of its own
+                self.live = live_child(self.run_dir, self.args.live)
+                self.live.start(self.env)
+            log(f"run_system: Foxglove live view on ws://localhost:{self.args.live}")
         for child in self.children:
             if self.launcher is not None:
                 child.argv = [*self.launcher(child), *child.argv]
@@ -388,7 +400,7 @@ class SystemRun:
         """Every child stopped, the bag finished, rclpy shut down, orphaned shared memory removed."""
         import rclpy
 
-        stop_all(self.children)
+        stop_all(self.children + ([self.live] if isinstance(self.live, Child) else []))
         self.mark("nodes_stopped_s")
         self.bag_summary = None
         if self.recorder is not None and self.recorder.writer is not None:
@@ -396,6 +408,8 @@ class SystemRun:
                 self.bag_summary = self.recorder.stop()
             except Exception as exc:  # keep going: the summary must still be written
                 print(f"run_system: warning: finishing the bag failed: {exc}", file=sys.stderr)
+        if self.live is not None and not isinstance(self.live, Child):
+            self.live.close()
         if self.executor is not None:
             self.executor.shutdown(timeout_sec=1.0)   # releases the node's handles its wait generator holds
         if self.node is not None:
@@ -424,6 +438,8 @@ class SystemRun:
             except Exception as exc:
                 print(f"run_system: warning: plotting failed: {exc}", file=sys.stderr)
         self.mark("plots_done_s")
+        if self.live is not None:
+            summary["live"] = live_summary(self.live, self.args.live)
         summary["timings"] = self.timings
         summary["transport"] = self.secure.summary() if self.secure is not None else {"transport": "default"}
         write_json_atomic(self.run_dir / "summary.json", summary)
