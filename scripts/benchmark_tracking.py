@@ -1,10 +1,13 @@
 #!/usr/bin/env python3
 """Monte-Carlo comparison of the heading controllers on the paper scenario.
 
-    benchmark_tracking.py --seeds N --steps T --json OUT [--workers W] [--plots DIR] [--shadow-seeds S]
+    benchmark_tracking.py --seeds N --steps T --json OUT [--workers W] [--chunk C] [--plots DIR] [--shadow-seeds S]
 
-Every (controller, seed) run is an offline ``simulate`` in a process pool. Per
-controller: ``rmse_mean`` (time average over k = 1..T of the RMSE over seeds),
+The runs are ``montecarlo.simulate_seeds`` tasks of one controller and C seeds each
+(the seeds flown in lockstep, the filter and flight arithmetic stacked), spread over W
+worker processes (default: every core). Each seed's numbers equal ``simulate`` of that
+seed bit for bit, so they do not depend on W or C. ``controller_steps_per_s`` is
+(controllers x seeds x steps) / wall time, to compare machines. Per controller: ``rmse_mean`` (time average over k = 1..T of the RMSE over seeds),
 ``nees_mean``, ``pcrlb_mean`` (time average of ``sqrt(mean over seeds of tr([J_k^-1]_pos))``),
 ``diverged_fraction``, ``final100_rmse`` (RMSE over the last 100 steps) and the
 base's per-step compute (``Run.step_seconds``) median and 99th percentile.
@@ -32,8 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from uavtrack_core import metrics
+from uavtrack_core.montecarlo import simulate_seeds
 from uavtrack_core.scenario import load_scenario
-from uavtrack_core.simulation import simulate
 
 CONTROLLERS = ("none", "osa", "mem", "osa-global", "mem-global")
 SHADOWS = {"osa": "osa-global", "mem": "mem-global"}
@@ -48,10 +51,14 @@ def _init(scenario_path):
 
 
 def _task(args):
-    controller, seed, steps, shadow = args
-    run = simulate(_SCENARIO, controller, seed=seed, steps=steps, shadow=shadow)
-    shadow_pair = (run.cost[1:].copy(), run.shadow_cost[1:].copy()) if shadow else None
-    return controller, seed, metrics.run_metrics(run, _SCENARIO), shadow_pair
+    """One controller over a chunk of seeds: [(seed, RunMetrics, (cost, shadow cost) or None)]."""
+    controller, seeds, steps, shadow, shadow_seeds = args
+    runs = simulate_seeds(_SCENARIO, controller, seeds, steps=steps, shadow=shadow, shadow_seeds=shadow_seeds)
+    out = []
+    for i, run_metrics in enumerate(runs.run_metrics(_SCENARIO)):
+        pair = (runs.cost[i, 1:].copy(), runs.shadow_cost[i, 1:].copy()) if seeds[i] in shadow_seeds else None
+        out.append((controller, seeds[i], run_metrics, pair))
+    return out
 
 
 def _finite(value):
@@ -91,24 +98,28 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", type=int, default=50)
     parser.add_argument("--steps", type=int, default=900)
     parser.add_argument("--json", type=Path, required=True)
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="worker processes (default: every core)")
+    parser.add_argument("--chunk", type=int, default=10, help="seeds flown together per task")
     parser.add_argument("--shadow-seeds", type=int, default=10,
                         help="seeds whose osa/mem runs also evaluate the global controller (cost gap)")
     parser.add_argument("--scenario", type=Path, default=None, help="params file (default: the paper scenario)")
     parser.add_argument("--plots", type=Path, default=None, help="write the Monte-Carlo RMSE plot here")
     args = parser.parse_args(argv)
-    if args.seeds < 1 or args.steps < 1 or args.workers < 1:
-        parser.error("--seeds, --steps and --workers must be positive")
+    if args.seeds < 1 or args.steps < 1 or args.workers < 1 or args.chunk < 1:
+        parser.error("--seeds, --steps, --workers and --chunk must be positive")
 
     scenario = load_scenario(args.scenario)
     shadow_seeds = min(args.shadow_seeds, args.seeds)
+    shadowed = tuple(range(shadow_seeds))
     tasks = []
     for controller in CONTROLLERS:
-        for seed in range(args.seeds):
-            shadow = SHADOWS.get(controller) if seed < shadow_seeds else None
-            tasks.append((controller, seed, args.steps, shadow))
+        for first in range(0, args.seeds, args.chunk):
+            seeds = list(range(first, min(args.seeds, first + args.chunk)))
+            shadow = SHADOWS.get(controller) if any(s in shadowed for s in seeds) else None
+            tasks.append((controller, seeds, args.steps, shadow, shadowed if shadow else ()))
     # longest first, for load balance
-    tasks.sort(key=lambda t: (t[3] is None, COST_ORDER[t[0]], t[1]))
+    tasks.sort(key=lambda t: (t[3] is None, COST_ORDER[t[0]], t[1][0]))
 
     started = time.perf_counter()
     results = {c: [] for c in CONTROLLERS}
@@ -116,17 +127,21 @@ def main(argv=None) -> int:
     if args.workers == 1:
         _init(args.scenario)
         outputs = map(_task, tasks)
-        for controller, seed, run_metrics, pair in outputs:
-            results[controller].append(run_metrics)
-            if pair is not None:
-                shadow_pairs[controller].append(pair)
+        pool = None
     else:
-        with ProcessPoolExecutor(max_workers=args.workers, initializer=_init, initargs=(args.scenario,)) as pool:
-            for controller, seed, run_metrics, pair in pool.map(_task, tasks, chunksize=2):
+        pool = ProcessPoolExecutor(max_workers=args.workers, initializer=_init, initargs=(args.scenario,))
+        outputs = pool.map(_task, tasks)
+    try:
+        for chunk in outputs:
+            for controller, seed, run_metrics, pair in chunk:
                 results[controller].append(run_metrics)
                 if pair is not None:
-                    shadow_pairs[controller].append(pair)
+                    shadow_pairs[controller].append((seed, pair))
+    finally:
+        if pool is not None:
+            pool.shutdown()
     wall = time.perf_counter() - started
+    shadow_pairs = {c: [pair for _, pair in sorted(pairs, key=lambda sp: sp[0])] for c, pairs in shadow_pairs.items()}
 
     summaries = {}
     for controller in CONTROLLERS:
@@ -139,7 +154,14 @@ def main(argv=None) -> int:
         "steps": args.steps,
         "wall_s": round(wall, 3),
         "workers": args.workers,
+        "chunk": args.chunk,
+        "cpu_count": os.cpu_count(),
+        "controller_steps": len(CONTROLLERS) * args.seeds * args.steps,
+        "controller_steps_per_s": len(CONTROLLERS) * args.seeds * args.steps / wall,
         "controllers": {c: {k: summaries[c][k] for k in keys} for c in CONTROLLERS},
+        # sqrt(mean over k = 1..T of ||e_k||^2) of each seed, seeds 0..N-1: for paired comparisons
+        "per_seed_rmse": {c: [float(np.sqrt(np.mean(m.squared_error[1:])))
+                              for m in sorted(results[c], key=lambda m: m.seed)] for c in CONTROLLERS},
     }
     osa, mem, none = summaries["osa"], summaries["mem"], summaries["none"]
     document["gradient_vs_global"] = {
@@ -161,12 +183,13 @@ def main(argv=None) -> int:
         "none_rmse_ge_20x_osa": none["rmse_mean"] >= 20.0 * osa["rmse_mean"],
         "none_over_osa_rmse": none["rmse_mean"] / osa["rmse_mean"],
         "osa_over_mem_rmse": osa["rmse_mean"] / mem["rmse_mean"],
-        "wall_le_60s": wall <= 60.0,
+        "wall_le_15s": wall <= 15.0,
     }
     _write_json(args.json, document)
 
     header = f"{'controller':<11} {'rmse':>9} {'pcrlb':>8} {'rmse/crlb':>9} {'nees':>9} {'div':>5} {'last100':>9} {'ms med':>7} {'ms p99':>7}"
-    print(f"{args.seeds} seeds x {args.steps} steps, {args.workers} workers, {wall:.1f} s")
+    print(f"{args.seeds} seeds x {args.steps} steps, {args.workers} workers, {wall:.1f} s "
+          f"({document['controller_steps_per_s']:.0f} controller-steps/s)")
     print(header)
     for c in CONTROLLERS:
         s = summaries[c]

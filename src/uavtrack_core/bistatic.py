@@ -82,26 +82,38 @@ def jacobian_heading_derivative(state: np.ndarray, rx_pos: np.ndarray, rx_vel: n
 
 
 def measure_and_jacobian(state: np.ndarray, rx_pos: np.ndarray, rx_vel: np.ndarray):
-    """``(h(x), H)`` for receivers (N, 2), the formulas of ``measure``/``jacobian`` in scalar arithmetic
-    (the EKF calls this every step for a handful of receivers; numpy costs ~1 us per call)."""
-    x, y, vx, vy = np.asarray(state, dtype=float).tolist()
-    r0 = math.sqrt(x * x + y * y)
+    """``(h(x), H)`` for receivers (N, 2): ``measure_and_jacobian_many`` of one."""
+    h, big_h = measure_and_jacobian_many(np.asarray(state, dtype=float)[None], np.asarray(rx_pos, dtype=float)[None],
+                                         np.asarray(rx_vel, dtype=float)[None])
+    return h[0], big_h[0]
+
+
+def measure_and_jacobian_many(states: np.ndarray, rx_pos: np.ndarray, rx_vel: np.ndarray):
+    """``(h, H)`` of a stack: target states (S, 4), receivers (S, N, 2); shapes (S, 2N), (S, 2N, 4).
+
+    The formulas of ``measure``/``jacobian`` as element-wise arithmetic (no reductions), so each
+    filter's numbers do not depend on the stack; the EKF and the NIS gate use this.
+    """
+    x, y, vx, vy = (states[:, j:j + 1] for j in range(4))          # (S, 1) each
+    r0 = np.sqrt(x * x + y * y)
     e0x, e0y = x / r0, y / r0
     ve = vx * e0x + vy * e0y
     q0x, q0y = (vx - ve * e0x) / r0, (vy - ve * e0y) / r0
-    taus, fs, delay_rows, doppler_rows = [], [], [], []
-    for (px, py), (ux, uy) in zip(np.asarray(rx_pos, dtype=float).tolist(), np.asarray(rx_vel, dtype=float).tolist()):
-        dx, dy = x - px, y - py
-        ri = math.sqrt(dx * dx + dy * dy)
-        ex, ey = dx / ri, dy / ri
-        sx, sy = vx - ux, vy - uy
-        se = sx * ex + sy * ey
-        gx, gy = e0x + ex, e0y + ey
-        taus.append(r0 + ri)
-        fs.append(ve + se)
-        delay_rows.append((gx, gy, 0.0, 0.0))
-        doppler_rows.append((q0x + (sx - se * ex) / ri, q0y + (sy - se * ey) / ri, gx, gy))
-    return np.array(taus + fs), np.array(delay_rows + doppler_rows).reshape(-1, 4)
+    dx, dy = x - rx_pos[..., 0], y - rx_pos[..., 1]                 # (S, N)
+    ri = np.sqrt(dx * dx + dy * dy)
+    ex, ey = dx / ri, dy / ri
+    sx, sy = vx - rx_vel[..., 0], vy - rx_vel[..., 1]
+    se = sx * ex + sy * ey
+    gx, gy = e0x + ex, e0y + ey
+    s_count, n = dx.shape
+    big_h = np.zeros((s_count, 2 * n, 4))
+    big_h[:, :n, 0] = gx
+    big_h[:, :n, 1] = gy
+    big_h[:, n:, 0] = q0x + (sx - se * ex) / ri
+    big_h[:, n:, 1] = q0y + (sy - se * ey) / ri
+    big_h[:, n:, 2] = gx
+    big_h[:, n:, 3] = gy
+    return np.concatenate([r0 + ri, ve + se], axis=1), big_h
 
 
 def jacobian_batch(states: np.ndarray, rx_pos: np.ndarray, rx_vel: np.ndarray) -> np.ndarray:

@@ -29,8 +29,19 @@ class Update:
 
 
 def predict(state: np.ndarray, covariance: np.ndarray, transition: np.ndarray, process_noise: np.ndarray):
-    """Time update ``(A x, A P A^T + Q)``."""
-    return transition @ state, transition @ covariance @ transition.T + process_noise
+    """Time update ``(A x, A P A^T + Q)`` (``predict_many`` of one)."""
+    states, covs = predict_many(np.asarray(state, dtype=float)[None], np.asarray(covariance, dtype=float)[None],
+                                transition, process_noise)
+    return states[0], covs[0]
+
+
+def predict_many(states: np.ndarray, covariances: np.ndarray, transition: np.ndarray, process_noise: np.ndarray):
+    """Time update of a stack of filters, states (S, 4) and covariances (S, 4, 4).
+
+    Every product is a per-slice matmul, so each filter's numbers do not depend on S
+    (the Monte-Carlo engine and the Tracker share this code and agree bit for bit).
+    """
+    return (transition @ states[..., None])[..., 0], transition @ covariances @ transition.T + process_noise
 
 
 def measurement_rows(n_uavs: int, used) -> np.ndarray:
@@ -52,7 +63,6 @@ def update(state_pred: np.ndarray, cov_pred: np.ndarray, measurement: np.ndarray
     n = rx_pos.shape[0]
     if used is None:
         used = np.arange(n)
-        rows = np.arange(2 * n)
         pos, vel, z, variances = rx_pos, rx_vel, measurement, measurement_variances
     else:
         used = np.asarray(used, dtype=int)
@@ -61,23 +71,36 @@ def update(state_pred: np.ndarray, cov_pred: np.ndarray, measurement: np.ndarray
         rows = measurement_rows(n, used)
         pos, vel = rx_pos[used], rx_vel[used]
         z, variances = measurement[rows], measurement_variances[rows]
-    h, big_h = bistatic.measure_and_jacobian(state_pred, pos, vel)
-    y = z - h
-    hp = big_h @ cov_pred                       # H P- = (P- H^T)^T
-    s = hp @ big_h.T
-    m = s.shape[0]
-    s.flat[:: m + 1] += variances               # + R (diagonal)
-    s = 0.5 * (s + s.T)
+    x, p, y, s, nis = update_many(np.asarray(state_pred, dtype=float)[None], np.asarray(cov_pred, dtype=float)[None],
+                                  np.asarray(z, dtype=float)[None], np.asarray(pos, dtype=float)[None],
+                                  np.asarray(vel, dtype=float)[None], np.asarray(variances, dtype=float))
+    return Update(x[0], p[0], y[0], s[0], float(nis[0]), used)
+
+
+def update_many(states_pred: np.ndarray, covs_pred: np.ndarray, measurements: np.ndarray,
+                rx_pos: np.ndarray, rx_vel: np.ndarray, measurement_variances: np.ndarray):
+    """Measurement update of a stack of S filters, each with all of its M receivers.
+
+    states (S, 4), covariances (S, 4, 4), measurements (S, 2M), receivers (S, M, 2),
+    ``measurement_variances`` diag(R) (2M,). Returns ``(x, P, y, S, nis)`` stacked.
+    Per-slice products only: each filter's numbers do not depend on the stack.
+    """
+    h, big_h = bistatic.measure_and_jacobian_many(states_pred, rx_pos, rx_vel)
+    y = measurements - h
+    h_t = np.swapaxes(big_h, 1, 2)
+    hp = big_h @ covs_pred                      # H P- = (P- H^T)^T
+    s = hp @ h_t
+    m = s.shape[-1]
+    diagonal = np.arange(m)
+    s[:, diagonal, diagonal] += measurement_variances    # + R (diagonal)
+    s = 0.5 * (s + np.swapaxes(s, 1, 2))
     # one solve for the gain and the NIS: S^-1 [H P-, y]
-    rhs = np.empty((m, 5))
-    rhs[:, :4] = hp
-    rhs[:, 4] = y
-    sol = np.linalg.solve(s, rhs)
-    gain = sol[:, :4].T
-    x = state_pred + gain @ y
+    sol = np.linalg.solve(s, np.concatenate([hp, y[..., None]], axis=2))
+    gain = np.swapaxes(sol[..., :4], 1, 2)      # (S, 4, m)
+    x = states_pred + (gain @ y[..., None])[..., 0]
     i_kh = _EYE4 - gain @ big_h
-    kr = gain * variances
-    p = i_kh @ cov_pred @ i_kh.T + kr @ gain.T
-    p = 0.5 * (p + p.T)
-    nis = float(y @ sol[:, 4])
-    return Update(x, p, y, s, nis, used)
+    kr = gain * measurement_variances
+    p = i_kh @ covs_pred @ np.swapaxes(i_kh, 1, 2) + kr @ np.swapaxes(gain, 1, 2)
+    p = 0.5 * (p + np.swapaxes(p, 1, 2))
+    nis = (y * sol[..., 4]).sum(axis=-1)
+    return x, p, y, s, nis

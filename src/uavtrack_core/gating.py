@@ -38,16 +38,26 @@ def pair_nis(state_pred: np.ndarray, cov_pred: np.ndarray, measurement: np.ndarr
     n = rx_pos.shape[0]
     if used.size == 0:
         return np.zeros(0)
-    h, big_h = bistatic.measure_and_jacobian(state_pred, rx_pos[used], rx_vel[used])
-    m = used.size
-    # every UAV's 2x2 block of S = H P- H^T + R at once; NIS by the closed-form 2x2 inverse
-    hp = big_h @ cov_pred
-    s_diag = np.einsum("ai,ai->a", hp, big_h)
-    s00 = s_diag[:m] + measurement_variances[used]
-    s11 = s_diag[m:] + measurement_variances[n + used]
-    s01 = np.einsum("ai,ai->a", hp[:m], big_h[m:])
-    y0 = measurement[used] - h[:m]
-    y1 = measurement[n + used] - h[m:]
+    rows = np.concatenate([used, n + used])
+    return pair_nis_many(np.asarray(state_pred, dtype=float)[None], np.asarray(cov_pred, dtype=float)[None],
+                         np.asarray(measurement, dtype=float)[rows][None], np.asarray(rx_pos, dtype=float)[used][None],
+                         np.asarray(rx_vel, dtype=float)[used][None], np.asarray(measurement_variances)[rows])[0]
+
+
+def pair_nis_many(states_pred, covs_pred, measurements, rx_pos, rx_vel, measurement_variances) -> np.ndarray:
+    """``pair_nis`` of a stack of S filters with all their M receivers: (S, M).
+
+    Every UAV's 2x2 block of ``S = H P- H^T + R`` at once, NIS by the closed-form 2x2 inverse.
+    """
+    h, big_h = bistatic.measure_and_jacobian_many(states_pred, rx_pos, rx_vel)
+    m = rx_pos.shape[1]
+    hp = big_h @ covs_pred
+    s_diag = (hp * big_h).sum(axis=-1)
+    s00 = s_diag[:, :m] + measurement_variances[:m]
+    s11 = s_diag[:, m:] + measurement_variances[m:]
+    s01 = (hp[:, :m] * big_h[:, m:]).sum(axis=-1)
+    y0 = measurements[:, :m] - h[:, :m]
+    y1 = measurements[:, m:] - h[:, m:]
     with np.errstate(invalid="ignore"):
         return (s11 * y0 * y0 - 2.0 * s01 * y0 * y1 + s00 * y1 * y1) / (s00 * s11 - s01 * s01)
 

@@ -65,25 +65,34 @@ def pcrlb(run, scenario=None) -> np.ndarray:
     ``scenario`` supplies A, Q, R, P0 and V (default: the paper scenario). A UAV whose
     position is unknown at a step (NaN: it was down) adds no information there.
     """
+    return pcrlb_many(run.truth[None], run.uav_positions[None], run.uav_headings[None], scenario)[0]
+
+
+def pcrlb_many(truth: np.ndarray, uav_positions: np.ndarray, uav_headings: np.ndarray, scenario=None) -> np.ndarray:
+    """``pcrlb`` of S runs at once: truth (S, T+1, 4), UAV positions (S, T+1, N, 2), headings (S, T+1, N); (S, T+1).
+
+    One recursion over k for the whole stack (per-slice inverses: each run's numbers do not depend on S).
+    """
     sc = _scenario(scenario)
     a, q = sc.transition, sc.process_noise
     w = 1.0 / sc.measurement_variances
-    vel = receiver_velocities(run, sc.uav_speed)
-    steps = run.truth.shape[0] - 1
-    out = np.empty(steps + 1)
-    # H_k^T R^-1 H_k of every step at once
-    h = bistatic.jacobian_batch(run.truth, run.uav_positions, vel)
+    runs, steps = truth.shape[0], truth.shape[1] - 1
+    vel = sc.uav_speed * heading_vector(uav_headings)
+    # H_k^T R^-1 H_k of every step of every run at once
+    h = bistatic.jacobian_batch(truth.reshape(-1, 4), uav_positions.reshape((-1,) + uav_positions.shape[2:]),
+                                vel.reshape((-1,) + vel.shape[2:]))
     h = np.where(np.isfinite(h).all(axis=-1, keepdims=True), h, 0.0)
-    info = np.einsum("kai,a,kaj->kij", h, w, h)
-    j_inv = sc.initial_covariance.copy()          # J_0^-1 = P0
-    out[0] = j_inv[0, 0] + j_inv[1, 1]
+    info = np.einsum("kai,a,kaj->kij", h, w, h).reshape(runs, steps + 1, 4, 4)
+    out = np.empty((runs, steps + 1))
+    j_inv = np.broadcast_to(sc.initial_covariance, (runs, 4, 4)).copy()   # J_0^-1 = P0
+    out[:, 0] = j_inv[:, 0, 0] + j_inv[:, 1, 1]
     a_t = a.T
     inv = np.linalg.inv
     for k in range(1, steps + 1):
-        j = inv(a @ j_inv @ a_t + q) + info[k]    # (Q + A J_{k-1}^-1 A^T)^-1 + H^T R^-1 H
+        j = inv(a @ j_inv @ a_t + q) + info[:, k]    # (Q + A J_{k-1}^-1 A^T)^-1 + H^T R^-1 H
         j_inv = inv(j)
-        j_inv = 0.5 * (j_inv + j_inv.T)
-        out[k] = j_inv[0, 0] + j_inv[1, 1]
+        j_inv = 0.5 * (j_inv + np.swapaxes(j_inv, 1, 2))
+        out[:, k] = j_inv[:, 0, 0] + j_inv[:, 1, 1]
     return out
 
 

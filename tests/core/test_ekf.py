@@ -30,7 +30,8 @@ def test_update_with_linear_measurement_equals_kalman_filter(monkeypatch, used):
     rows = ekf.measurement_rows(n, np.arange(n) if used is None else used)
     c_used = c_full[rows]
     # ekf.update asks the model for h(x-) and H at the used receivers only
-    monkeypatch.setattr(bistatic, "measure_and_jacobian", lambda state, pos, vel: (c_used @ state, c_used.copy()))
+    monkeypatch.setattr(bistatic, "measure_and_jacobian_many",
+                        lambda states, pos, vel: ((c_used @ states[0])[None], c_used.copy()[None]))
     variances = rng.uniform(1.0, 50.0, 2 * n)
     a, q = transition_matrix(1.0), np.diag([10.0, 10.0, 3.0, 3.0])
     x = x_ref = rng.standard_normal(4) * 10

@@ -1,0 +1,175 @@
+"""Monte-Carlo runs of many seeds at once: ``simulate`` for a stack of S seeds in lockstep.
+
+Each step does, for all seeds together, what is the same arithmetic for every seed: the
+EKF predict and update (``ekf.predict_many``/``update_many``), the NIS gate
+(``gating.pair_nis_many``), the UAVs' flight and clean measurements, and afterwards the
+metrics (``metrics.pcrlb_many``). What differs from seed to seed in its control flow runs
+per seed: the controller's search (its iteration count depends on the data), a gated or
+repaired update. The truth and the measurement noise do not depend on the controller and
+are drawn up front, from the same streams and in the same order as ``simulate``.
+
+Every stacked operation is element-wise or a per-slice matmul/solve, and the Tracker uses
+the same functions for its one filter, so each seed's numbers equal
+``simulate(scenario, controller, seed)`` bit for bit, whatever the other seeds in the stack
+(tests/core/test_montecarlo.py). ``step_seconds`` of a seed is its own search time plus
+its 1/S share of the stacked work.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import ekf, gating, metrics
+from .agents import TargetTruth, UavAgent, initial_estimate
+from .angles import yaw_through_quaternion
+from .controllers import make_controller
+from .uav import LIMIT_TOLERANCE, heading_vector
+
+
+@dataclass
+class SeedRuns:
+    """Per-step records of S seeds of one controller; index 0 of the step axis is the initial state."""
+
+    controller: str
+    seeds: list
+    truth: np.ndarray           # (S, T+1, 4)
+    estimate: np.ndarray        # (S, T+1, 4)
+    covariance: np.ndarray      # (S, T+1, 4, 4)
+    uav_positions: np.ndarray   # (S, T+1, N, 2)
+    uav_headings: np.ndarray    # (S, T+1, N)
+    cost: np.ndarray            # (S, T+1)
+    shadow_cost: np.ndarray     # (S, T+1), NaN where no shadow was evaluated
+    step_seconds: np.ndarray    # (S, T+1)
+
+    def run_metrics(self, scenario) -> list:
+        """One :class:`metrics.RunMetrics` per seed (the PCRLB recursion stacked over the seeds)."""
+        bound = metrics.pcrlb_many(self.truth, self.uav_positions, self.uav_headings, scenario)
+        out = []
+        for i, seed in enumerate(self.seeds):
+            err = np.hypot(self.truth[i, :, 0] - self.estimate[i, :, 0], self.truth[i, :, 1] - self.estimate[i, :, 1])
+            e = self.truth[i] - self.estimate[i]
+            nees = np.einsum("ki,ki->k", e, np.linalg.solve(self.covariance[i], e[..., None])[..., 0])
+            final = float(err[-1])
+            out.append(metrics.RunMetrics(self.controller, int(seed), err ** 2, nees, bound[i],
+                                          self.step_seconds[i].copy(), final,
+                                          bool(not np.isfinite(final) or final > scenario.divergence_threshold)))
+        return out
+
+
+def _yaw_round_trip(headings: np.ndarray) -> np.ndarray:
+    """``yaw_through_quaternion`` of every entry (math.atan2: numpy's arctan2 rounds differently)."""
+    return np.array([yaw_through_quaternion(h) for h in headings.ravel().tolist()]).reshape(headings.shape)
+
+
+def _limit(previous: np.ndarray, commanded: np.ndarray, turn_limit: float) -> np.ndarray:
+    """``uav.limit_heading`` element-wise (numpy's mod equals Python's float %)."""
+    two_pi = 2.0 * np.pi
+    delta = np.mod(commanded - previous + np.pi, two_pi) - np.pi
+    clamped = np.mod(previous + np.copysign(turn_limit, delta) + np.pi, two_pi) - np.pi
+    return np.where(np.abs(delta) <= turn_limit + LIMIT_TOLERANCE, commanded, clamped)
+
+
+def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, shadow: str | None = None,
+                   shadow_seeds=()) -> SeedRuns:
+    """Fly ``controller`` for every seed in ``seeds`` (``simulate`` per seed, stacked).
+
+    ``shadow`` names a controller evaluated, without being flown, at every state of the
+    seeds in ``shadow_seeds`` (its objective in ``shadow_cost``), as ``simulate(shadow=...)``.
+    """
+    seeds = [int(s) for s in seeds]
+    steps = scenario.steps if steps is None else int(steps)
+    count, n = len(seeds), scenario.n_uavs
+    a, q = scenario.transition, scenario.process_noise
+    variances = scenario.measurement_variances
+    speed, dt, step_length = scenario.uav_speed, scenario.dt, scenario.uav_speed * scenario.dt
+    turn_limit = scenario.turn_limit
+    gate = gating.gate_threshold(scenario.gate_probability)
+    chooser = make_controller(controller, scenario)
+    shadow_chooser = make_controller(shadow, scenario) if shadow else None
+    shadow_rows = [i for i, s in enumerate(seeds) if s in set(int(x) for x in shadow_seeds)] if shadow else []
+
+    # controller-independent draws, in simulate's order: truth (stream TRUTH) and each UAV's noise
+    truth = np.empty((count, steps + 1, 4))
+    noise = np.empty((count, steps + 1, n, 2))
+    for i, seed in enumerate(seeds):
+        target = TargetTruth(scenario, seed)
+        truth[i, 0] = target.state
+        for k in range(1, steps + 1):
+            truth[i, k] = target.step()
+        for j in range(n):
+            agent = UavAgent(scenario, j, seed)
+            noise[i, 1:, j] = agent.noise_std * agent.rng.standard_normal((steps, 2))
+
+    runs = SeedRuns(controller, seeds, truth, np.empty((count, steps + 1, 4)), np.empty((count, steps + 1, 4, 4)),
+                    np.empty((count, steps + 1, n, 2)), np.empty((count, steps + 1, n)),
+                    np.full((count, steps + 1), np.nan), np.full((count, steps + 1), np.nan),
+                    np.full((count, steps + 1), np.nan))
+    state = np.empty((count, 4))
+    cov = np.empty((count, 4, 4))
+    for i, seed in enumerate(seeds):
+        state[i], cov[i] = initial_estimate(scenario, seed)
+    position = np.broadcast_to(scenario.uav_initial_positions, (count, n, 2)).copy()
+    heading = np.broadcast_to(scenario.uav_initial_headings, (count, n)).astype(float)
+    runs.estimate[:, 0], runs.covariance[:, 0] = state, cov
+    runs.uav_positions[:, 0], runs.uav_headings[:, 0] = position, heading
+    seen_heading = _yaw_round_trip(heading)
+    commands = np.empty((count, n))
+    search_seconds = np.empty(count)
+    for k in range(1, steps + 1):
+        started = time.perf_counter()
+        state_pred, cov_pred = ekf.predict_many(state, cov, a, q)
+        for i in range(count):
+            t0 = time.perf_counter()
+            decision = chooser.choose(state_pred[i], cov_pred[i], position[i], seen_heading[i])
+            search_seconds[i] = time.perf_counter() - t0
+            commands[i] = decision.headings
+            runs.cost[i, k] = decision.cost
+        t_shadow = time.perf_counter()
+        for i in shadow_rows:
+            runs.shadow_cost[i, k] = shadow_chooser.choose(state_pred[i], cov_pred[i], position[i],
+                                                           seen_heading[i]).cost
+        shadow_seconds = time.perf_counter() - t_shadow
+        # the UAVs fly the commands as they arrive (through a quaternion) and measure the new truth
+        heading = _limit(heading, _yaw_round_trip(commands), turn_limit)
+        direction = heading_vector(heading)
+        position = position + step_length * direction
+        velocity = speed * direction
+        tx, ty, tvx, tvy = (truth[:, k, j:j + 1] for j in range(4))
+        r0 = np.sqrt(tx * tx + ty * ty)
+        dx, dy = tx - position[..., 0], ty - position[..., 1]
+        ri = np.sqrt(dx * dx + dy * dy)
+        z = np.empty((count, 2 * n))
+        z[:, :n] = r0 + ri + noise[:, k, :, 0]
+        z[:, n:] = ((tvx * tx + tvy * ty) / r0 + ((tvx - velocity[..., 0]) * dx + (tvy - velocity[..., 1]) * dy) / ri
+                    + noise[:, k, :, 1])
+        seen_heading = _yaw_round_trip(heading)
+        seen_velocity = speed * heading_vector(seen_heading)
+        # the base's update, with the gate of Tracker.update; seeds with a gated UAV or a repaired P go one by one
+        ones = np.ones(count, dtype=bool)
+        if gate < np.inf:
+            nis = gating.pair_nis_many(state_pred, cov_pred, z, position, seen_velocity, variances)
+            ones = np.all(np.isfinite(nis) & (nis <= gate), axis=1)
+        state, cov, _, _, _ = ekf.update_many(state_pred, cov_pred, z, position, seen_velocity, variances)
+        for i in np.flatnonzero(~ones):
+            accepted = np.flatnonzero(np.isfinite(nis[i]) & (nis[i] <= gate))
+            result = ekf.update(state_pred[i], cov_pred[i], z[i], position[i], seen_velocity[i], variances, accepted)
+            state[i], cov[i] = result.state, result.covariance
+        if not np.all(np.isfinite(cov)) or not _all_cholesky(cov):
+            for i in range(count):
+                cov[i], _ = gating.guard_covariance(cov[i])
+        shared = (time.perf_counter() - started - shadow_seconds - search_seconds.sum()) / count
+        runs.step_seconds[:, k] = search_seconds + shared
+        runs.estimate[:, k], runs.covariance[:, k] = state, cov
+        runs.uav_positions[:, k], runs.uav_headings[:, k] = position, heading
+    return runs
+
+
+def _all_cholesky(cov: np.ndarray) -> bool:
+    try:
+        np.linalg.cholesky(cov)
+        return True
+    except np.linalg.LinAlgError:
+        return False
