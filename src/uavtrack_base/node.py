@@ -306,7 +306,12 @@ class BaseStationNode(Node):
         lost = [i for i in range(self.n) if i in self.fleet.absent
                 or self.fleet.staleness(i, k) >= diagnostics.STALE_STEPS]
         active = [i for i in range(self.n) if i not in lost] if lost else None
+        controller = self.tracker.controller
+        faults = controller.faults
         decision = self.tracker.plan(positions, headings, active)
+        if controller.faults > faults and (controller.faults <= 10 or controller.faults % 100 == 0):
+            self.get_logger().warn(f"step {k + 1}: {controller.last_fault}; every UAV holds its heading "
+                                   f"[{controller.faults} controller faults so far]")
         self.fleet.sent(k + 1, decision.headings)
         for i, pub in enumerate(self.cmd_pubs):
             pub.publish(conversions.command_message(float(decision.headings[i]), k + 1, self.dt))
@@ -343,6 +348,9 @@ class BaseStationNode(Node):
             "measurement_to_command_ms": (self.commands_sent_ns - newest_source_ns) / 1e6
             if newest_source_ns and self.commands_sent_ns > newest_source_ns else 0.0,
             "plan_ms": tr.plan_seconds * 1e3,
+            "controller_faults_total": tr.controller.faults,
+            "controller_last_fault": tr.controller.last_fault or "",
+            "controller_clamped_total": tr.controller.clamped,
             "state_covariance": diagnostics.covariance_text(tr.covariance),
         }
         level = diagnostics.OK if (result is None or len(used) == self.n) else diagnostics.WARN

@@ -115,7 +115,8 @@ class Tracker:
                                                      self.scenario.transition, self.scenario.process_noise)
         self.last_decision = self.controller.choose(self.state_pred, self.cov_pred,
                                                     np.asarray(prev_positions, dtype=float),
-                                                    np.asarray(prev_headings, dtype=float), active)
+                                                    np.asarray(prev_headings, dtype=float), active,
+                                                    index=self.step_index + 1)
         self.plan_seconds = time.perf_counter() - started
         return self.last_decision
 

@@ -1,6 +1,9 @@
-"""Heading controllers, selected by name: none, osa, mem, osa-global, mem-global.
+"""The built-in heading controllers none, osa, mem, osa-global, mem-global, and selection by name.
 
-Every controller returns headings within the turn limit C of the previous ones.
+Each implements the interface of ``controller_api`` (``plan(step)``) and returns headings within
+the turn limit C of the previous ones. ``make_controller(name, scenario)`` resolves a built-in
+name, ``package.module:Class``, or the name of an entry point in group ``uavtrack.controllers``
+(``controller_registry``), and wraps the controller in ``GuardedController``.
 
 * ``osa`` / ``mem``: the paper's search. A projected first-order gradient method
   in the offsets ``delta = Psi - Psi_prev`` over the box ``[-C, C]^N``, started at
@@ -27,18 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .angles import wrap_angle
+from .controller_api import ControlModel, ControlStep, Decision, GuardedController, HeadingController, model_of
 from .objectives import PROBLEMS, StepProblem
 
 ARMIJO = 1e-4
-
-
-@dataclass(frozen=True)
-class Decision:
-    """The headings chosen for one step and the objective there."""
-
-    headings: np.ndarray
-    cost: float          # osa: tr(P-_{k+1}) [m^2 + m^2/s^2]; mem: -log det S; none: nan
-    evaluations: int     # candidate heading sets evaluated
 
 
 @dataclass(frozen=True)
@@ -116,25 +111,42 @@ def candidate_offsets(n_uavs: int, settings: SearchSettings) -> np.ndarray:
     return np.vstack([np.zeros(n_uavs), (2.0 * points - 1.0) * c])
 
 
-class Controller:
-    """Chooses the next headings from ``(x-_k, P-_k)`` and the receivers' previous states."""
+def search_settings(scenario) -> SearchSettings:
+    """The gradient and global search settings of a Scenario."""
+    return SearchSettings(
+        turn_limit=scenario.turn_limit,
+        max_iterations=scenario.gradient_max_iterations,
+        max_backtracks=scenario.gradient_max_backtracks,
+        tolerance=scenario.gradient_tolerance,
+        grid_points=scenario.global_grid_points,
+        max_candidates=scenario.global_max_candidates,
+    )
 
-    def __init__(self, name: str, settings: SearchSettings, speed: float, dt: float,
-                 measurement_variances: np.ndarray, transition: np.ndarray, process_noise: np.ndarray):
+
+class Controller(HeadingController):
+    """none / osa / mem / osa-global / mem-global: the next headings from ``(x-_k, P-_k)`` and the receivers' previous states."""
+
+    def __init__(self, model: ControlModel, name: str = "osa", settings: SearchSettings | None = None):
         if name not in CONTROLLER_NAMES:
             raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLER_NAMES)}")
+        super().__init__(model)
         self.name = name
         self.objective = None if name == "none" else name.split("-")[0]
         self.is_global = name.endswith("-global")
-        self.settings = settings
-        self.model = (speed, dt, np.asarray(measurement_variances, dtype=float), transition, process_noise)
+        self.settings = search_settings(model.scenario) if settings is None else settings
+        self.problem_model = (model.speed, model.dt, np.asarray(model.measurement_variances, dtype=float),
+                              model.transition, model.process_noise)
         self._offsets = {}
+
+    def plan(self, step: ControlStep) -> Decision:
+        active = step.active if step.active.size < step.headings.size else None
+        return self.choose(step.state, step.covariance, step.positions, step.headings, active)
 
     def problem(self, state_pred, cov_pred, prev_positions, objective=None, variances=None) -> StepProblem:
         """The step's optimisation problem (``objective`` defaults to this controller's; ``variances``,
         ordered ``[tau_1..tau_M, f_1..f_M]``, to the model's for all N UAVs)."""
         kind = objective or self.objective
-        speed, dt, model_variances, transition, process_noise = self.model
+        speed, dt, model_variances, transition, process_noise = self.problem_model
         return PROBLEMS[kind](state_pred, cov_pred, prev_positions, speed, dt,
                               model_variances if variances is None else variances, transition, process_noise)
 
@@ -148,7 +160,7 @@ class Controller:
             headings = prev_headings.copy()
             if self.objective is None or active.size == 0:
                 return Decision(headings, float("nan"), 0)
-            variances = self.model[2]
+            variances = self.problem_model[2]
             sub = self._choose(state_pred, cov_pred, np.asarray(prev_positions, dtype=float)[active],
                                prev_headings[active], np.concatenate([variances[:n_all][active],
                                                                       variances[n_all:][active]]))
@@ -183,15 +195,9 @@ class Controller:
 CONTROLLER_NAMES = ("none", "osa", "mem", "osa-global", "mem-global")
 
 
-def make_controller(name: str, scenario) -> Controller:
-    """The controller ``name`` configured from a Scenario."""
-    settings = SearchSettings(
-        turn_limit=scenario.turn_limit,
-        max_iterations=scenario.gradient_max_iterations,
-        max_backtracks=scenario.gradient_max_backtracks,
-        tolerance=scenario.gradient_tolerance,
-        grid_points=scenario.global_grid_points,
-        max_candidates=scenario.global_max_candidates,
-    )
-    return Controller(name, settings, scenario.uav_speed, scenario.dt, scenario.measurement_variances,
-                      scenario.transition, scenario.process_noise)
+def make_controller(name: str, scenario) -> GuardedController:
+    """The controller ``name`` (built-in, ``module:Class`` or entry point) for a Scenario, guarded."""
+    from .controller_registry import resolve_controller
+
+    model = model_of(scenario)
+    return GuardedController(name, resolve_controller(name)(model), model)

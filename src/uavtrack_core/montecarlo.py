@@ -123,7 +123,7 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
         state_pred, cov_pred = ekf.predict_many(state, cov, a, q)
         for i in range(count):
             t0 = time.perf_counter()
-            decision = chooser.choose(state_pred[i], cov_pred[i], position[i], seen_heading[i])
+            decision = chooser.choose(state_pred[i], cov_pred[i], position[i], seen_heading[i], index=k)
             search_seconds[i] = time.perf_counter() - t0
             commands[i] = decision.headings
             runs.cost[i, k] = decision.cost

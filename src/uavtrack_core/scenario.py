@@ -77,7 +77,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("dt", "double", "step length [s]", 0.0, None, low_open=True),
     ParamSpec("steps", "integer", "steps per run", 1, None),
     ParamSpec("seed", "integer", "seed from which every random stream is spawned", 0, 2**63 - 1),
-    ParamSpec("controller", "string", "heading controller", choices=CONTROLLER_NAMES),
+    ParamSpec("controller", "string", "heading controller: none, osa, mem, osa-global, mem-global, "
+              "package.module:Class, or an entry point name of group uavtrack.controllers"),
     ParamSpec("target.initial_state", "double_array", "target x, y [m], vx, vy [m/s] at step 0", length=4),
     ParamSpec("target.process_noise_diag", "double_array", "diagonal of Q (truth and filter)", 0.0, None, length=4),
     ParamSpec("filter.initial_covariance_diag", "double_array", "diagonal of P0", 0.0, None, low_open=True, length=4),
@@ -250,6 +251,16 @@ def _coerce(spec: ParamSpec, value: Any, n_uavs: int | None) -> Any:
     return arr
 
 
+def _check_controller(name: str) -> None:
+    """A controller name that does not resolve is a bad parameter (refused before anything starts)."""
+    from .controller_registry import ControllerNameError, resolve_controller
+
+    try:
+        resolve_controller(name)
+    except ControllerNameError as exc:
+        raise ScenarioError(f"parameter 'controller': {exc}", "controller") from exc
+
+
 def scenario_from_parameters(params: Mapping[str, Any]) -> Scenario:
     """Validate a complete flat parameter mapping and build the Scenario."""
     unknown = sorted(k for k in params if k not in PARAMETER_SPECS and k not in ROS_RESERVED_KEYS)
@@ -264,6 +275,7 @@ def scenario_from_parameters(params: Mapping[str, Any]) -> Scenario:
     if n_uavs is not None and n_uavs < 1:
         raise ScenarioError("parameter 'uav.initial_x' must list at least 1 UAV (N >= 1)", "uav.initial_x")
     v = {name: _coerce(spec, params[name], n_uavs) for name, spec in PARAMETER_SPECS.items()}
+    _check_controller(v["controller"])
     canonical = {k: (val.tolist() if isinstance(val, np.ndarray) else val) for k, val in v.items()}
     return Scenario(
         dt=v["dt"],

@@ -35,6 +35,9 @@ class Run:
     cost: np.ndarray            # (T+1,) controller objective at the chosen headings
     shadow_cost: np.ndarray     # (T+1,) the shadow controller's objective at the same state (or NaN)
     step_seconds: np.ndarray    # (T+1,) base station compute per step (predict, control, update)
+    controller_faults: int = 0  # steps whose controller raised or returned bad headings (every UAV held heading)
+    controller_last_fault: str | None = None
+    controller_clamped: int = 0  # headings the project clamped to the turn limit
 
     @property
     def steps(self) -> int:
@@ -108,4 +111,6 @@ def simulate(scenario, controller: str | None = None, seed: int | None = None, s
         rec.measurements[k] = z
         rec.nis[k] = result.nis
         rec.cost[k] = decision.cost
+    guard = tracker.controller
+    rec.controller_faults, rec.controller_last_fault, rec.controller_clamped = guard.faults, guard.last_fault, guard.clamped
     return rec

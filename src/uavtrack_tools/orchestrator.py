@@ -47,8 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, default=None,
                    help="scenario params file (ROS 2 params-file format); its keys override the built-in "
                         "paper scenario (default: the built-in scenario only)")
-    p.add_argument("--controller", choices=CONTROLLER_NAMES, default=None,
-                   help="heading controller (default: the scenario's, osa)")
+    p.add_argument("--controller", default=None,
+                   help=f"heading controller: {', '.join(CONTROLLER_NAMES)}, package.module:Class, or an entry "
+                        f"point of group uavtrack.controllers (default: the scenario's, osa)")
     p.add_argument("--seed", type=int, default=None, help="seed of every random stream (default: the scenario's, 0)")
     p.add_argument("--steps", type=int, default=None, help="number of steps (default: the scenario's, 900)")
     p.add_argument("--uavs", type=int, default=None,

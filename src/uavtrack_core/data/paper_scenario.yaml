@@ -8,7 +8,7 @@
     dt: 1.0                   # step length [s]
     steps: 900                # steps per run
     seed: 0                   # one seed spawns every random stream
-    controller: osa           # none | osa | mem | osa-global | mem-global
+    controller: osa           # none | osa | mem | osa-global | mem-global | osa-rh | package.module:Class | entry point (group uavtrack.controllers)
     target:
       initial_state: [1000.0, -1000.0, -15.0, 15.0]   # x, y [m], vx, vy [m/s]
       process_noise_diag: [10.0, 10.0, 3.0, 3.0]      # Q diagonal; truth uses the filter's own Q (choice)
