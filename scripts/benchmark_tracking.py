@@ -38,9 +38,10 @@ from uavtrack_core import metrics
 from uavtrack_core.montecarlo import simulate_seeds
 from uavtrack_core.scenario import load_scenario
 
-CONTROLLERS = ("none", "osa", "mem", "osa-global", "mem-global")
+PAPER_CONTROLLERS = ("none", "osa", "mem", "osa-global", "mem-global")
+CONTROLLERS = PAPER_CONTROLLERS
 SHADOWS = {"osa": "osa-global", "mem": "mem-global"}
-COST_ORDER = {"osa-global": 0, "mem-global": 1, "osa": 2, "mem": 3, "none": 4}
+COST_ORDER = {"osa-rh": -1, "osa-global": 0, "mem-global": 1, "osa": 2, "mem": 3, "none": 4}
 
 _SCENARIO = None
 
@@ -101,6 +102,9 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                         help="worker processes (default: every core)")
     parser.add_argument("--chunk", type=int, default=10, help="seeds flown together per task")
+    parser.add_argument("--controllers", nargs="+", default=list(PAPER_CONTROLLERS),
+                        help="controllers to fly (default: the five paper controllers; add osa-rh for the "
+                             "receding-horizon one, compared seed by seed with osa)")
     parser.add_argument("--shadow-seeds", type=int, default=10,
                         help="seeds whose osa/mem runs also evaluate the global controller (cost gap)")
     parser.add_argument("--scenario", type=Path, default=None, help="params file (default: the paper scenario)")
@@ -110,6 +114,8 @@ def main(argv=None) -> int:
         parser.error("--seeds, --steps, --workers and --chunk must be positive")
 
     scenario = load_scenario(args.scenario)
+    global CONTROLLERS
+    CONTROLLERS = tuple(args.controllers)
     shadow_seeds = min(args.shadow_seeds, args.seeds)
     shadowed = tuple(range(shadow_seeds))
     tasks = []
@@ -163,28 +169,41 @@ def main(argv=None) -> int:
         "per_seed_rmse": {c: [float(np.sqrt(np.mean(m.squared_error[1:])))
                               for m in sorted(results[c], key=lambda m: m.seed)] for c in CONTROLLERS},
     }
-    osa, mem, none = summaries["osa"], summaries["mem"], summaries["none"]
-    document["gradient_vs_global"] = {
-        "rmse": {
-            name: {"gradient": summaries[name]["rmse_mean"], "global": summaries[name + "-global"]["rmse_mean"],
-                   "relative_gap": summaries[name]["rmse_mean"] / summaries[name + "-global"]["rmse_mean"] - 1.0}
-            for name in ("osa", "mem")
-        },
-        "cost": {
-            "osa_relative_excess": cost_gap(shadow_pairs["osa"], relative=True) if shadow_pairs["osa"] else None,
-            "mem_neglogdet_excess_nats": cost_gap(shadow_pairs["mem"], relative=False) if shadow_pairs["mem"] else None,
-        },
-    }
-    document["goals"] = {
-        "osa_rmse_over_pcrlb_le_1.15": osa["rmse_over_pcrlb"] <= 1.15,
-        "mem_rmse_over_pcrlb_le_1.15": mem["rmse_over_pcrlb"] <= 1.15,
-        "osa_nees_in_3.5_4.5": 3.5 <= osa["nees_mean"] <= 4.5,
-        "mem_nees_in_3.5_4.5": 3.5 <= mem["nees_mean"] <= 4.5,
-        "none_rmse_ge_20x_osa": none["rmse_mean"] >= 20.0 * osa["rmse_mean"],
-        "none_over_osa_rmse": none["rmse_mean"] / osa["rmse_mean"],
-        "osa_over_mem_rmse": osa["rmse_mean"] / mem["rmse_mean"],
-        "wall_le_15s": wall <= 15.0,
-    }
+    paper = set(PAPER_CONTROLLERS) <= set(CONTROLLERS)
+    if paper:
+        osa, mem, none = summaries["osa"], summaries["mem"], summaries["none"]
+        document["gradient_vs_global"] = {
+            "rmse": {
+                name: {"gradient": summaries[name]["rmse_mean"], "global": summaries[name + "-global"]["rmse_mean"],
+                       "relative_gap": summaries[name]["rmse_mean"] / summaries[name + "-global"]["rmse_mean"] - 1.0}
+                for name in ("osa", "mem")
+            },
+            "cost": {
+                "osa_relative_excess": cost_gap(shadow_pairs["osa"], relative=True) if shadow_pairs["osa"] else None,
+                "mem_neglogdet_excess_nats": cost_gap(shadow_pairs["mem"], relative=False) if shadow_pairs["mem"] else None,
+            },
+        }
+        document["goals"] = {
+            "osa_rmse_over_pcrlb_le_1.15": osa["rmse_over_pcrlb"] <= 1.15,
+            "mem_rmse_over_pcrlb_le_1.15": mem["rmse_over_pcrlb"] <= 1.15,
+            "osa_nees_in_3.5_4.5": 3.5 <= osa["nees_mean"] <= 4.5,
+            "mem_nees_in_3.5_4.5": 3.5 <= mem["nees_mean"] <= 4.5,
+            "none_rmse_ge_20x_osa": none["rmse_mean"] >= 20.0 * osa["rmse_mean"],
+            "none_over_osa_rmse": none["rmse_mean"] / osa["rmse_mean"],
+            "osa_over_mem_rmse": osa["rmse_mean"] / mem["rmse_mean"],
+            "wall_le_15s": wall <= 15.0,
+        }
+    if "osa" in CONTROLLERS and "osa-rh" in CONTROLLERS:
+        ratio = np.array(document["per_seed_rmse"]["osa-rh"]) / np.array(document["per_seed_rmse"]["osa"])
+        rh = summaries["osa-rh"]
+        document["receding_vs_osa"] = {
+            "rmse_mean_ratio": rh["rmse_mean"] / summaries["osa"]["rmse_mean"],
+            "per_seed_ratio_mean": float(np.mean(ratio)),
+            "per_seed_ratio_median": float(np.median(ratio)),
+            "win_fraction": float(np.mean(ratio < 1.0)),
+            "plan_ms_median": rh["step_ms_median"],
+            "goal_10_percent_below_osa": rh["rmse_mean"] <= 0.9 * summaries["osa"]["rmse_mean"],
+        }
     _write_json(args.json, document)
 
     header = f"{'controller':<11} {'rmse':>9} {'pcrlb':>8} {'rmse/crlb':>9} {'nees':>9} {'div':>5} {'last100':>9} {'ms med':>7} {'ms p99':>7}"
@@ -195,19 +214,25 @@ def main(argv=None) -> int:
         s = summaries[c]
         print(f"{c:<11} {s['rmse_mean']:9.2f} {s['pcrlb_mean']:8.2f} {s['rmse_over_pcrlb']:9.3f} {s['nees_mean']:9.2f} "
               f"{s['diverged_fraction']:5.2f} {s['final100_rmse']:9.2f} {s['step_ms_median']:7.3f} {s['step_ms_p99']:7.3f}")
-    gap = document["gradient_vs_global"]
-    for name in ("osa", "mem"):
-        print(f"rmse {name} / {name}-global - 1 = {gap['rmse'][name]['relative_gap']:+.4f}")
-    if gap["cost"]["osa_relative_excess"]:
-        g = gap["cost"]["osa_relative_excess"]
-        print(f"osa cost excess over global (relative): median {g['median']:.3e} mean {g['mean']:.3e} "
-              f"p95 {g['p95']:.3e} worse on {100 * g['fraction_gradient_worse']:.1f}% of steps "
-              f"(by > 1e-6: {100 * g['fraction_gradient_worse_1e-6']:.2f}%; {g['seeds']} seeds)")
-    if gap["cost"]["mem_neglogdet_excess_nats"]:
-        g = gap["cost"]["mem_neglogdet_excess_nats"]
-        print(f"mem -logdet excess over global [nats]: median {g['median']:.3e} mean {g['mean']:.3e} "
-              f"p95 {g['p95']:.3e} worse on {100 * g['fraction_gradient_worse']:.1f}% of steps "
-              f"(by > 1e-6: {100 * g['fraction_gradient_worse_1e-6']:.2f}%; {g['seeds']} seeds)")
+    if "receding_vs_osa" in document:
+        r = document["receding_vs_osa"]
+        print(f"osa-rh vs osa: rmse_mean ratio {r['rmse_mean_ratio']:.4f}, per-seed ratio mean "
+              f"{r['per_seed_ratio_mean']:.4f} median {r['per_seed_ratio_median']:.4f}, wins on "
+              f"{100 * r['win_fraction']:.0f}% of seeds")
+    if paper:
+        gap = document["gradient_vs_global"]
+        for name in ("osa", "mem"):
+            print(f"rmse {name} / {name}-global - 1 = {gap['rmse'][name]['relative_gap']:+.4f}")
+        if gap["cost"]["osa_relative_excess"]:
+            g = gap["cost"]["osa_relative_excess"]
+            print(f"osa cost excess over global (relative): median {g['median']:.3e} mean {g['mean']:.3e} "
+                  f"p95 {g['p95']:.3e} worse on {100 * g['fraction_gradient_worse']:.1f}% of steps "
+                  f"(by > 1e-6: {100 * g['fraction_gradient_worse_1e-6']:.2f}%; {g['seeds']} seeds)")
+        if gap["cost"]["mem_neglogdet_excess_nats"]:
+            g = gap["cost"]["mem_neglogdet_excess_nats"]
+            print(f"mem -logdet excess over global [nats]: median {g['median']:.3e} mean {g['mean']:.3e} "
+                  f"p95 {g['p95']:.3e} worse on {100 * g['fraction_gradient_worse']:.1f}% of steps "
+                  f"(by > 1e-6: {100 * g['fraction_gradient_worse_1e-6']:.2f}%; {g['seeds']} seeds)")
     print(f"wrote {args.json}")
 
     if args.plots is not None:

@@ -21,8 +21,9 @@ class ControllerNameError(ValueError):
 
 def builtin_names() -> tuple[str, ...]:
     from .controllers import CONTROLLER_NAMES
+    from .receding import RECEDING_NAMES
 
-    return CONTROLLER_NAMES
+    return CONTROLLER_NAMES + RECEDING_NAMES
 
 
 def _entry_points():
@@ -33,9 +34,12 @@ def _entry_points():
 
 def _builtin(name: str):
     from .controllers import CONTROLLER_NAMES, Controller
+    from .receding import RECEDING_NAMES, RecedingHorizonController
 
     if name in CONTROLLER_NAMES:
         return functools.partial(Controller, name=name)
+    if name in RECEDING_NAMES:
+        return functools.partial(RecedingHorizonController, name=name)
     return None
 
 

@@ -87,7 +87,7 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
     speed, dt, step_length = scenario.uav_speed, scenario.dt, scenario.uav_speed * scenario.dt
     turn_limit = scenario.turn_limit
     gate = gating.gate_threshold(scenario.gate_probability)
-    chooser = make_controller(controller, scenario)
+    choosers = [make_controller(controller, scenario) for _ in seeds]   # one per seed: a controller may keep state
     shadow_chooser = make_controller(shadow, scenario) if shadow else None
     shadow_rows = [i for i, s in enumerate(seeds) if s in set(int(x) for x in shadow_seeds)] if shadow else []
 
@@ -123,7 +123,7 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
         state_pred, cov_pred = ekf.predict_many(state, cov, a, q)
         for i in range(count):
             t0 = time.perf_counter()
-            decision = chooser.choose(state_pred[i], cov_pred[i], position[i], seen_heading[i], index=k)
+            decision = choosers[i].choose(state_pred[i], cov_pred[i], position[i], seen_heading[i], index=k)
             search_seconds[i] = time.perf_counter() - t0
             commands[i] = decision.headings
             runs.cost[i, k] = decision.cost

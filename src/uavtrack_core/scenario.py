@@ -94,6 +94,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("gradient.tolerance", "double", "stop when the projected step is below this [rad]", 0.0, None, low_open=True),
     ParamSpec("global_search.grid_points", "integer", "grid points per UAV across [-C, C]", 2, 100000),
     ParamSpec("global_search.max_candidates", "integer", "largest candidate set evaluated per step", 2, 10_000_000),
+    ParamSpec("receding.horizon", "integer", "osa-rh: steps planned ahead H", 1, 50),
+    ParamSpec("receding.objective", "string", "osa-rh: sum (sum over the horizon) or terminal (last step) of the "
+              "predicted position covariance trace", choices=("sum", "terminal")),
+    ParamSpec("receding.iterations", "integer", "osa-rh: projected-gradient iterations per step", 0, 10000),
+    ParamSpec("receding.starts", "integer", "osa-rh: candidate plans refined by the gradient per step", 1, 1000),
+    ParamSpec("receding.rates", "integer", "osa-rh: constant turn rates per UAV in the candidate lattice", 1, 101),
     ParamSpec("metrics.divergence_threshold", "double", "final position error above which a run diverged [m]", 0.0, None, low_open=True),
     ParamSpec("system.mode", "string", "lockstep (sim time, loop-closed steps) or realtime (wall-clock steps)", choices=MODES),
     ParamSpec("system.rate", "double", "realtime speed-up factor: a step lasts dt / rate seconds", 0.0, 1000.0, low_open=True),
@@ -148,6 +154,11 @@ class Scenario:
     divergence_probability: float = 0.999
     max_target_speed: float = 100.0
     failsafe_steps: int = 3
+    receding_horizon: int = 5
+    receding_objective: str = "sum"
+    receding_iterations: int = 4
+    receding_starts: int = 2
+    receding_rates: int = 5
     faults: dict = field(default_factory=dict, compare=False)  # "outlier_probability", ... (faults.* without the prefix)
     parameters: dict = field(default_factory=dict, compare=False, repr=False)
 
@@ -307,6 +318,11 @@ def scenario_from_parameters(params: Mapping[str, Any]) -> Scenario:
         divergence_probability=v["filter.divergence_probability"],
         max_target_speed=v["measurement.max_target_speed"],
         failsafe_steps=v["uav.failsafe_steps"],
+        receding_horizon=v["receding.horizon"],
+        receding_objective=v["receding.objective"],
+        receding_iterations=v["receding.iterations"],
+        receding_starts=v["receding.starts"],
+        receding_rates=v["receding.rates"],
         faults={k[len("faults."):]: val for k, val in v.items() if k.startswith("faults.")},
         parameters=canonical,
     )

@@ -73,3 +73,16 @@ def test_a_bad_controller_name_is_exit_2_and_starts_nothing(ros_env, tmp_path):
     assert result.returncode == 2
     assert "cannot import module 'no_such_module_xyz'" in result.stdout + result.stderr
     assert not (out / "logs").exists()
+
+
+def test_receding_horizon_in_the_ros_graph_equals_offline(ros_env, tmp_path):
+    out = tmp_path / "run"
+    result = run_system(ros_env, out, "--controller", "osa-rh", "--steps", "40", "--seed", "2")
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert summary(out)["controller"] == "osa-rh"
+    from uavtrack_core.scenario import load_scenario
+    from uavtrack_core.simulation import simulate
+
+    est = bag_estimates(out)
+    np.testing.assert_array_equal(np.array([est[k] for k in range(41)]),
+                                  simulate(load_scenario(out / "params.yaml")).estimate)

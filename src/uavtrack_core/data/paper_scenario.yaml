@@ -38,6 +38,12 @@
                                  # grid's to a mean relative 2e-10 (worst 2e-7, the same worst as 41 points) at a
                                  # quarter of 41 points' cost; the gradient-vs-global gap is unchanged.
       max_candidates: 20000      # beyond grid_points^N, a Sobol set of this size
+    receding:                    # osa-rh, the receding-horizon controller (choices; see receding.py)
+      horizon: 5                 # steps planned ahead
+      objective: sum             # sum | terminal: of the predicted position covariance trace over the horizon
+      iterations: 4              # projected-gradient iterations per step
+      starts: 2                  # best candidate plans refined (the previous plan, shifted, always one)
+      rates: 5                   # constant turn rates per UAV in the candidate lattice
     metrics:
       divergence_threshold: 1000.0   # a run diverged if its final position error exceeds this [m]
     system:                      # how the ROS graph runs (ignored by the offline simulation)
