@@ -154,7 +154,7 @@ class Scenario:
     divergence_probability: float = 0.999
     max_target_speed: float = 100.0
     failsafe_steps: int = 3
-    receding_horizon: int = 5
+    receding_horizon: int = 3
     receding_objective: str = "sum"
     receding_iterations: int = 4
     receding_starts: int = 2

@@ -39,7 +39,7 @@
                                  # quarter of 41 points' cost; the gradient-vs-global gap is unchanged.
       max_candidates: 20000      # beyond grid_points^N, a Sobol set of this size
     receding:                    # osa-rh, the receding-horizon controller (choices; see receding.py)
-      horizon: 5                 # steps planned ahead
+      horizon: 3                 # steps planned ahead (10 seeds x 900: H = 3 1.7% below osa, H = 5 0.8%, H = 5 terminal 0%)
       objective: sum             # sum | terminal: of the predicted position covariance trace over the horizon
       iterations: 4              # projected-gradient iterations per step
       starts: 2                  # best candidate plans refined (the previous plan, shifted, always one)
