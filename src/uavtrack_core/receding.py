@@ -10,7 +10,8 @@ the planned receiver paths:
 
 ``H_h`` the Jacobian at ``x_h`` and the receivers' planned positions and velocities, W = R^-1.
 Objective (``receding.objective``): ``sum`` = ``sum_h tr(E P_h)``, ``terminal`` = ``tr(E P_H)``,
-E selecting the position block: the predicted position covariance over the horizon.
+E selecting the position block: the predicted position covariance over the horizon;
+``sum-full`` = ``sum_h tr(P_h)`` (position and velocity, as OSA's tr P-).
 
 Gradient, analytic by the adjoint of the recursion: with ``G_h = dJ/dP_h`` (``G_H = w_H E``),
 ``dJ/dB_h = -P_h G_h P_h =: Gb_h``, ``G_{h-1} = w_{h-1} E - A^T (P-_h)^-1 Gb_h (P-_h)^-1 A``, and
@@ -66,7 +67,8 @@ class HorizonProblem:
         self.means = means
         self.cov_pred = np.asarray(cov_pred, dtype=float)
         self.info_pred = _sym_inv(self.cov_pred)
-        self.weights = np.ones(horizon) if objective == "sum" else np.eye(horizon)[-1]
+        self.weights = np.eye(horizon)[-1] if objective == "terminal" else np.ones(horizon)
+        self.select = np.eye(4) if objective == "sum-full" else _E      # which block of P_h is scored
 
     def paths(self, turns):
         psi = self.prev_headings[None, :, None] + np.cumsum(turns, axis=2)          # (K, N, H)
@@ -88,7 +90,7 @@ class HorizonProblem:
             big_h = bistatic.jacobian_batch(np.broadcast_to(self.means[h], (k, 4)), positions[:, :, h], velocity[:, :, h])
             wh = big_h * self.w[None, :, None]
             post = _sym_inv(info_pred + np.swapaxes(big_h, 1, 2) @ wh)
-            cost = cost + self.weights[h] * (post[:, 0, 0] + post[:, 1, 1])
+            cost = cost + self.weights[h] * np.einsum("kii->k", post * self.select)
             saved.append((info_pred, post, big_h))
             if h + 1 < horizon:
                 info_pred = _sym_inv(self.a @ post @ self.a.T + self.q)
@@ -100,7 +102,7 @@ class HorizonProblem:
         unit = np.eye(2)
         for h in reversed(range(horizon)):
             info_h, post, big_h = saved[h]
-            g = g + self.weights[h] * _E
+            g = g + self.weights[h] * self.select
             gb = -post @ g @ post                                                     # dJ/dB_h
             gbh = big_h @ gb                                                          # rows Gb h_a, (K, 2N, 4)
             state = self.means[h]

@@ -29,7 +29,7 @@ def horizon_cases(draw):
     positions = target[:2] + rng.uniform(-2500, 2500, (n, 2))
     headings = rng.uniform(-np.pi, np.pi, n)
     turns = rng.uniform(-SCENARIO.turn_limit, SCENARIO.turn_limit, (1, n, horizon))
-    return target, cov, positions, headings, turns, draw(st.sampled_from(["sum", "terminal"]))
+    return target, cov, positions, headings, turns, draw(st.sampled_from(["sum", "terminal", "sum-full"]))
 
 
 @settings(max_examples=30, deadline=None)
