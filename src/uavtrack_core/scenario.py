@@ -77,7 +77,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("dt", "double", "step length [s]", 0.0, None, low_open=True),
     ParamSpec("steps", "integer", "steps per run", 1, None),
     ParamSpec("seed", "integer", "seed from which every random stream is spawned", 0, 2**63 - 1),
-    ParamSpec("controller", "string", "heading controller", choices=CONTROLLER_NAMES),
+    ParamSpec("controller", "string", "heading controller: none, osa, mem, osa-global, mem-global, "
+              "package.module:Class, or an entry point name of group uavtrack.controllers"),
     ParamSpec("target.initial_state", "double_array", "target x, y [m], vx, vy [m/s] at step 0", length=4),
     ParamSpec("target.process_noise_diag", "double_array", "diagonal of Q (truth and filter)", 0.0, None, length=4),
     ParamSpec("filter.initial_covariance_diag", "double_array", "diagonal of P0", 0.0, None, low_open=True, length=4),
@@ -93,6 +94,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("gradient.tolerance", "double", "stop when the projected step is below this [rad]", 0.0, None, low_open=True),
     ParamSpec("global_search.grid_points", "integer", "grid points per UAV across [-C, C]", 2, 100000),
     ParamSpec("global_search.max_candidates", "integer", "largest candidate set evaluated per step", 2, 10_000_000),
+    ParamSpec("receding.horizon", "integer", "osa-rh: steps planned ahead H", 1, 50),
+    ParamSpec("receding.objective", "string", "osa-rh: sum (sum over the horizon) or terminal (last step) of the "
+              "predicted position covariance trace; sum-full: of the whole covariance trace",
+              choices=("sum", "terminal", "sum-full")),
+    ParamSpec("receding.iterations", "integer", "osa-rh: projected-gradient iterations per step", 0, 10000),
+    ParamSpec("receding.starts", "integer", "osa-rh: candidate plans refined by the gradient per step", 1, 1000),
+    ParamSpec("receding.rates", "integer", "osa-rh: constant turn rates per UAV in the candidate lattice", 1, 101),
     ParamSpec("metrics.divergence_threshold", "double", "final position error above which a run diverged [m]", 0.0, None, low_open=True),
     ParamSpec("system.mode", "string", "lockstep (sim time, loop-closed steps) or realtime (wall-clock steps)", choices=MODES),
     ParamSpec("system.rate", "double", "realtime speed-up factor: a step lasts dt / rate seconds", 0.0, 1000.0, low_open=True),
@@ -147,6 +155,11 @@ class Scenario:
     divergence_probability: float = 0.999
     max_target_speed: float = 100.0
     failsafe_steps: int = 3
+    receding_horizon: int = 3
+    receding_objective: str = "sum"
+    receding_iterations: int = 4
+    receding_starts: int = 2
+    receding_rates: int = 5
     faults: dict = field(default_factory=dict, compare=False)  # "outlier_probability", ... (faults.* without the prefix)
     parameters: dict = field(default_factory=dict, compare=False, repr=False)
 
@@ -250,6 +263,16 @@ def _coerce(spec: ParamSpec, value: Any, n_uavs: int | None) -> Any:
     return arr
 
 
+def _check_controller(name: str) -> None:
+    """A controller name that does not resolve is a bad parameter (refused before anything starts)."""
+    from .controller_registry import ControllerNameError, resolve_controller
+
+    try:
+        resolve_controller(name)
+    except ControllerNameError as exc:
+        raise ScenarioError(f"parameter 'controller': {exc}", "controller") from exc
+
+
 def scenario_from_parameters(params: Mapping[str, Any]) -> Scenario:
     """Validate a complete flat parameter mapping and build the Scenario."""
     unknown = sorted(k for k in params if k not in PARAMETER_SPECS and k not in ROS_RESERVED_KEYS)
@@ -264,6 +287,7 @@ def scenario_from_parameters(params: Mapping[str, Any]) -> Scenario:
     if n_uavs is not None and n_uavs < 1:
         raise ScenarioError("parameter 'uav.initial_x' must list at least 1 UAV (N >= 1)", "uav.initial_x")
     v = {name: _coerce(spec, params[name], n_uavs) for name, spec in PARAMETER_SPECS.items()}
+    _check_controller(v["controller"])
     canonical = {k: (val.tolist() if isinstance(val, np.ndarray) else val) for k, val in v.items()}
     return Scenario(
         dt=v["dt"],
@@ -295,6 +319,11 @@ def scenario_from_parameters(params: Mapping[str, Any]) -> Scenario:
         divergence_probability=v["filter.divergence_probability"],
         max_target_speed=v["measurement.max_target_speed"],
         failsafe_steps=v["uav.failsafe_steps"],
+        receding_horizon=v["receding.horizon"],
+        receding_objective=v["receding.objective"],
+        receding_iterations=v["receding.iterations"],
+        receding_starts=v["receding.starts"],
+        receding_rates=v["receding.rates"],
         faults={k[len("faults."):]: val for k, val in v.items() if k.startswith("faults.")},
         parameters=canonical,
     )

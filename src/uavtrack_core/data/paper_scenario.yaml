@@ -8,7 +8,7 @@
     dt: 1.0                   # step length [s]
     steps: 900                # steps per run
     seed: 0                   # one seed spawns every random stream
-    controller: osa           # none | osa | mem | osa-global | mem-global
+    controller: osa           # none | osa | mem | osa-global | mem-global | osa-rh | package.module:Class | entry point (group uavtrack.controllers)
     target:
       initial_state: [1000.0, -1000.0, -15.0, 15.0]   # x, y [m], vx, vy [m/s]
       process_noise_diag: [10.0, 10.0, 3.0, 3.0]      # Q diagonal; truth uses the filter's own Q (choice)
@@ -38,6 +38,12 @@
                                  # grid's to a mean relative 2e-10 (worst 2e-7, the same worst as 41 points) at a
                                  # quarter of 41 points' cost; the gradient-vs-global gap is unchanged.
       max_candidates: 20000      # beyond grid_points^N, a Sobol set of this size
+    receding:                    # osa-rh, the receding-horizon controller (choices; see receding.py)
+      horizon: 3                 # steps planned ahead (10 seeds x 900: H = 3 1.7% below osa, H = 5 0.8%, H = 5 terminal 0%)
+      objective: sum             # sum | terminal: of the predicted position covariance trace over the horizon; sum-full: whole trace
+      iterations: 4              # projected-gradient iterations per step
+      starts: 2                  # best candidate plans refined (the previous plan, shifted, always one)
+      rates: 5                   # constant turn rates per UAV in the candidate lattice
     metrics:
       divergence_threshold: 1000.0   # a run diverged if its final position error exceeds this [m]
     system:                      # how the ROS graph runs (ignored by the offline simulation)
