@@ -3,6 +3,8 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+# test processes at most (pytest-xdist; fewer on a machine with fewer cores)
+TEST_PROCESSES ?= 2
 
 .PHONY: run test benchmark clean
 
@@ -16,7 +18,7 @@ run: $(STAMP)
 	$(PY) scripts/run_system.py $(ARGS)
 
 test: $(STAMP)
-	$(PY) -m pytest $(PYTEST_ARGS)
+	$(PY) -m pytest --numprocesses=auto --maxprocesses=$(TEST_PROCESSES) $(PYTEST_ARGS)
 
 benchmark: $(STAMP)
 	$(PY) scripts/benchmark_tracking.py --seeds 50 --steps 900 --json runs/benchmark_tracking.json
