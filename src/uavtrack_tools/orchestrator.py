@@ -305,29 +305,10 @@ class SystemRun:
                 self.live = live_child(self.run_dir, self.args.live)
                 self.live.start(self.env)
             log(f"run_system: Foxglove live view on ws://localhost:{self.args.live}")
-        # --secure: the processes that only connect (the UAVs) start once the listeners they connect to
-        # (the sim, the base) are in the graph; seen as one of the causes of a start-up whose links never form
-        connectors = ({e.name for e in self.secure.endpoints if e.port is None} if self.secure is not None
-                      else set())
-        listeners = [c for c in self.children if c.name not in connectors]
-        for child in listeners + [None] + [c for c in self.children if c.name in connectors]:
-            if child is None:
-                if connectors:
-                    self.wait_for_nodes([c.name for c in listeners])
-                continue
+        for child in self.children:
             if self.launcher is not None:
                 child.argv = [*self.launcher(child), *child.argv]
             child.start(self.env)
-
-    def wait_for_nodes(self, names: list[str]) -> None:
-        """Poll until every node in ``names`` is in the graph, one of their processes has exited (the
-        supervisor then reports it), or the start-up timeout has passed (then the supervisor does)."""
-        deadline = self.t_start + self.args.startup_timeout
-        while time.monotonic() < deadline and all(c.alive() for c in self.children if c.name in names):
-            seen = {name for name, _ in self.node.get_node_names_and_namespaces()}
-            if all(name in seen for name in names):
-                return
-            self.poll()
 
     def poll(self, period: float = POLL_PERIOD_S) -> None:
         """Take every queued message, run the timers and services every ``EXECUTOR_PERIOD_S``, sleep
