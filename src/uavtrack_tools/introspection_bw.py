@@ -74,17 +74,16 @@ def bw(session: RosSession, topic: str, window: int, duration: float | None, dis
     meter = BandwidthMeter(window)
     node.create_subscription(message_class(types[0]), topic, lambda data: meter.add(len(data)), qos, raw=True)
     print(f"Subscribed to [{topic}]", flush=True)
-    end = None if duration is None else time.monotonic() + duration
-    next_report = time.monotonic() + 1.0
     reported = False
-    while not session.stopping and (end is None or time.monotonic() < end):
-        session.spin_once(0.02)
-        if time.monotonic() >= next_report:
-            next_report += 1.0
-            value = meter.bandwidth()
-            if value is not None:
-                reported = True
-                print(value.format(), flush=True)
+
+    def report() -> None:
+        nonlocal reported
+        value = meter.bandwidth()
+        if value is not None:
+            reported = True
+            print(value.format(), flush=True)
+
+    session.spin_reporting(report, duration)
     if not reported and not session.stopping:
         raise CommandFailed(f"fewer than 2 messages on '{topic}' in {duration:g} s")
     return 0

@@ -58,19 +58,18 @@ def hz(session: RosSession, topic: str, window: int, duration: float | None,
     qos = adapted_subscription_qos([p.qos_profile for p in node.get_publishers_info_by_topic(topic)], depth=100)
     meter = RateMeter(window)
     node.create_subscription(message_class(types[0]), topic, lambda data: meter.tick(), qos, raw=True)
-    end = None if duration is None else time.monotonic() + duration
-    next_report = time.monotonic() + 1.0
     last: RateStatistics | None = None
-    while not session.stopping and (end is None or time.monotonic() < end):
-        session.spin_once(0.02)
-        if time.monotonic() >= next_report:
-            next_report += 1.0
-            stats = meter.statistics()
-            if stats is not None:
-                last = stats
-                print(stats.format(), flush=True)
-            else:
-                print("no new messages", flush=True)
+
+    def report() -> None:
+        nonlocal last
+        stats = meter.statistics()
+        if stats is not None:
+            last = stats
+            print(stats.format(), flush=True)
+        else:
+            print("no new messages", flush=True)
+
+    session.spin_reporting(report, duration)
     if last is None and (meter.statistics() is None):
         if session.stopping:
             return 0

@@ -73,6 +73,17 @@ class RosSession:
         while not self.stopping and time.monotonic() < deadline:
             self.spin_once(min(0.05, max(0.0, deadline - time.monotonic())))
 
+    def spin_reporting(self, report: Callable[[], None], duration: float | None) -> None:
+        """Spin until a stop request or ``duration`` seconds (None: no end), calling ``report()`` once a
+        second (``topic hz``, ``topic bw``)."""
+        end = None if duration is None else time.monotonic() + duration
+        next_report = time.monotonic() + 1.0
+        while not self.stopping and (end is None or time.monotonic() < end):
+            self.spin_once(0.02)
+            if time.monotonic() >= next_report:
+                next_report += 1.0
+                report()
+
     def spin_until(self, done: Callable[[], bool], timeout: float | None) -> bool:
         """Spin until ``done()`` (True), a stop request or ``timeout`` seconds (False)."""
         deadline = None if timeout is None else time.monotonic() + timeout
