@@ -62,6 +62,27 @@ def make_executor(required: str | None = None):
     return SingleThreadedExecutor()
 
 
+#: ``UAVTRACK_START_AFTER``: a file a node process waits for before it creates its DDS participant
+#: (``rclpy.init``), so that a launcher can order the participants of processes it started together
+#: (run_system --secure, see ``uavtrack_tools.secure.plan.start_stages``); unset: no wait
+START_AFTER_VARIABLE = "UAVTRACK_START_AFTER"
+START_AFTER_TIMEOUT_S = 300.0
+
+
+def wait_for_start_gate(environ=os.environ, timeout_s: float = START_AFTER_TIMEOUT_S) -> None:
+    """Return once the file named by ``UAVTRACK_START_AFTER`` exists (at once when unset); exit with
+    code 1 after ``timeout_s`` (its launcher is gone), before anything of ROS was created."""
+    gate = environ.get(START_AFTER_VARIABLE)
+    if not gate:
+        return
+    deadline = time.monotonic() + timeout_s
+    while not os.path.exists(gate):
+        if time.monotonic() > deadline:
+            print(f"error: {START_AFTER_VARIABLE}={gate} did not appear within {timeout_s:g} s", file=sys.stderr)
+            raise SystemExit(1)
+        time.sleep(0.02)
+
+
 def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, executor_kind: str | None = None) -> int:
     """Init rclpy, build the node, spin until it reports done (``node.done`` Future) or a signal."""
     return run_nodes(lambda: iter([make_node()]), args, executor_kind)
@@ -71,6 +92,10 @@ def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor_kind: str 
     """Init rclpy, build the nodes ``make_nodes()`` yields (one context, one executor: the composition
     pattern), spin until every node with a ``done`` Future has completed it, or a signal.
     Nodes built before one that fails to build are destroyed too."""
+    try:
+        wait_for_start_gate()
+    except KeyboardInterrupt:            # stopped before it began: nothing to clean up
+        return 0
     rclpy.init(args=args if args is not None else sys.argv)
     nodes: list = []
     executor = None

@@ -204,7 +204,7 @@ class SystemRun:
         self.outcome = {"complete": False, "reason": "", "failed_node": None}
         self.children: list[Child] = []
         self.live = None          # --live: the Foxglove server (in this process, or a Child), not a node of the graph
-        self.node = self.executor = self.recorder = None
+        self.node = self.executor = self.recorder = self.link_watch = None
         self.monitor = self.collector = self.faultlog = self.supervisor = None
         self.signals_received: list[str] = []
         self.executor_due = 0.0
@@ -262,7 +262,8 @@ class SystemRun:
     # ---------------------------------------------------------------- start
     def start(self) -> None:
         """This process's node, recorder and monitor first (their subscriptions match while the nodes
-        start), then the children."""
+        start), then the children. With --secure the other way round: the children in the port plan's
+        stages, this process (a listener every other connects to) last (see ``secure.plan.start_stages``)."""
         import rclpy  # after the environment is set: rclpy reads it at init
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
@@ -276,12 +277,17 @@ class SystemRun:
         from .supervision import Supervisor, UavListParameter
 
         sc, log = self.scenario, (lambda text: print(text, file=sys.stderr))
-        rclpy.init(args=[], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        self.node = Node("run_system", parameter_overrides=[Parameter("use_sim_time", value=True)])
         self.collector = RunCollector(sc, sc.controller, sc.seed)
         self.faultlog = FaultLog(sc.n_uavs, sc.dt)
         self.supervisor = Supervisor(sc, self.faultlog, self.env, self.args.respawn, getattr(self.args, "kills", []),
                                      log, run_dir=self.run_dir, catch_up_timeout=self.args.stall_timeout / 2)
+        if self.secure is not None:
+            from .secure.watch import DeadLinkWatch
+            self.link_watch = DeadLinkWatch(self.secure, self.faultlog, log)
+            self.start_children_in_stages(self.secure.start_stages())
+            self.mark("children_started_s")
+        rclpy.init(args=[], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        self.node = Node("run_system", parameter_overrides=[Parameter("use_sim_time", value=True)])
         if not self.args.no_record:
             from .bag import BagRecorder
             self.recorder = BagRecorder(self.node, self.run_dir / "bag", custom_data={  # the bag alone suffices
@@ -305,10 +311,40 @@ class SystemRun:
                 self.live = live_child(self.run_dir, self.args.live)
                 self.live.start(self.env)
             log(f"run_system: Foxglove live view on ws://localhost:{self.args.live}")
-        for child in self.children:
-            if self.launcher is not None:
-                child.argv = [*self.launcher(child), *child.argv]
-            child.start(self.env)
+        if self.secure is None:
+            for child in self.children:
+                self.start_child(child)
+
+    def start_child(self, child: Child) -> None:
+        if self.launcher is not None:
+            child.argv = [*self.launcher(child), *child.argv]
+        child.start(self.env)
+
+    def start_children_in_stages(self, stages: list[list[str]]) -> None:
+        """Start every child at once, each stage after the first held back by a start gate (a file its
+        process waits for before it creates its participant: ``runtime.wait_for_start_gate``), so their
+        imports overlap; open the next stage's gate once each of this stage's processes has logged (its
+        participant exists, its first connection attempts made) or exited, within the start-up timeout.
+        Deaths are the supervisor's."""
+        from uavtrack_msgs_py.runtime import START_AFTER_VARIABLE
+
+        by_name = {child.name: child for child in self.children}
+        gates = self.run_dir / "secure" / "start"
+        gates.mkdir(parents=True, exist_ok=True)
+        for k, stage in enumerate(stages):
+            for name in stage:
+                if k > 0:
+                    by_name[name].extra.setdefault("env", {})[START_AFTER_VARIABLE] = str(gates / f"stage{k}")
+                self.start_child(by_name[name])
+        deadline = self.t_start + self.args.startup_timeout
+        for k, stage in enumerate(stages):
+            started = [by_name[name] for name in stage]
+            while not all(c.has_logged() or not c.alive() for c in started) and time.monotonic() < deadline:
+                if self.signals_received:
+                    raise Interrupted(self.signals_received[0])
+                time.sleep(POLL_PERIOD_S)
+            if k + 1 < len(stages):
+                (gates / f"stage{k + 1}").touch()
 
     def poll(self, period: float = POLL_PERIOD_S) -> None:
         """Take every queued message, run the timers and services every ``EXECUTOR_PERIOD_S``, sleep
@@ -355,6 +391,8 @@ class SystemRun:
                 self.mark("last_estimate_s")
                 return
             supervisor.inject(self.children, done)
+            if self.link_watch is not None:              # a UAV process with a dead TCP link is stopped
+                self.link_watch.check(self.children, done)
             try:
                 supervisor.check(self.children, done, self.collector)
             except FatalNodeDeath as exc:

@@ -44,6 +44,15 @@ class Child:
             log.close()
         self.started_at = time.monotonic()
 
+    def has_logged(self) -> bool:
+        """Whether the process has written a ROS log line: its node exists, and with it its rclpy context
+        and DDS participant."""
+        try:
+            text = self.log_path.read_text(errors="replace")
+        except OSError:
+            return False
+        return any(f"[{level}] [" in text for level in ("INFO", "WARN", "ERROR"))
+
     @property
     def pid(self) -> int | None:
         return self.process.pid if self.process else None

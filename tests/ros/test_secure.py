@@ -21,23 +21,10 @@ from .secure_helpers import (insider_environment, rogue_environments, run_pids, 
 from .test_system import assert_equals_offline
 
 STEPS = 40
-#: the known open failure (README "A secure transport"): in about 1 of 5 secure runs started by this
-#: test module (none of 30 started from a shell) one or two TCP links to a listener never form and the
-#: start-up times out. Reported as XFAIL on exactly that symptom; any other outcome still fails.
-STARTUP_STALL = "the graph did not become complete"
-
-
-def xfail_if_startup_stalled(output: str) -> None:
-    if STARTUP_STALL in output:
-        pytest.xfail("known: a secure run's start-up stalled (a TCP link never formed): " +
-                     output[output.index(STARTUP_STALL):][:300])
 
 
 def run_secure(ros_env, out, *args, timeout=180):
-    result = run_system(ros_env, out, *args, "--startup-timeout", "40", timeout=timeout)
-    if result.returncode == 1:
-        xfail_if_startup_stalled(result.stderr)
-    return result
+    return run_system(ros_env, out, *args, "--startup-timeout", "40", timeout=timeout)
 
 
 def bag_counts(out):
@@ -79,12 +66,7 @@ def test_rogues_get_nothing_in_or_out_of_a_secure_run(ros_env, tmp_path):
     try:
         proc = start_run_system(ros_env, out, "--keystore", str(store / "keystore"), "--mode", "realtime",
                                 "--rate", "10", "--steps", str(STEPS), "--startup-timeout", "40", quiet=False)
-        try:
-            lines = wait_for_line(proc, "progress: ", 120)
-        except AssertionError as exc:
-            proc.wait(timeout=30)
-            xfail_if_startup_stalled(str(exc))
-            raise
+        lines = wait_for_line(proc, "progress: ", 120)
         pids = [proc.pid, *run_pids(out)]
         transports = {pid: transport_usage(pid) for pid in pids}
         assert proc.wait(timeout=120) == 0, "".join(lines)
@@ -133,7 +115,7 @@ def test_a_plain_run_is_steered_by_the_rogue_and_the_uav_counts_it(ros_env, tmp_
 def test_openssl_conf_is_what_makes_a_listener_demand_a_certificate(ros_env, tmp_path, openssl_conf):
     """Fast DDS 2.14 alone lets a TLS client with no certificate into a listening participant (the
     ``without`` case shows it, so this test would notice a Fast DDS that changed); with the OpenSSL
-    config every secure process gets, the client is refused. Both clients start together; the one with a
+    config every secure process gets, the client is refused. Both clients start before the listener; the one with a
     certificate of the CA takes longer to get in than an admitted client without one would (its chain is
     verified: 3 s against 0.3 s here), so once it has a message the other has had its chance."""
     from uavtrack_tools.secure.plan import port_of
@@ -155,22 +137,20 @@ def test_openssl_conf_is_what_makes_a_listener_demand_a_certificate(ros_env, tmp
             env["OPENSSL_CONF"] = str(tmp_path / "openssl.cnf")
         return env
 
-    listener = start_rogue(env_with(profile_xml(server, [], tls("server")), "server", openssl_conf), "--inject", "1")
+    # the clients first: the listener comes up after them, so their first TCP attempts are refused and their
+    # links form on Fast DDS's retry (a first attempt at a listener already up can leave a link dead for
+    # good: uavtrack_tools.secure.plan.start_stages)
+    member = start_rogue(env_with(profile_xml(None, [server], tls("client")), "client", True))
     try:
-        member = start_rogue(env_with(profile_xml(None, [server], tls("client")), "client", True))
         outsider = start_rogue(env_with(profile_xml(None, [server], tls_block(None, None, None)), "outsider", True))
+        listener = start_rogue(env_with(profile_xml(server, [], tls("server")), "server", openssl_conf),
+                               "--inject", "1")
         wait_for_rogue_line(member, "rogue first message", 60)
         if not openssl_conf:
-            try:
-                wait_for_rogue_line(outsider, "rogue first message", 60)
-            except AssertionError:
-                # the member got in and the outsider did not: either Fast DDS now refuses it by itself, or
-                # the known intermittent failure of a TCP link that never forms (README, "A secure
-                # transport"); it was seen once in 8 suite runs, so it is reported, not failed
-                pytest.xfail("known: the outsider's TCP link never formed (or Fast DDS now refuses it)")
+            wait_for_rogue_line(outsider, "rogue first message", 60)
     finally:
         counts = {name: stop_rogue(p) for name, p in
-                  (("listener", listener), ("member", locals().get("member")), ("outsider", locals().get("outsider")))
+                  (("member", member), ("outsider", locals().get("outsider")), ("listener", locals().get("listener")))
                   if p is not None}
     cmd = topics.uav_topic(0, topics.UAV_CMD_HEADING)
     assert counts["member"]["received"].get(cmd, 0) > 0
@@ -187,5 +167,8 @@ def test_a_respawned_uav_rejoins_a_secure_run(ros_env, tmp_path):
     result = run_secure(ros_env, out, "--secure", "--steps", "60", "--kill", "uav1@20", "--respawn", timeout=240)
     assert result.returncode == 0, result.stdout + result.stderr
     s = summary(out)
-    assert s["complete"] and s["fault_counts"]["node_died"] == 1 and s["nodes"]["uav1"]["restarts"] == 1
+    # a respawned process that met Fast DDS's dead-link race is stopped and restarted again (secure.watch)
+    healed = Counter(f["node"] for f in s["faults"] if f["kind"] == "dead_link")
+    assert s["complete"] and s["fault_counts"]["node_died"] == 1 + sum(healed.values())
+    assert s["nodes"]["uav1"]["restarts"] == 1 + healed["uav1"]
     assert s["uav_last_used_step"] == {"uav1": 60, "uav2": 60}, s["faults"]

@@ -87,6 +87,24 @@ def test_each_pair_of_processes_is_connected_from_exactly_one_side(tmp_path):
     assert "VerifyMode = Require" in (plan.directory / "openssl.cnf").read_text()
 
 
+@pytest.mark.parametrize("n_uavs, uav_processes", [(2, None), (6, 2)])
+def test_every_process_starts_before_the_listeners_it_connects_to(tmp_path, n_uavs, uav_processes):
+    """start_stages: each process's first TCP attempt at each of its peers is refused (the peer is not up
+    yet), the condition that avoids Fast DDS's dead-link race (see the function)."""
+    names = ["run_system", *process_names(n_uavs, uav_processes)]
+    plan = plan_secure_graph(tmp_path, 7, names, check_ports=False).write()
+    stages = plan.start_stages()
+    stage_of = {name: k for k, stage in enumerate(stages) for name in stage}
+    stage_of["run_system"] = len(stages)                 # run_system's own participant comes last
+    assert sorted(stage_of) == sorted(names)
+    by_port = {e.port: e.name for e in plan.endpoints if e.port is not None}
+    for name in names:
+        root = ET.parse(plan.profile_path(name)).getroot()
+        for port in (int(p.text) for p in root.findall(".//f:initialPeersList//f:physical_port", NS)):
+            assert stage_of[by_port[port]] > stage_of[name], (name, by_port[port], stages)
+    assert stages[0] == [n for n in names if n.startswith(("uav", "fleet"))]   # the connectors, together
+
+
 def run_system(*args, tmp_path):
     return subprocess.run([sys.executable, str(ROOT / "scripts" / "run_system.py"), "--quiet", "--steps", "5",
                            "--out", str(tmp_path / "run"), *args], capture_output=True, text=True, timeout=60)
@@ -137,3 +155,76 @@ def test_the_tcp_only_check_finds_a_udp_socket(tmp_path):
     finally:
         udp.kill(), tcp.kill()
         udp.wait(), tcp.wait()
+
+
+def test_a_uav_process_whose_link_went_silent_is_stopped_and_recorded(tmp_path):
+    """secure.watch: of two UAV processes connected to a listener, the one whose link carries nothing
+    for ``silent_s`` is SIGKILLed and recorded as ``dead_link``; the one whose link is live is left alone."""
+    import socket
+    import time
+    from types import SimpleNamespace
+
+    from uavtrack_tools.faultlog import FaultLog
+    from uavtrack_tools.processes import Child, stop_all
+    from uavtrack_tools.secure.links import established_tcp_links
+    from uavtrack_tools.secure.profiles import Endpoint
+    from uavtrack_tools.secure.watch import DeadLinkWatch
+
+    try:
+        established_tcp_links()
+    except OSError as exc:
+        pytest.skip(f"no sock_diag netlink here: {exc}")
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    port = server.getsockname()[1]
+    code = ("import socket, sys, time\n"
+            f"s = socket.create_connection(('127.0.0.1', {port})); print('connected', flush=True)\n"
+            "while True:\n"
+            "    if sys.argv[1] == 'live': s.sendall(b'x')\n"
+            "    time.sleep(0.05)\n")
+    children = [Child(f"uav{i + 1}", [sys.executable, "-c", code, mode], tmp_path / f"uav{i + 1}.log")
+                for i, mode in enumerate(["silent", "live"])]
+    plan = SimpleNamespace(endpoints=[Endpoint("sim", "127.0.0.1", port), Endpoint("uav1", "127.0.0.1", None),
+                                      Endpoint("uav2", "127.0.0.1", None)])
+    faultlog, lines = FaultLog(2, 1.0), []
+    watch = DeadLinkWatch(plan, faultlog, lines.append, silent_s=0.5, period_s=0.0)
+    accepted = []
+    try:
+        for child in children:
+            child.start(dict(os.environ))
+            accepted.append(server.accept()[0])
+        deadline = time.monotonic() + 20
+        while children[0].alive() and time.monotonic() < deadline:
+            watch.check(children, 3)
+            time.sleep(0.1)
+        assert not children[0].alive() and children[1].alive()
+        assert faultlog.counts["dead_link"] == 1
+        entry = faultlog.entries[0]
+        assert entry["kind"] == "dead_link" and entry["node"] == "uav1" and "link to sim silent" in entry["action"]
+        assert lines and "uav1" in lines[0]
+    finally:
+        stop_all(children)
+        for s in accepted:
+            s.close()
+        server.close()
+
+
+def test_a_node_process_waits_for_its_start_gate(tmp_path):
+    """runtime.wait_for_start_gate: no variable, no wait; a gate file that appears releases it; one that
+    never appears ends the process (exit 1) before anything of ROS exists."""
+    import threading
+    import time
+
+    from uavtrack_msgs_py.runtime import START_AFTER_VARIABLE, wait_for_start_gate
+
+    wait_for_start_gate({}, timeout_s=0.0)
+    gate = tmp_path / "stage1"
+    opener = threading.Timer(0.3, gate.touch)
+    opener.start()
+    started = time.monotonic()
+    wait_for_start_gate({START_AFTER_VARIABLE: str(gate)}, timeout_s=30.0)
+    assert gate.exists() and time.monotonic() - started >= 0.25
+    with pytest.raises(SystemExit) as exc:
+        wait_for_start_gate({START_AFTER_VARIABLE: str(tmp_path / "never")}, timeout_s=0.2)
+    assert exc.value.code == 1

@@ -64,6 +64,25 @@ def peers_of(plan_endpoints: list[Endpoint], own: Endpoint) -> list[Endpoint]:
     return listeners[:listeners.index(own)] if own.port is not None else listeners
 
 
+def start_stages(plan_endpoints: list[Endpoint]) -> list[list[str]]:
+    """The order a graph's processes start in: every connector at once, then the listeners one by one
+    from the last to the first (``run_system``, the first, joins after them all), each stage once the one
+    before holds its DDS participant.
+
+    Why: every process then connects only to listeners that are not listening yet, so its first TCP
+    attempt is refused and the link forms on Fast DDS's retry. The first attempt at a listener that is
+    already up can leave the link dead for good (Fast DDS 2.14.5, still in its master): the channel
+    connects, then its logical port is queued; if the TLS handshake and the bind request complete in
+    between (the connecting thread preempted for ~2 ms, common on a loaded machine), the bind response
+    finds no queued port and is dropped, and the channel stays "waiting for the bind response" with no
+    timeout. A retry queues the ports before it connects. Seen as a secure start-up that never completed,
+    about 1 run in 15 at load 9 on 2 cores (a TCP capture: handshake, bind request, bind response, then
+    nothing on that link)."""
+    connectors = [e.name for e in plan_endpoints if e.port is None]
+    listeners = [e.name for e in plan_endpoints if e.port is not None and e.name != ORCHESTRATOR]
+    return [stage for stage in [connectors, *([name] for name in reversed(listeners))] if stage]
+
+
 def check_port_free(endpoint: Endpoint) -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -110,6 +129,9 @@ class SecurePlan:
             self.written.append(path)
         (self.directory / OPENSSL_FILE).write_text(openssl_config_text())
         return self
+
+    def start_stages(self) -> list[list[str]]:
+        return start_stages(self.endpoints)
 
     def summary(self) -> dict:
         return {"transport": "TCPv4+TLS", "keystore": str(self.keystore), "profiles": str(self.directory),

@@ -24,6 +24,7 @@ from xml.sax.saxutils import escape
 
 SECURE_DISCOVERY_RANGE = "SUBNET"
 TRANSPORT_ID = "uavtrack_tls"
+INITIAL_ANNOUNCEMENTS = 150          # 100 ms apart
 NAMESPACE = "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"
 
 
@@ -65,8 +66,10 @@ def tls_block(key_file: Path | None, cert_file: Path | None, ca_file: Path | Non
 def profile_xml(own: Endpoint | None, peers: list[Endpoint], tls: str | None) -> str:
     """A participant profile (the default one) on TCPv4 only: listening on ``own.port`` (no listener
     when ``own`` or its port is None), connecting to ``peers``, over TLS when ``tls`` is a ``tls_block`` (plain
-    TCP when None: only the tests' rogues use that). Discovery and heartbeat timing as uavtrack's
-    default profile (``data/fastdds_profile.xml``)."""
+    TCP when None: only the tests' rogues use that). Heartbeat timing as uavtrack's default profile
+    (``data/fastdds_profile.xml``); the initial announcements last 15 s, not 3: a process's refused first
+    TCP attempt is retried on its next send to that peer, and a run's listeners come up one by one after
+    the processes that connect to them (``plan.start_stages``), so the retries stay 100 ms apart."""
     listen = f"<listening_ports><port>{own.port}</port></listening_ports>" if own and own.port is not None else ""
     # an empty <initialPeersList/> is an XML error, and on any XML error Fast DDS silently falls back to
     # its default transports (UDP and shared memory): the element is left out when there are no peers
@@ -91,7 +94,7 @@ def profile_xml(own: Endpoint | None, peers: list[Endpoint], tls: str | None) ->
       <builtin>
         <discovery_config>
           <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
-          <initialAnnouncements><count>30</count><period><nanosec>100000000</nanosec></period></initialAnnouncements>
+          <initialAnnouncements><count>{INITIAL_ANNOUNCEMENTS}</count><period><nanosec>100000000</nanosec></period></initialAnnouncements>
         </discovery_config>
         {peers_xml}
       </builtin>

@@ -1,0 +1,50 @@
+"""A secure run's watch on its TCP links: a UAV process holding a dead one is stopped like a UAV that died.
+
+A process started while its listeners are already up (a respawned UAV process; ``plan.start_stages``
+keeps this from happening at start-up) can meet Fast DDS's dead-link race; the link then stays
+open and silent for good, and that UAV would never rejoin. A link to a listener silent both ways for
+``silent_s`` (a live one carries traffic every second at least) gets its process SIGKILLed and recorded
+(fault ``dead_link``); the supervisor then handles the death as any other: the process is restarted
+with ``--respawn``, else its UAVs are dropped. Linux only, and only for processes in this network
+namespace (not across the multi-host harness's namespaces).
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+
+from .links import established_tcp_links, silent_links
+
+SILENT_S = 5.0
+CHECK_PERIOD_S = 1.0
+
+
+class DeadLinkWatch:
+    def __init__(self, plan, faultlog, log, silent_s: float = SILENT_S, period_s: float = CHECK_PERIOD_S):
+        self.listeners = {e.port: e.name for e in plan.endpoints if e.port is not None}
+        self.connectors = {e.name for e in plan.endpoints if e.port is None}
+        self.faultlog, self.log = faultlog, log
+        self.silent_s, self.period_s = silent_s, period_s
+        self.next_check = 0.0
+
+    def check(self, children, done: int) -> None:
+        now = time.monotonic()
+        if now < self.next_check:
+            return
+        self.next_check = now + self.period_s
+        watched = [c for c in children if c.name in self.connectors and c.alive() and now - c.started_at >= self.silent_s]
+        if not watched:
+            return
+        try:
+            links = established_tcp_links()
+        except OSError:                      # no sock_diag here: nothing to watch with
+            return
+        for child in watched:
+            dead = silent_links(child.pid, set(self.listeners), self.silent_s, links)
+            if dead:
+                peer = self.listeners[dead[0].remote[1]]
+                detail = f"its TCP link to {peer} silent for {dead[0].idle_s:.1f} s (a dead link, see secure.watch)"
+                child.signal(signal.SIGKILL)
+                self.faultlog.add(max(done, 0), "dead_link", child.name, f"SIGKILL: {detail}", pid=child.pid)
+                self.log(f"run_system: {child.name} (pid {child.pid}): {detail}; stopped")
