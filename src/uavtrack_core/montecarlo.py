@@ -121,6 +121,9 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
     for k in range(1, steps + 1):
         started = time.perf_counter()
         state_pred, cov_pred = ekf.predict_many(state, cov, a, q)
+        stacked = getattr(choosers[0], "plan_stacked", None)    # a controller that plans every seed at once (osa-rh)
+        if stacked is not None:
+            stacked([c.implementation for c in choosers], state_pred, cov_pred, position, seen_heading, k)
         for i in range(count):
             t0 = time.perf_counter()
             decision = choosers[i].choose(state_pred[i], cov_pred[i], position[i], seen_heading[i], index=k)

@@ -34,18 +34,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import bistatic
 from .angles import wrap_angle
 from .controller_api import ControlModel, ControlStep, Decision, HeadingController
 
 RECEDING_NAMES = ("osa-rh",)
+OBJECTIVES = ("sum", "terminal", "sum-full", "max-eig")
 ARMIJO = 1e-4
 _E = np.diag([1.0, 1.0, 0.0, 0.0])
-
-
-def _sym_inv(m: np.ndarray) -> np.ndarray:
-    inv = np.linalg.inv(m)
-    return 0.5 * (inv + np.swapaxes(inv, -1, -2))
 
 
 class HorizonProblem:
@@ -53,78 +48,141 @@ class HorizonProblem:
 
     def __init__(self, state_pred, cov_pred, prev_positions, prev_headings, model: ControlModel,
                  horizon: int, objective: str, variances=None):
-        self.n = len(prev_headings)
+        """One situation (``state_pred`` (4,), ...) or a stack of S (``state_pred`` (S, 4), ``cov_pred``
+        (S, 4, 4), ``prev_positions`` (S, N, 2), ``prev_headings`` (S, N)); ``evaluate(rows=...)`` says
+        which situation each candidate plan belongs to."""
+        if objective not in OBJECTIVES:
+            raise ValueError(f"receding objective '{objective}' is not one of {', '.join(OBJECTIVES)}")
+        states = np.asarray(state_pred, dtype=float)
+        single = states.ndim == 1
+        self.states = states[None] if single else states                       # (S, 4)
+        self.cov_pred = np.asarray(cov_pred, dtype=float).reshape(-1, 4, 4)     # (S, 4, 4)
+        self.prev_positions = np.asarray(prev_positions, dtype=float).reshape(len(self.states), -1, 2)
+        self.prev_headings = np.asarray(prev_headings, dtype=float).reshape(len(self.states), -1)
+        self.count, self.n = self.prev_headings.shape
         self.horizon = horizon
+        self.objective = objective
         self.speed, self.step_length = model.speed, model.speed * model.dt
         self.a, self.q = model.transition, model.process_noise
         variances = model.measurement_variances if variances is None else variances
         self.w = 1.0 / np.asarray(variances, dtype=float)           # (2N,)
-        self.prev_positions = np.asarray(prev_positions, dtype=float)
-        self.prev_headings = np.asarray(prev_headings, dtype=float)
-        means = [np.asarray(state_pred, dtype=float)]
+        means = [self.states]
         for _ in range(horizon - 1):
-            means.append(self.a @ means[-1])
+            means.append(np.sum(self.a * means[-1][:, None, :], axis=-1))   # A x per row, element-wise
+        means = np.stack(means, axis=1)                              # (S, H, 4): x_1 = x-_k, x_{h+1} = A x_h
         self.means = means
-        self.cov_pred = np.asarray(cov_pred, dtype=float)
-        self.info_pred = _sym_inv(self.cov_pred)
+        self.mean_pos, self.mean_vel = means[..., :2], means[..., 2:]
+        r0 = np.sqrt(np.sum(self.mean_pos ** 2, axis=-1, keepdims=True))
+        self.e0 = self.mean_pos / r0                                 # transmitter-to-target unit vectors
+        self.q0 = (self.mean_vel - np.sum(self.mean_vel * self.e0, axis=-1, keepdims=True) * self.e0) / r0
         self.weights = np.eye(horizon)[-1] if objective == "terminal" else np.ones(horizon)
-        self.select = np.eye(4) if objective == "sum-full" else _E      # which block of P_h is scored
+        self.select = np.eye(4) if objective == "sum-full" else _E      # which block of P_h is scored (trace objectives)
 
-    def paths(self, turns):
-        psi = self.prev_headings[None, :, None] + np.cumsum(turns, axis=2)          # (K, N, H)
-        c, s = np.cos(psi), np.sin(psi)
-        direction = np.stack([c, s], axis=-1)                                        # (K, N, H, 2)
-        positions = self.prev_positions[None, :, None, :] + self.step_length * np.cumsum(direction, axis=2)
+    def _rows(self, rows, k):
+        if rows is None:
+            if self.count != 1:
+                raise ValueError("a stacked HorizonProblem needs rows: the situation of each candidate plan")
+            return np.zeros(k, dtype=int)
+        return np.asarray(rows, dtype=int)
+
+    def paths(self, turns, rows=None):
+        rows = self._rows(rows, len(turns))
+        psi = self.prev_headings[rows][:, :, None] + np.cumsum(turns, axis=2)        # (K, N, H)
+        direction = np.stack([np.cos(psi), np.sin(psi)], axis=-1)                    # (K, N, H, 2)
+        positions = self.prev_positions[rows][:, :, None, :] + self.step_length * np.cumsum(direction, axis=2)
         return psi, direction, positions
 
-    def evaluate(self, turns, gradient: bool = False):
-        """Costs (K,) and, if ``gradient``, dJ/du (K, N, H)."""
+    def _score(self, post):
+        """Per-step objective of the posteriors P_h (K, 4, 4) and its derivative dphi/dP_h (K, 4, 4)."""
+        if self.objective != "max-eig":
+            value = post[:, 0, 0] + post[:, 1, 1]
+            if self.objective == "sum-full":
+                value = value + post[:, 2, 2] + post[:, 3, 3]
+            return value, self.select
+        a, b, c = post[:, 0, 0], post[:, 0, 1], post[:, 1, 1]
+        half = 0.5 * (a - c)
+        root = np.sqrt(half * half + b * b)
+        value = 0.5 * (a + c) + root
+        # unit eigenvector of the largest eigenvalue of [[a, b], [b, c]]: angle phi with tan 2 phi = 2b / (a - c)
+        phi = 0.5 * np.arctan2(b, half)
+        v = np.stack([np.cos(phi), np.sin(phi)], axis=-1)
+        d = np.zeros_like(post)
+        d[:, :2, :2] = v[:, :, None] * v[:, None, :]
+        return value, d
+
+    def evaluate(self, turns, gradient: bool = False, rows=None):
+        """Costs (K,) and, if ``gradient``, dJ/du (K, N, H) of plans ``turns`` (K, N, H) of situations ``rows`` (K,).
+
+        Vectorised over the horizon where the steps do not depend on each other: the receiver
+        geometry (``g_i = e0 + e_i``, ``q_i``) and the measurement information
+        ``M_h = H_h^T W H_h`` of every step at once; only the covariance recursion
+        ``P_h = (I + P-_h M_h)^-1 P-_h`` (one 4 x 4 inverse per step) and its adjoint loop over h.
+        """
         turns = np.asarray(turns, dtype=float)
         k, n, horizon = turns.shape
-        psi, direction, positions = self.paths(turns)
-        velocity = self.speed * direction
+        rows = self._rows(rows, k)
+        _, direction, positions = self.paths(turns, rows)
+        mean_pos, mean_vel = self.mean_pos[rows][:, None], self.mean_vel[rows][:, None]   # (K, 1, H, 2)
+        d = mean_pos - positions                                                # (K, N, H, 2), target - receiver
+        r = np.sqrt(np.sum(d * d, axis=-1, keepdims=True))
+        e = d / r
+        s = mean_vel - self.speed * direction                                   # target - receiver velocity
+        se = np.sum(s * e, axis=-1, keepdims=True)
+        ps = s - se * e                                                              # (I - e e^T) s
+        g = self.e0[rows][:, None] + e                                                              # delay row [g, 0]
+        q = self.q0[rows][:, None] + ps / r                                                         # Doppler row [q, g]
+        wt, wf = self.w[:n, None, None], self.w[n:, None, None]                      # (N, 1, 1)
+        wg_f = g * wf
+        info = np.empty((k, horizon, 4, 4))
+        info[:, :, :2, :2] = np.einsum("knha,knhb->khab", g * wt, g) + np.einsum("knha,knhb->khab", q * wf, q)
+        info[:, :, :2, 2:] = np.einsum("knha,knhb->khab", q, wg_f)
+        info[:, :, 2:, :2] = np.swapaxes(info[:, :, :2, 2:], -1, -2)
+        info[:, :, 2:, 2:] = np.einsum("knha,knhb->khab", g, wg_f)
         cost = np.zeros(k)
-        info_pred = np.broadcast_to(self.info_pred, (k, 4, 4))
-        saved = []
+        prior = self.cov_pred[rows]
+        eye = np.eye(4)
+        gains, posts, scores = [], [], []
         for h in range(horizon):
-            big_h = bistatic.jacobian_batch(np.broadcast_to(self.means[h], (k, 4)), positions[:, :, h], velocity[:, :, h])
-            wh = big_h * self.w[None, :, None]
-            post = _sym_inv(info_pred + np.swapaxes(big_h, 1, 2) @ wh)
-            cost = cost + self.weights[h] * np.einsum("kii->k", post * self.select)
-            saved.append((info_pred, post, big_h))
+            t = np.linalg.inv(eye + prior @ info[:, h])                               # P_h = T_h P-_h
+            post = t @ prior
+            post = 0.5 * (post + np.swapaxes(post, -1, -2))
+            value, d_value = self._score(post)
+            cost = cost + self.weights[h] * value
+            gains.append(t)
+            posts.append(post)
+            scores.append(d_value)
             if h + 1 < horizon:
-                info_pred = _sym_inv(self.a @ post @ self.a.T + self.q)
+                prior = self.a @ post @ self.a.T + self.q
         if not gradient:
             return cost, None
-        d_psi = np.zeros((k, n, horizon))
-        g_pos = np.zeros((k, n, horizon, 2))
-        g = np.zeros((k, 4, 4))
-        unit = np.eye(2)
+        # adjoint: G_h = dJ/dP_h; dJ/dM_h = -P_h G_h P_h; dJ/dP-_h = T_h^T G_h T_h; G_{h-1} += A^T dJ/dP-_h A
+        d_info = np.empty((k, horizon, 4, 4))
+        g_post = np.zeros((k, 4, 4))
         for h in reversed(range(horizon)):
-            info_h, post, big_h = saved[h]
-            g = g + self.weights[h] * self.select
-            gb = -post @ g @ post                                                     # dJ/dB_h
-            gbh = big_h @ gb                                                          # rows Gb h_a, (K, 2N, 4)
-            state = self.means[h]
-            pos, vel = positions[:, :, h], velocity[:, :, h]
-            for axis, (dpos, dvel) in enumerate(((unit[0], 0.0 * unit[0]), (unit[1], 0.0 * unit[1]))):
-                d_delay, d_doppler = bistatic.jacobian_heading_derivative(
-                    state, pos, vel, np.broadcast_to(dpos, pos.shape), np.broadcast_to(dvel, vel.shape))
-                g_pos[:, :, h, axis] = self._contract(d_delay, d_doppler, gbh)
-            perp = np.stack([-direction[:, :, h, 1], direction[:, :, h, 0]], axis=-1)
-            d_delay, d_doppler = bistatic.jacobian_heading_derivative(state, pos, vel, 0.0 * perp, self.speed * perp)
-            d_psi[:, :, h] = self._contract(d_delay, d_doppler, gbh)
-            g = -self.a.T @ info_h @ gb @ info_h @ self.a                             # dJ/dP_{h-1} through P-_h
-        later = np.flip(np.cumsum(np.flip(g_pos, axis=2), axis=2), axis=2)           # sum over h' >= h
-        perp = np.stack([-direction[..., 1], direction[..., 0]], axis=-1)
-        d_psi = d_psi + self.step_length * np.sum(later * perp, axis=-1)
+            if self.weights[h]:
+                g_post = g_post + self.weights[h] * scores[h]
+            d_info[:, h] = -posts[h] @ g_post @ posts[h]
+            g_post = self.a.T @ (np.swapaxes(gains[h], -1, -2) @ g_post @ gains[h]) @ self.a
+        # dJ/dH_h = 2 W H_h dJ/dM_h, read as coefficients on the rows' parts:
+        # phi = a.e + b.((I - e e^T) s) / r + const, a on g (delay row, Doppler velocity part), b on q
+        m_pp, m_pv, m_vv = (d_info[:, None, :, i:i + 2, j:j + 2] for i, j in ((0, 0), (0, 2), (2, 2)))
+        coef_a = 2.0 * wt * _apply(m_pp, g) + 2.0 * wf * (_apply(np.swapaxes(m_pv, -1, -2), q) + _apply(m_vv, g))
+        coef_b = 2.0 * wf * (_apply(m_pp, q) + _apply(m_pv, g))
+        ae = np.sum(coef_a * e, axis=-1, keepdims=True)
+        be = np.sum(coef_b * e, axis=-1, keepdims=True)
+        pb = coef_b - be * e
+        # d phi / d d (target - receiver) and d phi / d s (relative velocity); receiver p = -d, u = -s
+        d_d = (coef_a - ae * e) / r - (np.sum(coef_b * ps, axis=-1, keepdims=True) * e + se * pb + be * ps) / (r * r)
+        d_s = pb / r
+        perp = np.stack([-direction[..., 1], direction[..., 0]], axis=-1)           # dc(psi)/dpsi
+        later = np.flip(np.cumsum(np.flip(-d_d, axis=2), axis=2), axis=2)            # dJ/dp_i,h' summed over h' >= h
+        d_psi = np.sum((-self.speed * d_s + self.step_length * later) * perp, axis=-1)
         return cost, np.flip(np.cumsum(np.flip(d_psi, axis=2), axis=2), axis=2)
 
-    def _contract(self, d_delay, d_doppler, gbh):
-        """``2 sum_a w_a dh_a^T Gb h_a`` per UAV from the derivatives of its delay and Doppler rows (K, N, 4)."""
-        n = self.n
-        return 2.0 * (self.w[:n] * np.sum(d_delay * gbh[:, :n], axis=-1)
-                      + self.w[n:] * np.sum(d_doppler * gbh[:, n:], axis=-1))
+
+def _apply(mat, vec):
+    """``mat @ vec`` for (K, 1, H, 2, 2) blocks and (K, N, H, 2) vectors."""
+    return np.sum(mat * vec[..., None, :], axis=-1)
 
 
 class RecedingHorizonController(HeadingController):
@@ -143,6 +201,7 @@ class RecedingHorizonController(HeadingController):
         self.tolerance = float(sc.gradient_tolerance)
         self.plan_turns: dict[tuple, np.ndarray] = {}     # active set -> last plan (N_active, H)
         self._lattice: dict[int, np.ndarray] = {}
+        self._prepared = None                             # (index, inputs, Decision) from plan_stacked
 
     def lattice(self, n: int) -> np.ndarray:
         """Constant-turn-rate plans (L, n): every combination of ``rates`` rates, or 64 fixed random ones."""
@@ -157,35 +216,62 @@ class RecedingHorizonController(HeadingController):
 
     def plan(self, step: ControlStep) -> Decision:
         active = step.active
+        prepared, self._prepared = self._prepared, None
+        if prepared is not None and prepared[0] == step.index and active.size == step.headings.size and all(
+                np.array_equal(a, b) for a, b in zip(prepared[1], (step.state, step.covariance, step.positions,
+                                                                   step.headings))):
+            return prepared[2]
         n_all = step.headings.size
         variances = self.model.measurement_variances
         sub_var = np.concatenate([variances[:n_all][active], variances[n_all:][active]])
         problem = HorizonProblem(step.state, step.covariance, step.positions[active], step.headings[active],
                                  self.model, self.horizon, self.objective, sub_var)
-        turns, cost, evaluations = self.search(problem, tuple(active.tolist()))
+        key = tuple(active.tolist())
+        turns, cost, evaluations = self.search(problem, [self.plan_turns.get(key)])
+        self.plan_turns = {key: turns[0]}
         headings = step.headings.copy()
-        headings[active] = wrap_angle(step.headings[active] + turns[:, 0])
-        return Decision(headings, float(cost), evaluations)
+        headings[active] = wrap_angle(step.headings[active] + turns[0, :, 0])
+        return Decision(headings, float(cost[0]), int(evaluations[0]))
 
-    def search(self, problem: HorizonProblem, key: tuple):
-        n, horizon, c = problem.n, self.horizon, self.model.turn_limit
-        rates = self.lattice(n)
-        candidates = [np.repeat(rates[:, :, None], horizon, axis=2)]
-        previous = self.plan_turns.get(key)
-        warm = None
-        if previous is not None and previous.shape == (n, horizon):
-            warm = np.concatenate([previous[:, 1:], previous[:, -1:]], axis=1)[None]
-            candidates.insert(0, warm)
-        candidates = np.concatenate(candidates)
-        costs, _ = problem.evaluate(candidates)
-        evaluations = len(candidates)
-        order = np.argsort(costs, kind="stable")
-        chosen = list(order[: self.starts])
-        if warm is not None and 0 not in chosen:
-            chosen[-1] = 0
-        x = candidates[chosen]
-        cost, grad = problem.evaluate(x, gradient=True)
-        evaluations += len(x)
+    def plan_stacked(self, controllers, states, covariances, positions, headings, index: int) -> None:
+        """Plan S situations at once, one per controller in ``controllers`` (each with its own plan memory),
+        every UAV active; each controller's next ``plan`` of exactly these inputs returns its result.
+
+        The search's arithmetic is row by row, so each situation's plan equals its own ``plan``
+        bit for bit (``montecarlo.simulate_seeds`` calls this for its stack of seeds).
+        """
+        problem = HorizonProblem(states, covariances, positions, headings, self.model, self.horizon, self.objective)
+        key = tuple(range(problem.n))
+        turns, cost, evaluations = self.search(problem, [c.plan_turns.get(key) for c in controllers])
+        for i, controller in enumerate(controllers):
+            controller.plan_turns = {key: turns[i]}
+            decision = Decision(wrap_angle(headings[i] + turns[i, :, 0]), float(cost[i]), int(evaluations[i]))
+            inputs = tuple(np.array(a[i], dtype=float) for a in (states, covariances, positions, headings))
+            controller._prepared = (int(index), inputs, decision)
+
+    def search(self, problem: HorizonProblem, previous: list):
+        """Best plans (S, N, H), their costs (S,) and evaluation counts (S,) of the S situations of
+        ``problem``; ``previous[s]`` is situation s's last plan (N, H) or None."""
+        count, n, horizon, c = problem.count, problem.n, self.horizon, self.model.turn_limit
+        lattice = np.repeat(self.lattice(n)[:, :, None], horizon, axis=2)            # (L, N, H)
+        warm = np.zeros((count, 1, n, horizon))
+        has_warm = np.array([p is not None and p.shape == (n, horizon) for p in previous])
+        for i in np.flatnonzero(has_warm):
+            warm[i, 0] = np.concatenate([previous[i][:, 1:], previous[i][:, -1:]], axis=1)
+        candidates = np.concatenate([warm, np.broadcast_to(lattice, (count,) + lattice.shape)], axis=1)
+        per = candidates.shape[1]
+        costs, _ = problem.evaluate(candidates.reshape(-1, n, horizon), rows=np.repeat(np.arange(count), per))
+        costs = costs.reshape(count, per)
+        costs[~has_warm, 0] = np.inf                                                  # no previous plan: no slot 0
+        evaluations = per - 1 + has_warm.astype(int)
+        starts = min(self.starts, len(lattice))
+        chosen = np.argsort(costs, axis=1, kind="stable")[:, :starts]
+        missing = has_warm & ~np.any(chosen == 0, axis=1)
+        chosen[missing, -1] = 0                                                       # the shifted plan always refined
+        x = candidates[np.arange(count)[:, None], chosen].reshape(-1, n, horizon)     # (S * starts, N, H)
+        owner = np.repeat(np.arange(count), starts)
+        cost, grad = problem.evaluate(x, gradient=True, rows=owner)
+        evaluations = evaluations + starts
         ladder = 0.5 ** np.arange(self.max_backtracks + 1)
         active = np.ones(len(x), dtype=bool)
         for _ in range(self.iterations):
@@ -197,25 +283,22 @@ class RecedingHorizonController(HeadingController):
             direction = grad[idx] * (2.0 * c / steepest[idx])[:, None, None]
             trials = np.clip(x[idx, None] - ladder[None, :, None, None] * direction[:, None], -c, c)   # (A, L, N, H)
             decrease = np.sum((x[idx, None] - trials) * grad[idx, None], axis=(2, 3))
-            trial_cost, _ = problem.evaluate(trials.reshape(-1, n, horizon))
+            trial_cost, _ = problem.evaluate(trials.reshape(-1, n, horizon), rows=np.repeat(owner[idx], len(ladder)))
             trial_cost = trial_cost.reshape(len(idx), len(ladder))
-            evaluations += trial_cost.size
+            evaluations = evaluations + len(ladder) * np.bincount(owner[idx], minlength=count)
             ok = (decrease > 0.0) & (trial_cost <= cost[idx, None] - ARMIJO * decrease)
             moved = ok.any(axis=1)
             first = np.argmax(ok, axis=1)
             new = trials[np.arange(len(idx)), first]
             step_size = np.max(np.abs(new - x[idx]), axis=(1, 2))
-            for j, (m, i) in enumerate(zip(moved, idx)):
-                if not m or step_size[j] < self.tolerance:
-                    active[i] = False
-                if m:
-                    x[i] = new[j]
-                    cost[i] = trial_cost[j, first[j]]
+            active[idx[~moved | (step_size < self.tolerance)]] = False
+            x[idx[moved]] = new[moved]
+            cost[idx[moved]] = trial_cost[np.flatnonzero(moved), first[moved]]
             still = np.flatnonzero(active)
             if still.size:
-                _, grad_still = problem.evaluate(x[still], gradient=True)
+                _, grad_still = problem.evaluate(x[still], gradient=True, rows=owner[still])
                 grad[still] = grad_still
-                evaluations += still.size
-        best = int(np.argmin(cost))
-        self.plan_turns = {key: x[best].copy()}
-        return x[best], cost[best], evaluations
+                evaluations = evaluations + np.bincount(owner[still], minlength=count)
+        best = np.argmin(cost.reshape(count, starts), axis=1)
+        pick = np.arange(count) * starts + best
+        return x[pick].copy(), cost[pick], evaluations

@@ -96,8 +96,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("global_search.max_candidates", "integer", "largest candidate set evaluated per step", 2, 10_000_000),
     ParamSpec("receding.horizon", "integer", "osa-rh: steps planned ahead H", 1, 50),
     ParamSpec("receding.objective", "string", "osa-rh: sum (sum over the horizon) or terminal (last step) of the "
-              "predicted position covariance trace; sum-full: of the whole covariance trace",
-              choices=("sum", "terminal", "sum-full")),
+              "predicted position covariance trace; sum-full: of the whole covariance trace; max-eig: sum over "
+              "the horizon of the position covariance's largest eigenvalue",
+              choices=("sum", "terminal", "sum-full", "max-eig")),
     ParamSpec("receding.iterations", "integer", "osa-rh: projected-gradient iterations per step", 0, 10000),
     ParamSpec("receding.starts", "integer", "osa-rh: candidate plans refined by the gradient per step", 1, 1000),
     ParamSpec("receding.rates", "integer", "osa-rh: constant turn rates per UAV in the candidate lattice", 1, 101),

@@ -29,7 +29,7 @@ def horizon_cases(draw):
     positions = target[:2] + rng.uniform(-2500, 2500, (n, 2))
     headings = rng.uniform(-np.pi, np.pi, n)
     turns = rng.uniform(-SCENARIO.turn_limit, SCENARIO.turn_limit, (1, n, horizon))
-    return target, cov, positions, headings, turns, draw(st.sampled_from(["sum", "terminal", "sum-full"]))
+    return target, cov, positions, headings, turns, draw(st.sampled_from(["sum", "terminal", "sum-full", "max-eig"]))
 
 
 @settings(max_examples=30, deadline=None)
@@ -92,3 +92,32 @@ def test_osa_rh_plans_for_the_active_uavs_only():
     assert decision.headings[1] == previous[1]
     assert np.all(np.abs(wrap_angle(decision.headings - previous)) <= SCENARIO.turn_limit + 1e-12)
     assert np.isfinite(decision.cost) and decision.evaluations > 0
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.lists(horizon_cases(), min_size=2, max_size=4))
+def test_stacked_problem_equals_each_situation_bit_for_bit(cases):
+    """A stack of situations (simulate_seeds plans its seeds at once) gives each one's own numbers exactly."""
+    n, horizon, objective = cases[0][2].shape[0], cases[0][4].shape[2], cases[0][5]
+    cases = [c for c in cases if c[2].shape[0] == n and c[4].shape[2] == horizon] or cases[:1]
+    model = model_of(with_formation(SCENARIO, n))
+    stacked = HorizonProblem(np.array([c[0] for c in cases]), np.array([c[1] for c in cases]),
+                             np.array([c[2] for c in cases]), np.array([c[3] for c in cases]), model, horizon, objective)
+    turns = np.concatenate([c[4] for c in cases])
+    cost, grad = stacked.evaluate(turns, gradient=True, rows=np.arange(len(cases)))
+    for i, (target, cov, positions, headings, own_turns, _) in enumerate(cases):
+        one = HorizonProblem(target, cov, positions, headings, model, horizon, objective)
+        own_cost, own_grad = one.evaluate(own_turns, gradient=True)
+        assert own_cost[0] == cost[i]
+        np.testing.assert_array_equal(own_grad[0], grad[i])
+
+
+def test_stacked_problem_needs_rows():
+    model = model_of(SCENARIO)
+    states = np.array([[900.0, -900.0, -15.0, 15.0]] * 2)
+    problem = HorizonProblem(states, np.array([np.eye(4) * 100.0] * 2), np.array([SCENARIO.uav_initial_positions] * 2),
+                             np.array([SCENARIO.uav_initial_headings] * 2), model, 2, "sum")
+    with pytest.raises(ValueError, match="rows"):
+        problem.evaluate(np.zeros((2, 2, 2)))
+    with pytest.raises(ValueError, match="objective 'trace'"):
+        HorizonProblem(states[0], np.eye(4), SCENARIO.uav_initial_positions, SCENARIO.uav_initial_headings, model, 2, "trace")
