@@ -6,21 +6,26 @@ Plan: turns ``u[i, h]`` in ``[-C, C]`` for UAV i and horizon step h = 1..H, so
 measurements, ``x_1 = x-_k``, ``x_{h+1} = A x_h``; its covariance by the EKF recursion along
 the planned receiver paths:
 
-    B_h = (P-_h)^-1 + H_h^T W H_h,   P_h = B_h^-1,   P-_{h+1} = A P_h A^T + Q,
+    M_h = H_h^T W H_h,   P_h = (P-_h^-1 + M_h)^-1 = (I + P-_h M_h)^-1 P-_h =: T_h P-_h,
+    P-_{h+1} = A P_h A^T + Q,
 
 ``H_h`` the Jacobian at ``x_h`` and the receivers' planned positions and velocities, W = R^-1.
-Objective (``receding.objective``): ``sum`` = ``sum_h tr(E P_h)``, ``terminal`` = ``tr(E P_H)``,
-E selecting the position block: the predicted position covariance over the horizon;
-``sum-full`` = ``sum_h tr(P_h)`` (position and velocity, as OSA's tr P-).
+Objective (``receding.objective``), ``J = sum_h w_h phi(P_h)``: ``sum`` = ``sum_h tr(E P_h)``,
+``terminal`` = ``tr(E P_H)``, E selecting the position block (the predicted position covariance
+over the horizon); ``sum-full`` = ``sum_h tr(P_h)`` (position and velocity, as OSA's tr P-);
+``max-eig`` = ``sum_h lambda_max(E P_h E)`` (the worst position direction).
 
-Gradient, analytic by the adjoint of the recursion: with ``G_h = dJ/dP_h`` (``G_H = w_H E``),
-``dJ/dB_h = -P_h G_h P_h =: Gb_h``, ``G_{h-1} = w_{h-1} E - A^T (P-_h)^-1 Gb_h (P-_h)^-1 A``, and
-``dJ/dtheta = 2 sum_a w_a dh_a^T Gb_h h_a`` for a parameter theta of row a of H_h:
-the receiver's position (x, y) and, through its velocity ``V c(psi)``, its heading
-(``bistatic.jacobian_heading_derivative``). ``dJ/dpsi[i, h]`` adds the position terms of
-every later step (``dp[i, h']/dpsi[i, h] = V dt c_perp(psi[i, h])`` for h' >= h), and
-``dJ/du[i, j] = sum_{h>=j} dJ/dpsi[i, h]`` (tests/core/test_receding.py checks it against
-finite differences).
+Gradient, analytic by the adjoint of the recursion: with ``G_h = dJ/dP_h`` (``G_H = w_H dphi_H``),
+``dJ/dM_h = -P_h G_h P_h``, ``dJ/dP-_h = T_h^T G_h T_h`` and
+``G_{h-1} = w_{h-1} dphi_{h-1} + A^T T_h^T G_h T_h A``. ``dJ/dH_h = 2 W H_h dJ/dM_h`` gives, per
+receiver, coefficients ``a`` on ``e_i`` (delay row ``[e0 + e_i, 0]``, Doppler velocity part) and
+``b`` on ``q_i = (I - e_i e_i^T) s_i / r_i`` (``d_i = x - p_i = r_i e_i``, ``s_i = v - u_i``), whose
+derivatives in ``d_i`` and ``s_i`` are closed forms; the receiver's position enters through
+``d_i`` and, through its velocity ``u_i = V c(psi)``, its heading. ``dJ/dpsi[i, h]`` adds the
+position terms of every later step (``dp[i, h']/dpsi[i, h] = V dt c_perp(psi[i, h])`` for
+h' >= h), and ``dJ/du[i, j] = sum_{h>=j} dJ/dpsi[i, h]`` (tests/core/test_receding.py checks it
+against finite differences). The receiver geometry and ``M_h`` of all h are computed at once;
+only the recursion and its adjoint loop over h.
 
 Search, each step: candidates are the previous plan shifted by one step (its last turn
 repeated), straight flight, and a lattice of constant turn rates (``receding.rates`` per UAV,
@@ -28,6 +33,9 @@ a fixed pseudo-random subset when the product is too large); the best ``receding
 them (the shifted plan always among them) are refined by the projected gradient method of
 the one-step controllers (Armijo, step halving) for ``receding.iterations`` iterations, all
 starts at once. The best plan's first turns are flown; the plan is kept for the next step.
+A :class:`HorizonProblem` may hold S situations (``evaluate(rows=...)``): ``plan_stacked``
+plans S seeds of ``montecarlo.simulate_seeds`` in one search whose arithmetic is row by row,
+so each seed's plan equals its own ``plan`` bit for bit.
 """
 
 from __future__ import annotations

@@ -40,7 +40,7 @@
       max_candidates: 20000      # beyond grid_points^N, a Sobol set of this size
     receding:                    # osa-rh, the receding-horizon controller (choices; see receding.py)
       horizon: 3                 # steps planned ahead (10 seeds x 900: H = 3 1.7% below osa, H = 5 0.8%, H = 5 terminal 0%)
-      objective: sum             # sum | terminal: of the predicted position covariance trace over the horizon; sum-full: whole trace
+      objective: sum             # sum | terminal: of the predicted position covariance trace over the horizon; sum-full: whole trace; max-eig: largest eigenvalue of the position covariance, summed
       iterations: 4              # projected-gradient iterations per step
       starts: 2                  # best candidate plans refined (the previous plan, shifted, always one)
       rates: 5                   # constant turn rates per UAV in the candidate lattice
