@@ -55,10 +55,11 @@ class HorizonProblem:
     """The horizon objective of one step as a function of the turns (K, N, H)."""
 
     def __init__(self, state_pred, cov_pred, prev_positions, prev_headings, model: ControlModel,
-                 horizon: int, objective: str, variances=None):
+                 horizon: int, objective: str, variances=None, means=None):
         """One situation (``state_pred`` (4,), ...) or a stack of S (``state_pred`` (S, 4), ``cov_pred``
         (S, 4, 4), ``prev_positions`` (S, N, 2), ``prev_headings`` (S, N)); ``evaluate(rows=...)`` says
-        which situation each candidate plan belongs to."""
+        which situation each candidate plan belongs to. ``means`` (S, H, 4) replaces the predicted
+        target means ``A^h x-_k`` (scripts/probe_receding_bound.py plans on the true future states)."""
         if objective not in OBJECTIVES:
             raise ValueError(f"receding objective '{objective}' is not one of {', '.join(OBJECTIVES)}")
         states = np.asarray(state_pred, dtype=float)
@@ -74,10 +75,12 @@ class HorizonProblem:
         self.a, self.q = model.transition, model.process_noise
         variances = model.measurement_variances if variances is None else variances
         self.w = 1.0 / np.asarray(variances, dtype=float)           # (2N,)
-        means = [self.states]
-        for _ in range(horizon - 1):
+        given, means = means, [self.states]
+        for _ in range(horizon - 1 if given is None else 0):
             means.append(np.sum(self.a * means[-1][:, None, :], axis=-1))   # A x per row, element-wise
         means = np.stack(means, axis=1)                              # (S, H, 4): x_1 = x-_k, x_{h+1} = A x_h
+        if given is not None:
+            means = np.asarray(given, dtype=float).reshape(len(self.states), horizon, 4)
         self.means = means
         self.mean_pos, self.mean_vel = means[..., :2], means[..., 2:]
         r0 = np.sqrt(np.sum(self.mean_pos ** 2, axis=-1, keepdims=True))

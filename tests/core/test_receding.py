@@ -121,3 +121,19 @@ def test_stacked_problem_needs_rows():
         problem.evaluate(np.zeros((2, 2, 2)))
     with pytest.raises(ValueError, match="objective 'trace'"):
         HorizonProblem(states[0], np.eye(4), SCENARIO.uav_initial_positions, SCENARIO.uav_initial_headings, model, 2, "trace")
+
+
+def test_given_means_replace_the_prediction():
+    """HorizonProblem(means=A^h x-_k) is the default problem; other means change the cost."""
+    model = model_of(SCENARIO)
+    x = np.array([900.0, -900.0, -15.0, 15.0])
+    cov = np.diag([100.0, 100.0, 25.0, 25.0])
+    predicted = np.array([np.linalg.matrix_power(SCENARIO.transition, h) @ x for h in range(4)])
+    turns = np.array([[[0.1, -0.2, 0.3, 0.0], [0.0, 0.5, -0.5, 0.2]]])
+    args = (x, cov, SCENARIO.uav_initial_positions, SCENARIO.uav_initial_headings, model, 4, "sum")
+    default = HorizonProblem(*args).evaluate(turns, gradient=True)
+    given = HorizonProblem(*args, means=predicted[None]).evaluate(turns, gradient=True)
+    np.testing.assert_allclose(given[0], default[0], rtol=1e-12)
+    np.testing.assert_allclose(given[1], default[1], rtol=1e-9, atol=1e-12 * np.max(np.abs(default[1])))
+    moved = predicted + np.array([300.0, 0.0, 0.0, 0.0])
+    assert HorizonProblem(*args, means=moved[None]).evaluate(turns)[0][0] != pytest.approx(default[0][0], rel=1e-6)
