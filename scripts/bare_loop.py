@@ -35,7 +35,7 @@ def build(args):
     from rosgraph_msgs.msg import Clock
     from visualization_msgs.msg import MarkerArray
 
-    from uavtrack_msgs_py import conversions, diagnostics, markers, qos, topics
+    from uavtrack_msgs_py import conversions, diagnostics, endpoints, markers, qos, topics
     from uavtrack_msgs_py.stamps import stamp_step
 
     n, steps, dt = args.uavs, args.steps, 1.0
@@ -46,10 +46,10 @@ def build(args):
         def __init__(self):
             super().__init__("sim")
             self.done = Future()
-            self.clock = self.create_publisher(Clock, topics.CLOCK, qos.CLOCK)
-            self.truth = self.create_publisher(Odometry, topics.TARGET_TRUTH, qos.CONTROL)
-            self.viz = self.create_publisher(MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
-            self.create_subscription(Odometry, topics.TARGET_ESTIMATE, self.on_estimate, qos.CONTROL)
+            self.clock = endpoints.publisher(self, Clock, topics.CLOCK, qos.CLOCK)
+            self.truth = endpoints.publisher(self, Odometry, topics.TARGET_TRUTH, qos.CONTROL)
+            self.viz = endpoints.publisher(self, MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
+            endpoints.subscription(self, Odometry, topics.TARGET_ESTIMATE, self.on_estimate, qos.CONTROL)
             self.k = 0
             self.publish_step()
 
@@ -72,11 +72,11 @@ def build(args):
             super().__init__("uav", namespace=f"/uav{uav_id}")
             self.index = uav_id - 1
             self.done = Future()
-            self.odom = self.create_publisher(Odometry, topics.UAV_ODOM, qos.CONTROL)
-            self.meas = self.create_publisher(Vector3Stamped, topics.UAV_MEASUREMENT, qos.CONTROL)
-            self.diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
-            self.create_subscription(Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL)
-            self.create_subscription(QuaternionStamped, topics.UAV_CMD_HEADING, self.on_command, qos.CONTROL)
+            self.odom = endpoints.publisher(self, Odometry, topics.UAV_ODOM, qos.CONTROL)
+            self.meas = endpoints.publisher(self, Vector3Stamped, topics.UAV_MEASUREMENT, qos.CONTROL)
+            self.diag = endpoints.publisher(self, DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
+            endpoints.subscription(self, Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL)
+            endpoints.subscription(self, QuaternionStamped, topics.UAV_CMD_HEADING, self.on_command, qos.CONTROL)
             self.k, self.truths, self.commands = 0, set(), set()
             self.publish_odometry()
 
@@ -103,17 +103,17 @@ def build(args):
         def __init__(self):
             super().__init__("base_station")
             self.done = Future()
-            self.estimate = self.create_publisher(Odometry, topics.TARGET_ESTIMATE, qos.CONTROL)
-            self.diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
-            self.viz = self.create_publisher(MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
-            self.cmds = [self.create_publisher(QuaternionStamped, topics.uav_topic(i, topics.UAV_CMD_HEADING),
-                                               qos.CONTROL) for i in range(n)]
+            self.estimate = endpoints.publisher(self, Odometry, topics.TARGET_ESTIMATE, qos.CONTROL)
+            self.diag = endpoints.publisher(self, DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
+            self.viz = endpoints.publisher(self, MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
+            self.cmds = [endpoints.publisher(self, QuaternionStamped, topics.uav_topic(i, topics.UAV_CMD_HEADING),
+                                             qos.CONTROL) for i in range(n)]
             self.have = {}
             for i in range(n):
-                self.create_subscription(Odometry, topics.uav_topic(i, topics.UAV_ODOM),
-                                         lambda m, i=i: self.on_data(i, "odom", m), qos.CONTROL)
-                self.create_subscription(Vector3Stamped, topics.uav_topic(i, topics.UAV_MEASUREMENT),
-                                         lambda m, i=i: self.on_data(i, "meas", m), qos.CONTROL)
+                endpoints.subscription(self, Odometry, topics.uav_topic(i, topics.UAV_ODOM),
+                                       lambda m, i=i: self.on_data(i, "odom", m), qos.CONTROL)
+                endpoints.subscription(self, Vector3Stamped, topics.uav_topic(i, topics.UAV_MEASUREMENT),
+                                       lambda m, i=i: self.on_data(i, "meas", m), qos.CONTROL)
             self.k = -1
             self.first = self.last = None
             self.timer = self.create_timer(0.02, self.try_start)

@@ -51,7 +51,7 @@ from uavtrack_base.fleet import FleetView
 from uavtrack_base.health import NisWindow
 from uavtrack_core.agents import Tracker
 from uavtrack_core.scenario import ScenarioError
-from uavtrack_msgs_py import conversions, diagnostics, markers, qos, topics
+from uavtrack_msgs_py import conversions, diagnostics, endpoints, markers, qos, topics
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
 from uavtrack_msgs_py.runtime import run_node, wait_for_acknowledgements
 from uavtrack_msgs_py.stamps import stamp_step
@@ -103,18 +103,18 @@ class BaseStationNode(Node):
         self.noise_std = (float(np.sqrt(sc.delay_variance)), float(np.sqrt(sc.doppler_variance)))
         self.clock_step = 0
 
-        self.estimate_pub = self.create_publisher(Odometry, topics.TARGET_ESTIMATE, qos.CONTROL)
-        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
-        self.viz_pub = self.create_publisher(MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
-        self.cmd_pubs = [self.create_publisher(QuaternionStamped, topics.uav_topic(i, topics.UAV_CMD_HEADING),
-                                               qos.CONTROL) for i in range(self.n)]
+        self.estimate_pub = endpoints.publisher(self, Odometry, topics.TARGET_ESTIMATE, qos.CONTROL)
+        self.diag_pub = endpoints.publisher(self, DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
+        self.viz_pub = endpoints.publisher(self, MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
+        self.cmd_pubs = [endpoints.publisher(self, QuaternionStamped, topics.uav_topic(i, topics.UAV_CMD_HEADING),
+                                             qos.CONTROL) for i in range(self.n)]
         for i in range(self.n):
-            self.create_subscription(Odometry, topics.uav_topic(i, topics.UAV_ODOM),
-                                     lambda msg, i=i: self.on_odometry(i, msg), qos.CONTROL)
-            self.create_subscription(Vector3Stamped, topics.uav_topic(i, topics.UAV_MEASUREMENT),
-                                     lambda msg, info, i=i: self.on_measurement(i, msg, info), qos.CONTROL)
+            endpoints.subscription(self, Odometry, topics.uav_topic(i, topics.UAV_ODOM),
+                                   lambda msg, i=i: self.on_odometry(i, msg), qos.CONTROL)
+            endpoints.subscription(self, Vector3Stamped, topics.uav_topic(i, topics.UAV_MEASUREMENT),
+                                   lambda msg, info, i=i: self.on_measurement(i, msg, info), qos.CONTROL)
         if sc.mode == "realtime":
-            self.create_subscription(ClockMsg, topics.CLOCK, self.on_clock, qos.CLOCK)
+            endpoints.subscription(self, ClockMsg, topics.CLOCK, self.on_clock, qos.CLOCK)
         self.start_timer = self.create_timer(0.02, self.try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.commands_sent_ns = 0
         self.step_started = time.monotonic()

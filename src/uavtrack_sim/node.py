@@ -20,7 +20,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from visualization_msgs.msg import MarkerArray
 
 from uavtrack_core.agents import TargetTruth
-from uavtrack_msgs_py import conversions, markers, qos, topics
+from uavtrack_msgs_py import conversions, endpoints, markers, qos, topics
 from uavtrack_msgs_py.parameters import declare_scenario_parameters
 from uavtrack_msgs_py.runtime import run_node, wait_for_acknowledgements
 from uavtrack_msgs_py.stamps import stamp_step
@@ -34,10 +34,10 @@ class SimNode(Node):
         self.dt = sc.dt
         self.truth = TargetTruth(sc, sc.seed)
         self.done = Future()
-        self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK)
-        self.truth_pub = self.create_publisher(Odometry, topics.TARGET_TRUTH, qos.CONTROL)
-        self.viz_pub = self.create_publisher(MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
-        self.create_subscription(Odometry, topics.TARGET_ESTIMATE, self.on_estimate, qos.CONTROL)
+        self.clock_pub = endpoints.publisher(self, ClockMsg, topics.CLOCK, qos.CLOCK)
+        self.truth_pub = endpoints.publisher(self, Odometry, topics.TARGET_TRUTH, qos.CONTROL)
+        self.viz_pub = endpoints.publisher(self, MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
+        endpoints.subscription(self, Odometry, topics.TARGET_ESTIMATE, self.on_estimate, qos.CONTROL)
         self.started = False
         self.timer = None
         self.publish_step()

@@ -19,7 +19,7 @@ from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 
 from uavtrack_core.simulation import Run
-from uavtrack_msgs_py import conversions, diagnostics, qos, topics
+from uavtrack_msgs_py import conversions, diagnostics, endpoints, qos, topics
 
 READER_DEPTH = 1000
 
@@ -191,8 +191,8 @@ class RunMonitor:
                 for h in handlers:
                     h(msg)
 
-            self.subscriptions[topic] = self.node.create_subscription(msg_type, topic, dispatch,
-                                                                      _reader_qos(qos.CONTROL))
+            self.subscriptions[topic] = endpoints.subscription(self.node, msg_type, topic, dispatch,
+                                                               _reader_qos(qos.CONTROL))
         self._handlers[topic].append(handler)
 
     def unmatched(self) -> list[str]:
@@ -230,5 +230,5 @@ class RunMonitor:
         step 0; open it once ``unmatched()`` is empty, so the run starts only when every publisher
         of the graph has matched this process's subscriptions."""
         if self.estimate_subscription is None:
-            self.estimate_subscription = self.node.create_subscription(
-                Odometry, topics.TARGET_ESTIMATE, self.collector.on_estimate, _reader_qos(qos.CONTROL))
+            self.estimate_subscription = endpoints.subscription(
+                self.node, Odometry, topics.TARGET_ESTIMATE, self.collector.on_estimate, _reader_qos(qos.CONTROL))

@@ -58,8 +58,10 @@ def raw_subscription(node, topic: str, type_name: str, offered_qos, callback, de
     from .bag.msgdefs import message_class
     from .bag.qos import adapted_subscription_qos
 
-    qos = adapted_subscription_qos(list(offered_qos), depth=depth)
-    return node.create_subscription(message_class(type_name), topic, callback, qos, raw=True), qos
+    from uavtrack_msgs_py import endpoints
+
+    qos = adapted_subscription_qos(list(offered_qos), depth=depth)    # compatible by construction
+    return endpoints.subscription(node, message_class(type_name), topic, callback, qos, raw=True), qos
 
 
 def publishers_left(node, topic: str) -> int:

@@ -12,6 +12,10 @@ Node-specific sections of a params file (``/uav2/uav: ros__parameters: ...``) re
 one UAV only (the orchestrator's respawn uses them for ``resume_*``). The process
 exits when every UAV has finished; it exits 2 naming the parameter if ``uav_ids``
 is missing, repeats an id or names a UAV the scenario does not have.
+
+With ``use_sim_time``, the hosted nodes' clocks follow the container's one ``/clock``
+subscription instead of one each (``share_clock``): the same time in every node,
+with one callback per tick instead of one per UAV.
 """
 
 from __future__ import annotations
@@ -44,13 +48,29 @@ def hosted_ids(container: Node) -> list[int]:
     return ids
 
 
+def share_clock(container: Node, node: Node) -> bool:
+    """Drive ``node``'s ROS clock from ``container``'s time source (its ``/clock`` subscription) and drop
+    ``node``'s own, if both nodes have the same ``use_sim_time``; whether it did.
+
+    rclpy gives every node a time source of its own, with its own ``/clock`` subscription under sim time:
+    in a 32-UAV fleet, 32 subscriptions and 32 callbacks for every tick (``_time_source`` is rclpy's)."""
+    sim_time = container.get_parameter("use_sim_time").value
+    if node.get_parameter("use_sim_time").value != sim_time:
+        return False
+    node._time_source.detach_node()             # destroys its /clock subscription, if any
+    container._time_source.attach_clock(node.get_clock())
+    return True
+
+
 def fleet_nodes():
     container = Node(CONTAINER_NAME)
     yield container
     ids = hosted_ids(container)
     container.get_logger().info(f"hosting UAVs {ids} in one process")
     for uav_id in ids:
-        yield UavNode(namespace=f"/uav{uav_id}")
+        node = UavNode(namespace=f"/uav{uav_id}")
+        share_clock(container, node)
+        yield node
 
 
 def main(args=None) -> int:

@@ -45,7 +45,7 @@ import numpy as np
 from uavtrack_core.agents import UavAgent
 from uavtrack_core.uav import heading_vector
 from uavtrack_core.scenario import ScenarioError
-from uavtrack_msgs_py import conversions, diagnostics, qos, topics
+from uavtrack_msgs_py import conversions, diagnostics, endpoints, qos, topics
 from uavtrack_uav.failsafe import HOLD, step_heading
 from uavtrack_uav.faults import FaultInjector
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
@@ -99,11 +99,11 @@ class UavNode(Node):
         self.last_unmeasured: int | None = None
         self.reported_counts: dict | None = None
 
-        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
-        self.odom_pub = self.create_publisher(Odometry, topics.UAV_ODOM, qos.CONTROL)
-        self.meas_pub = self.create_publisher(Vector3Stamped, topics.UAV_MEASUREMENT, qos.CONTROL)
-        self.create_subscription(Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL)
-        self.create_subscription(QuaternionStamped, topics.UAV_CMD_HEADING, self.on_command, qos.CONTROL)
+        self.diag_pub = endpoints.publisher(self, DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
+        self.odom_pub = endpoints.publisher(self, Odometry, topics.UAV_ODOM, qos.CONTROL)
+        self.meas_pub = endpoints.publisher(self, Vector3Stamped, topics.UAV_MEASUREMENT, qos.CONTROL)
+        endpoints.subscription(self, Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL)
+        endpoints.subscription(self, QuaternionStamped, topics.UAV_CMD_HEADING, self.on_command, qos.CONTROL)
         self.reported_counts = self.counts(False)   # a flight status goes out only when a counter changes
         self.publish_odometry()
         self.get_logger().info(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 
 import numpy as np
 
@@ -103,3 +104,43 @@ def test_uav_groups_cover_the_team_in_near_equal_blocks():
             assert [i for g in groups for i in g] == list(range(n))
             assert max(map(len, groups)) - min(map(len, groups)) <= 1
     assert [default_uav_processes(n) for n in (1, 2, 4, 5, 32, 33, 64)] == [1, 2, 4, 1, 1, 2, 2]
+
+
+def test_a_fleet_has_one_clock_subscription_and_every_uav_node_follows_it(ros_env):
+    """Sim time: the container's /clock subscription drives every hosted node's clock (not one each)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock as ClockMsg
+
+    from uavtrack_msgs_py import conversions, qos
+    from uavtrack_uav.fleet import fleet_nodes
+
+    rclpy.init(args=["x", "--ros-args", "-p", "use_sim_time:=true", "-p", "uav_ids:=[1,2]"])
+    nodes = []
+    try:
+        nodes = list(fleet_nodes())
+        container, uavs = nodes[0], nodes[1:]
+        clock_subscriptions = {node.get_fully_qualified_name(): [s.topic_name for s in node.subscriptions]
+                               .count(topics.CLOCK) for node in nodes}
+        assert clock_subscriptions == {"/uav_fleet": 1, "/uav1/uav": 0, "/uav2/uav": 0}
+        # no rclpy default QoS event handlers on the UAV nodes' endpoints (uavtrack_msgs_py.endpoints)
+        assert all(not s.event_handlers for uav in uavs for s in uav.subscriptions)
+        assert all(not p.event_handlers for uav in uavs for p in uav.publishers if p.topic_name != "/parameter_events")
+        ticker = Node("ticker")
+        nodes.append(ticker)
+        pub = ticker.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK)
+        executor = SingleThreadedExecutor()
+        for node in nodes:
+            executor.add_node(node)
+        pub.publish(conversions.clock_message(7, 1.0))
+        deadline = time.monotonic() + 10.0
+        while container.get_clock().now().nanoseconds != 7_000_000_000 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert [uav.get_clock().now().nanoseconds for uav in uavs] == [7_000_000_000] * 2
+        executor.shutdown()
+    finally:
+        for node in reversed(nodes):
+            node.destroy_node()
+        rclpy.try_shutdown()
+
