@@ -39,21 +39,24 @@ def wait_for_acknowledgements(node, publishers, timeout_s: float) -> list[str]:
     return pending
 
 
-#: ``UAVTRACK_EXECUTOR``: ``single`` (default) SingleThreadedExecutor, ``events`` rclpy's EventsExecutor
-EXECUTORS = ("single", "events")
+#: ``UAVTRACK_EXECUTOR``: ``events`` (default) rclpy's EventsExecutor, ``single`` SingleThreadedExecutor
+EXECUTORS = ("events", "single")
+DEFAULT_EXECUTOR = "events"
 
 
 def make_executor(required: str | None = None):
-    """The nodes' executor: ``required`` if the node needs one kind, else ``UAVTRACK_EXECUTOR`` or ``single``.
+    """The nodes' executor: ``required`` if the node needs one kind, else ``UAVTRACK_EXECUTOR`` or
+    ``DEFAULT_EXECUTOR``.
 
     rclpy 7.1's experimental EventsExecutor dispatches from the middleware's events instead of
-    rebuilding a wait set on every wake-up, where SingleThreadedExecutor spends about half of the base's
-    and the UAVs' CPU (py-spy, 32 UAVs), and a lockstep loop runs 1.3-1.6x faster with it. It is not the
-    default: in 1 of 6 runs of the bare loop (9 processes) the graph never started, every process idle
-    in spin with the step-0 messages delivered but their callbacks never called (a lost event), and it
-    cannot call a callback that takes the message info, nor a raw one ("SystemError: null argument to
-    internal routine"). Its spin also needs a finite timeout (the infinite-deadline wait never returns)."""
-    kind = required or os.environ.get("UAVTRACK_EXECUTOR", "single")
+    rebuilding a wait set on every wake-up, where SingleThreadedExecutor spent about half of the fleet's
+    CPU (py-spy, 32 UAVs). It is the default for the sim and the UAV processes. It cannot call a
+    callback that takes the message info, nor a raw one ("SystemError: null argument to internal
+    routine"): the base (message info) asks for ``single``. Its spin needs a finite timeout (the
+    infinite-deadline wait never returns). An earlier session saw 1 bare-loop run in 6 never start with
+    every process (the base too) on it; the measurements and test runs behind this default are in the
+    README's fleet section."""
+    kind = required or os.environ.get("UAVTRACK_EXECUTOR", DEFAULT_EXECUTOR)
     if kind not in EXECUTORS:
         raise ScenarioError(f"UAVTRACK_EXECUTOR must be one of {', '.join(EXECUTORS)}, got {kind!r}", "UAVTRACK_EXECUTOR")
     if kind == "events":
@@ -97,7 +100,9 @@ def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor_kind: str 
                 executor.spin_until_future_complete(all_done, timeout_sec=1.0)
             code = int(all_done.result() or 0) if all_done.done() else 0
         else:
-            executor.spin()
+            forever = Future()
+            while rclpy.ok():
+                executor.spin_until_future_complete(forever, timeout_sec=1.0)
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         code = 2
