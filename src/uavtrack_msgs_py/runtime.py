@@ -39,9 +39,9 @@ def wait_for_acknowledgements(node, publishers, timeout_s: float) -> list[str]:
     return pending
 
 
-#: ``UAVTRACK_EXECUTOR``: ``events`` (default) rclpy's EventsExecutor, ``single`` SingleThreadedExecutor
-EXECUTORS = ("events", "single")
-DEFAULT_EXECUTOR = "events"
+#: ``UAVTRACK_EXECUTOR``: ``single`` (default) SingleThreadedExecutor, ``events`` rclpy's EventsExecutor
+EXECUTORS = ("single", "events")
+DEFAULT_EXECUTOR = "single"
 
 
 def make_executor(required: str | None = None):
@@ -49,13 +49,15 @@ def make_executor(required: str | None = None):
     ``DEFAULT_EXECUTOR``.
 
     rclpy 7.1's experimental EventsExecutor dispatches from the middleware's events instead of
-    rebuilding a wait set on every wake-up, where SingleThreadedExecutor spent about half of the fleet's
-    CPU (py-spy, 32 UAVs). It is the default for the sim and the UAV processes. It cannot call a
-    callback that takes the message info, nor a raw one ("SystemError: null argument to internal
-    routine"): the base (message info) asks for ``single``. Its spin needs a finite timeout (the
-    infinite-deadline wait never returns). An earlier session saw 1 bare-loop run in 6 never start with
-    every process (the base too) on it; the measurements and test runs behind this default are in the
-    README's fleet section."""
+    rebuilding a wait set on every wake-up. With it the sim and UAV processes need about half the CPU
+    per step (32 UAVs in one fleet: 25 against 41-57 ms), but it is not the default: under a load
+    average of 16-20, two of three ``tests/ros`` runs with it failed the tests that kill or cut off a
+    UAV process at step S (the run ended before the kill landed: no node died), which the run with
+    SingleThreadedExecutor in the same window did not (it failed others: the suite itself is not
+    reliable at that load). An earlier session saw 1 bare-loop run in 6 never start with every
+    process on it. It cannot call a callback that takes the message info, nor a raw one
+    ("SystemError: null argument to internal routine"): the base (message info) always asks for
+    ``single``. Its spin needs a finite timeout (the infinite-deadline wait never returns)."""
     kind = required or os.environ.get("UAVTRACK_EXECUTOR", DEFAULT_EXECUTOR)
     if kind not in EXECUTORS:
         raise ScenarioError(f"UAVTRACK_EXECUTOR must be one of {', '.join(EXECUTORS)}, got {kind!r}", "UAVTRACK_EXECUTOR")
