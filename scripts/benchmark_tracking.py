@@ -101,7 +101,8 @@ def main(argv=None) -> int:
     parser.add_argument("--json", type=Path, required=True)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                         help="worker processes (default: every core)")
-    parser.add_argument("--chunk", type=int, default=10, help="seeds flown together per task")
+    parser.add_argument("--chunk", type=int, default=50,
+                        help="seeds flown together per task (the search is stacked too: more is cheaper per seed)")
     parser.add_argument("--controllers", nargs="+", default=list(PAPER_CONTROLLERS),
                         help="controllers to fly (default: the five paper controllers; add osa-rh for the "
                              "receding-horizon one, compared seed by seed with osa)")

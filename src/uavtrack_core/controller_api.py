@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .uav import limit_heading
+from .uav import limit_heading, limit_headings
 
 
 @dataclass(frozen=True)
@@ -146,6 +146,36 @@ class GuardedController:
             flown[i], clamped = limit_heading(prev[i], headings[i], self.model.turn_limit)
             self.clamped += int(clamped)
         return Decision(flown, float(cost), int(evaluations))
+
+    @property
+    def stacks(self) -> bool:
+        """Whether the implementation plans for S filters in one call (``choose_many``, every UAV active)."""
+        return hasattr(self.implementation, "choose_many")
+
+    def choose_many(self, states, covariances, prev_positions, prev_headings, index: int | None = None) -> Decision:
+        """``choose`` for S stacked filters with every UAV active, by the implementation's
+        ``choose_many``: a Decision of arrays (S, N), (S,), (S,). Each filter's headings are
+        what ``choose`` gives it alone; a filter with non-finite headings holds its own."""
+        prev = np.array(prev_headings, dtype=float)
+        count = prev.shape[0]
+        self.steps += 1
+        label = self.steps if index is None else int(index)
+        try:
+            out = self.implementation.choose_many(_read_only(states), _read_only(covariances),
+                                                  _read_only(prev_positions), _read_only(prev))
+            headings = np.array(out.headings, dtype=float)
+        except Exception as exc:   # as in choose: record it, every UAV holds heading
+            self._fault(f"step {label}: choose_many raised {type(exc).__name__}: {exc}", prev)
+            return Decision(prev, np.full(count, np.nan), np.zeros(count, dtype=int))
+        cost = np.array(out.cost, dtype=float)
+        evaluations = np.array(out.evaluations, dtype=int)
+        bad = ~np.all(np.isfinite(headings), axis=1)
+        for i in np.flatnonzero(bad):
+            self._fault(f"step {label}: plan returned non-finite headings {headings[i].tolist()}", prev[i])
+            headings[i], cost[i], evaluations[i] = prev[i], np.nan, 0
+        flown, clamped = limit_headings(prev, headings, self.model.turn_limit)
+        self.clamped += int(np.count_nonzero(clamped & ~bad[:, None]))
+        return Decision(flown, cost, evaluations)
 
     def _fault(self, message: str, prev: np.ndarray) -> Decision:
         self.faults += 1

@@ -46,49 +46,72 @@ class SearchSettings:
     max_candidates: int = 20000
 
 
-def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.ndarray,
-                       settings: SearchSettings) -> tuple[np.ndarray, float, int]:
-    """Minimise ``problem`` over offsets in ``[-C, C]^N`` from ``start``; returns (offsets, cost, evaluations).
+def _first_max(values: np.ndarray) -> np.ndarray:
+    """``max`` over the last axis as Python's ``max`` of a sequence takes it (the first of equals; NaN not propagated)."""
+    best = values[..., 0]
+    for i in range(1, values.shape[-1]):
+        best = np.where(values[..., i] > best, values[..., i], best)
+    return best
 
-    The backtracking ladder is tried in order and stops at the first accepted step,
-    which is the step the batch form "first j with Armijo decrease" selects. The
-    loop works on Python floats (N is small; numpy calls cost about a microsecond each).
+
+def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.ndarray,
+                       settings: SearchSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Minimise each of the S stacked problems over offsets in ``[-C, C]^N`` from ``start`` (S, N);
+    returns offsets (S, N), costs (S,) and evaluation counts (S,).
+
+    Each iteration evaluates the whole backtracking ladder of every problem at once and takes the
+    first step with Armijo decrease, which is the step the sequential ladder stops at (the count
+    of evaluations is the sequential one's). The gradient there comes from the same evaluation.
+    A problem that has stopped keeps its iterate while the others go on: every operation is
+    element-wise over the problems, so each one's iterates are those it would have alone.
     """
     c = float(settings.turn_limit)
-    prev = [float(p) for p in np.asarray(previous, dtype=float)]
-    delta = [min(c, max(-c, float(d))) for d in np.asarray(start, dtype=float)]
-    cost, grad_arr = problem.cost_and_gradient(np.add(prev, delta))
-    grad = grad_arr.tolist()
-    evaluations = 1
+    previous = np.asarray(previous, dtype=float)
+    count = previous.shape[0]
+    rows = np.arange(count)
+    delta = np.minimum(c, np.maximum(-c, np.asarray(start, dtype=float)))
+    first = problem.evaluate((previous + delta)[:, None, :])
+    cost = first.cost[:, 0]
+    grad = first.gradient(np.zeros(count, dtype=int))
+    evaluations = np.ones(count, dtype=int)
     scale0 = 2.0 * c
-    ladder = [0.5 ** j for j in range(settings.max_backtracks + 1)]
-    for _ in range(settings.max_iterations):
-        steepest = max(abs(g) for g in grad)
-        if not math.isfinite(steepest) or steepest == 0.0:
-            break
-        direction = [g * (scale0 / steepest) for g in grad]
-        new = None
-        for factor in ladder:
-            trial = [min(c, max(-c, d - factor * u)) for d, u in zip(delta, direction)]
-            decrease = sum((d - t) * g for d, t, g in zip(delta, trial, grad))
-            if not decrease > 0.0:
-                continue
-            trial_cost = problem.cost_one([p + t for p, t in zip(prev, trial)])
-            evaluations += 1
-            if trial_cost <= cost - ARMIJO * decrease:
-                new = trial
+    ladder = np.array([0.5 ** j for j in range(settings.max_backtracks + 1)])[None, :, None]
+    going = np.ones(count, dtype=bool)
+    with np.errstate(all="ignore"):
+        for _ in range(settings.max_iterations):
+            steepest = _first_max(np.abs(grad))
+            going &= np.isfinite(steepest) & (steepest != 0.0)
+            if not going.any():
                 break
-        if new is None:
-            break
-        step = max(abs(t - d) for t, d in zip(new, delta))
-        delta = new
-        if step < settings.tolerance:
-            cost = trial_cost
-            break
-        cost, grad_arr = problem.cost_and_gradient(np.add(prev, delta))
-        grad = grad_arr.tolist()
-        evaluations += 1
-    return np.array(delta), float(cost), evaluations
+            direction = grad * (scale0 / steepest)[:, None]
+            trial = np.minimum(c, np.maximum(-c, delta[:, None, :] - ladder * direction[:, None, :]))   # (S, L, N)
+            decrease = _ordered_sum((delta[:, None, :] - trial) * grad[:, None, :])           # (S, L)
+            tried = decrease > 0.0
+            evaluation = problem.evaluate(previous[:, None, :] + trial)
+            accepted = tried & (evaluation.cost <= cost[:, None] - ARMIJO * decrease)
+            found = accepted.any(axis=1)
+            pick = np.argmax(accepted, axis=1)
+            ladder_index = np.arange(accepted.shape[1])[None, :]
+            evaluations += np.where(going, np.sum(tried & ((ladder_index <= pick[:, None]) | ~found[:, None]), axis=1), 0)
+            going &= found
+            new = trial[rows, pick]
+            step = _first_max(np.abs(new - delta))
+            delta = np.where(going[:, None], new, delta)
+            cost = np.where(going, evaluation.cost[rows, pick], cost)
+            going &= ~(step < settings.tolerance)
+            if not going.any():
+                break
+            grad = np.where(going[:, None], evaluation.gradient(pick), grad)
+            evaluations += going
+    return delta, cost, evaluations
+
+
+def _ordered_sum(terms: np.ndarray) -> np.ndarray:
+    """``sum`` over the last axis in index order, as Python's ``sum`` of the N terms."""
+    total = terms[..., 0]
+    for i in range(1, terms.shape[-1]):
+        total = total + terms[..., i]
+    return total
 
 
 def uses_full_grid(n_uavs: int, settings: SearchSettings) -> bool:
@@ -143,8 +166,8 @@ class Controller(HeadingController):
         return self.choose(step.state, step.covariance, step.positions, step.headings, active)
 
     def problem(self, state_pred, cov_pred, prev_positions, objective=None, variances=None) -> StepProblem:
-        """The step's optimisation problem (``objective`` defaults to this controller's; ``variances``,
-        ordered ``[tau_1..tau_M, f_1..f_M]``, to the model's for all N UAVs)."""
+        """The step's optimisation problem, one or stacked (``objective`` defaults to this controller's;
+        ``variances``, ordered ``[tau_1..tau_M, f_1..f_M]``, to the model's for all N UAVs)."""
         kind = objective or self.objective
         speed, dt, model_variances, transition, process_noise = self.problem_model
         return PROBLEMS[kind](state_pred, cov_pred, prev_positions, speed, dt,
@@ -155,38 +178,46 @@ class Controller(HeadingController):
         objective counts their measurements alone (a lost UAV adds none) and the others hold heading."""
         prev_headings = np.asarray(prev_headings, dtype=float)
         n_all = prev_headings.size
+        variances = None
         if active is not None and len(active) < n_all:
             active = np.asarray(active, dtype=int)
             headings = prev_headings.copy()
             if self.objective is None or active.size == 0:
                 return Decision(headings, float("nan"), 0)
-            variances = self.problem_model[2]
-            sub = self._choose(state_pred, cov_pred, np.asarray(prev_positions, dtype=float)[active],
-                               prev_headings[active], np.concatenate([variances[:n_all][active],
-                                                                      variances[n_all:][active]]))
-            headings[active] = sub.headings
-            return Decision(headings, sub.cost, sub.evaluations)
-        return self._choose(state_pred, cov_pred, prev_positions, prev_headings)
+            model_variances = self.problem_model[2]
+            variances = np.concatenate([model_variances[:n_all][active], model_variances[n_all:][active]])
+            sub = self.choose_many(np.asarray(state_pred, dtype=float)[None], np.asarray(cov_pred, dtype=float)[None],
+                                   np.asarray(prev_positions, dtype=float)[active][None], prev_headings[active][None],
+                                   variances)
+            headings[active] = sub.headings[0]
+            return Decision(headings, float(sub.cost[0]), int(sub.evaluations[0]))
+        many = self.choose_many(np.asarray(state_pred, dtype=float)[None], np.asarray(cov_pred, dtype=float)[None],
+                                np.asarray(prev_positions, dtype=float)[None], prev_headings[None])
+        return Decision(many.headings[0], float(many.cost[0]), int(many.evaluations[0]))
 
-    def _choose(self, state_pred, cov_pred, prev_positions, prev_headings, variances=None) -> Decision:
+    def choose_many(self, states, covariances, prev_positions, prev_headings, variances=None) -> Decision:
+        """``choose`` for S stacked filters (every UAV active): states (S, 4), covariances (S, 4, 4),
+        prev_positions (S, N, 2), prev_headings (S, N); a Decision of arrays (S, N), (S,), (S,).
+        Each filter's headings are those ``choose`` gives it alone."""
+        prev_headings = np.asarray(prev_headings, dtype=float)
+        count, n = prev_headings.shape
         if self.objective is None:
-            return Decision(prev_headings.copy(), float("nan"), 0)
-        problem = self.problem(state_pred, cov_pred, prev_positions, variances=variances)
+            return Decision(prev_headings.copy(), np.full(count, np.nan), np.zeros(count, dtype=int))
+        problem = self.problem(states, covariances, prev_positions, variances=variances)
         start = np.zeros_like(prev_headings)
         evaluations = 0
         if self.is_global:
-            n = prev_headings.size
             if n not in self._offsets:
                 c = self.settings.turn_limit
                 self._offsets[n] = (candidate_offsets(n, self.settings), np.linspace(-c, c, self.settings.grid_points))
             offsets, axis = self._offsets[n]
             if uses_full_grid(n, self.settings):
-                # separable per-UAV terms: the same costs as problem.cost(prev + offsets), to rounding
-                costs = problem.grid_costs(prev_headings, axis)
+                # separable per-UAV terms of B: the same values as evaluating prev + offsets
+                best = problem.grid_best(prev_headings, axis)
             else:
-                costs = problem.cost(prev_headings + offsets)
+                best = np.argmin(problem.costs(prev_headings[:, None, :] + offsets[None]), axis=1)
             evaluations += len(offsets)
-            start = offsets[int(np.argmin(costs))]
+            start = offsets[best]
         delta, cost, used = projected_gradient(problem, prev_headings, start, self.settings)
         headings = wrap_angle(prev_headings + delta)
         return Decision(headings, cost, evaluations + used)

@@ -26,7 +26,7 @@ from . import ekf, gating, metrics
 from .agents import TargetTruth, UavAgent, initial_estimate
 from .angles import yaw_through_quaternion
 from .controllers import make_controller
-from .uav import LIMIT_TOLERANCE, heading_vector
+from .uav import heading_vector, limit_headings
 
 
 @dataclass
@@ -64,20 +64,13 @@ def _yaw_round_trip(headings: np.ndarray) -> np.ndarray:
     return np.array([yaw_through_quaternion(h) for h in headings.ravel().tolist()]).reshape(headings.shape)
 
 
-def _limit(previous: np.ndarray, commanded: np.ndarray, turn_limit: float) -> np.ndarray:
-    """``uav.limit_heading`` element-wise (numpy's mod equals Python's float %)."""
-    two_pi = 2.0 * np.pi
-    delta = np.mod(commanded - previous + np.pi, two_pi) - np.pi
-    clamped = np.mod(previous + np.copysign(turn_limit, delta) + np.pi, two_pi) - np.pi
-    return np.where(np.abs(delta) <= turn_limit + LIMIT_TOLERANCE, commanded, clamped)
-
-
 def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, shadow: str | None = None,
                    shadow_seeds=()) -> SeedRuns:
     """Fly ``controller`` for every seed in ``seeds`` (``simulate`` per seed, stacked).
 
     ``shadow`` names a controller evaluated, without being flown, at every state of the
-    seeds in ``shadow_seeds`` (its objective in ``shadow_cost``), as ``simulate(shadow=...)``.
+    seeds in ``shadow_seeds`` (its objective in ``shadow_cost``), as ``simulate(shadow=...)``;
+    one that stacks is evaluated after the run, for all those states at once.
     """
     seeds = [int(s) for s in seeds]
     steps = scenario.steps if steps is None else int(steps)
@@ -87,7 +80,9 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
     speed, dt, step_length = scenario.uav_speed, scenario.dt, scenario.uav_speed * scenario.dt
     turn_limit = scenario.turn_limit
     gate = gating.gate_threshold(scenario.gate_probability)
-    choosers = [make_controller(controller, scenario) for _ in seeds]   # one per seed: a controller may keep state
+    chooser = make_controller(controller, scenario)
+    # a controller that cannot plan for the whole stack gets one instance per seed: it may keep state
+    choosers = None if chooser.stacks else [chooser] + [make_controller(controller, scenario) for _ in seeds[1:]]
     shadow_chooser = make_controller(shadow, scenario) if shadow else None
     shadow_rows = [i for i, s in enumerate(seeds) if s in set(int(x) for x in shadow_seeds)] if shadow else []
 
@@ -118,22 +113,35 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
     seen_heading = _yaw_round_trip(heading)
     commands = np.empty((count, n))
     search_seconds = np.empty(count)
+    shadow_inputs = []
     for k in range(1, steps + 1):
         started = time.perf_counter()
         state_pred, cov_pred = ekf.predict_many(state, cov, a, q)
-        for i in range(count):
+        if choosers is None:
             t0 = time.perf_counter()
-            decision = choosers[i].choose(state_pred[i], cov_pred[i], position[i], seen_heading[i], index=k)
-            search_seconds[i] = time.perf_counter() - t0
-            commands[i] = decision.headings
-            runs.cost[i, k] = decision.cost
+            decision = chooser.choose_many(state_pred, cov_pred, position, seen_heading, index=k)
+            search_seconds[:] = (time.perf_counter() - t0) / count
+            commands[:] = decision.headings
+            runs.cost[:, k] = decision.cost
+        else:
+            for i in range(count):
+                t0 = time.perf_counter()
+                decision = choosers[i].choose(state_pred[i], cov_pred[i], position[i], seen_heading[i], index=k)
+                search_seconds[i] = time.perf_counter() - t0
+                commands[i] = decision.headings
+                runs.cost[i, k] = decision.cost
         t_shadow = time.perf_counter()
-        for i in shadow_rows:
-            runs.shadow_cost[i, k] = shadow_chooser.choose(state_pred[i], cov_pred[i], position[i],
-                                                           seen_heading[i]).cost
+        if shadow_rows and shadow_chooser.stacks:
+            # it does not steer the run: evaluated for every recorded step at once, after the run
+            shadow_inputs.append((state_pred[shadow_rows], cov_pred[shadow_rows], position[shadow_rows],
+                                  seen_heading[shadow_rows]))
+        else:
+            for i in shadow_rows:
+                runs.shadow_cost[i, k] = shadow_chooser.choose(state_pred[i], cov_pred[i], position[i],
+                                                               seen_heading[i]).cost
         shadow_seconds = time.perf_counter() - t_shadow
         # the UAVs fly the commands as they arrive (through a quaternion) and measure the new truth
-        heading = _limit(heading, _yaw_round_trip(commands), turn_limit)
+        heading = limit_headings(heading, _yaw_round_trip(commands), turn_limit)[0]
         direction = heading_vector(heading)
         position = position + step_length * direction
         velocity = speed * direction
@@ -164,7 +172,18 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
         runs.step_seconds[:, k] = search_seconds + shared
         runs.estimate[:, k], runs.covariance[:, k] = state, cov
         runs.uav_positions[:, k], runs.uav_headings[:, k] = position, heading
+    if shadow_inputs:
+        runs.shadow_cost[shadow_rows, 1:] = _stacked_costs(shadow_chooser, shadow_inputs).T
     return runs
+
+
+def _stacked_costs(chooser, inputs, batch: int = 512) -> np.ndarray:
+    """``chooser.choose_many(...).cost`` of every step's inputs (T lists of R filters), (T, R), in batches."""
+    steps, rows = len(inputs), len(inputs[0][0])
+    stacked = [np.concatenate([step[j] for step in inputs]) for j in range(4)]   # step-major, (T * R, ...)
+    costs = np.concatenate([chooser.choose_many(*(a[start:start + batch] for a in stacked)).cost
+                            for start in range(0, steps * rows, batch)])
+    return costs.reshape(steps, rows)
 
 
 def _all_cholesky(cov: np.ndarray) -> bool:

@@ -40,6 +40,17 @@ def limit_heading(previous: float, commanded: float, turn_limit: float) -> tuple
     return _wrap(float(previous) + math.copysign(turn_limit, delta)), True
 
 
+def limit_headings(previous: np.ndarray, commanded: np.ndarray, turn_limit: float) -> tuple[np.ndarray, np.ndarray]:
+    """``limit_heading`` element-wise: the flown headings and where they were clamped (numpy's
+    ``mod`` is Python's float ``%``, so each entry equals ``limit_heading``'s)."""
+    previous = np.asarray(previous, dtype=float)
+    commanded = np.asarray(commanded, dtype=float)
+    delta = np.mod(commanded - previous + math.pi, _TWO_PI) - math.pi
+    clamped = ~(np.abs(delta) <= turn_limit + LIMIT_TOLERANCE)
+    wrapped = np.mod(previous + np.copysign(turn_limit, delta) + math.pi, _TWO_PI) - math.pi
+    return np.where(clamped, wrapped, commanded), clamped
+
+
 _TWO_PI = 2.0 * math.pi
 #: Rounding allowance of the turn limit [rad] (see ``limit_heading``).
 LIMIT_TOLERANCE = 1e-12

@@ -84,8 +84,9 @@ def test_separable_grid_equals_direct_evaluation(kind):
     axis = np.linspace(-C, C, controller.settings.grid_points)
     offsets = candidate_offsets(2, controller.settings)
     direct = problem.cost(previous + offsets)
-    np.testing.assert_allclose(problem.grid_costs(previous, axis), direct, rtol=1e-11)
-    np.testing.assert_allclose(problem.cost_of_information(problem.grid_information(previous, axis)), direct, rtol=1e-11)
+    # each UAV's term of B is added in the same order as in a direct evaluation: the same numbers
+    np.testing.assert_array_equal(problem.grid_costs(previous, axis), direct)
+    assert problem.grid_best(previous, axis)[0] == np.argmin(direct)
 
 
 @pytest.mark.parametrize("kind", ["osa", "mem"])
@@ -136,3 +137,23 @@ def test_planning_for_the_active_uavs_only():
         # every UAV active is the plain call
         np.testing.assert_array_equal(full.choose(target, cov, positions, previous, active=[0, 1, 2]).headings,
                                       full.choose(target, cov, positions, previous).headings)
+
+
+@pytest.mark.parametrize("name", ["osa", "mem", "osa-global", "mem-global", "none"])
+def test_stacked_choice_equals_each_choice_alone(name):
+    """``choose_many`` over S filters gives each the headings, cost and evaluation count of ``choose``
+    alone, wherever it sits in the stack (element-wise arithmetic only: no SIMD path depends on S)."""
+    rng = np.random.default_rng(11)
+    count = 9
+    states = np.column_stack([rng.uniform(-3000, 3000, (count, 2)), rng.uniform(-20, 20, (count, 2))])
+    covs = np.array([np.diag(rng.uniform(10, 400, 4)) for _ in range(count)])
+    positions = states[:, None, :2] + rng.uniform(-1500, 1500, (count, 2, 2))
+    previous = rng.uniform(-np.pi, np.pi, (count, 2))
+    controller = CONTROLLERS[name]
+    alone = [controller.choose(states[i], covs[i], positions[i], previous[i]) for i in range(count)]
+    for order in (np.arange(count), rng.permutation(count), np.arange(count)[::-1][:5]):
+        many = controller.choose_many(states[order], covs[order], positions[order], previous[order])
+        for row, i in enumerate(order):
+            np.testing.assert_array_equal(many.headings[row], alone[i].headings)
+            assert many.cost[row] == alone[i].cost or (np.isnan(many.cost[row]) and np.isnan(alone[i].cost))
+            assert many.evaluations[row] == alone[i].evaluations

@@ -206,13 +206,15 @@ def test_objective_gradients(kind, geometry, headings, seed):
     # the cost is the paper's objective, computed the textbook way
     reference = _textbook_cost(kind, state, cov, rx_prev, headings)
     assert abs(cost - reference) <= _rounding_bound(kind, problem, headings, cost, textbook=True)
-    # scalar kernel, batched numpy kernel and the batch cost agree to rounding, which grows with cond(B)
-    batch_cost, batch_grad = problem.evaluate(headings[None, :])
-    tolerance = _rounding_bound(kind, problem, headings, cost)
-    for other in (batch_cost[0], problem.cost(headings[None, :])[0], problem.cost_one(headings)):
-        assert abs(other - cost) <= tolerance, (other, cost, tolerance)
-    gscale = np.max(np.abs(grad)) + 1e-12 * (1 + abs(cost))
-    np.testing.assert_allclose(batch_grad[0], grad, rtol=1e-8, atol=1e-9 * gscale)
+    # one kernel: the same numbers alone, among other candidates, and in a stack of problems
+    assert problem.cost_one(headings) == cost
+    others = np.stack([headings + 0.1, headings, headings - 0.2])
+    assert problem.cost(others)[1] == cost
+    stack = PROBLEMS[kind](np.stack([state + 5.0, state]), np.stack([cov, cov]), np.stack([rx_prev, rx_prev]),
+                           SPEED, DT, VARIANCES, transition_matrix(DT), Q)
+    evaluation = stack.evaluate(np.stack([others, others]))
+    assert evaluation.cost[1, 1] == cost
+    np.testing.assert_array_equal(evaluation.gradient(np.array([0, 1]))[1], grad)
 
     # five-point stencil (truncation O(eps^4)); the cost's own rounding grows with cond(B)
     eps = 1e-4 * min(1.0, r / (SPEED * DT))

@@ -66,3 +66,16 @@ def test_benchmark_per_seed_results_do_not_depend_on_workers(tmp_path):
             assert one["controllers"][name][key] == two["controllers"][name][key]
     assert one["gradient_vs_global"] == two["gradient_vs_global"]
     assert two["controller_steps"] == 5 * 3 * 25 and two["controller_steps_per_s"] > 0
+
+
+@pytest.mark.parametrize("controller", ["osa", "mem", "osa-global", "mem-global"])
+def test_a_seed_does_not_depend_on_its_stack(controller):
+    """Seed 5 alone, first of 7 and last of 7: the same numbers (the search is stacked too)."""
+    scenario = load_scenario()
+    alone = simulate_seeds(scenario, controller, [5], steps=30)
+    first = simulate_seeds(scenario, controller, [5, 1, 2, 3, 4, 6, 8], steps=30)
+    last = simulate_seeds(scenario, controller, [9, 1, 2, 3, 4, 6, 5], steps=30)
+    for runs, i in ((first, 0), (last, 6)):
+        np.testing.assert_array_equal(runs.estimate[i], alone.estimate[0])
+        np.testing.assert_array_equal(runs.uav_headings[i], alone.uav_headings[0])
+        np.testing.assert_array_equal(runs.cost[i], alone.cost[0])
