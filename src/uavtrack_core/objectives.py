@@ -27,6 +27,7 @@ Cholesky kernel (``_cholesky``, ``_inverse``: ``B = L L^T``, ``B^-1 = L^-T L^-1`
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -61,8 +62,8 @@ def _cholesky(b):
     return l00, l10, l20, l30, l11, l21, l31, l22, l32, l33
 
 
-def _inverse(factor) -> tuple:
-    """Upper triangle of ``B^-1 = L^-T L^-1`` (10 arrays, ``_UPPER`` order) from ``_cholesky``."""
+def _inverse(factor) -> np.ndarray:
+    """Upper triangle of ``B^-1 = L^-T L^-1`` (stacked on axis 0, ``_UPPER`` order) from ``_cholesky``."""
     l00, l10, l20, l30, l11, l21, l31, l22, l32, l33 = factor
     m00 = 1.0 / l00
     m11 = 1.0 / l11
@@ -74,16 +75,18 @@ def _inverse(factor) -> tuple:
     m32 = -l32 * m22 * m33
     m31 = -(l31 * m11 + l32 * m21) * m33
     m30 = -(l30 * m00 + l31 * m10 + l32 * m20) * m33
-    return (m00 * m00 + m10 * m10 + m20 * m20 + m30 * m30,
-            m11 * m10 + m21 * m20 + m31 * m30,
-            m22 * m20 + m32 * m30,
-            m33 * m30,
-            m11 * m11 + m21 * m21 + m31 * m31,
-            m22 * m21 + m32 * m31,
-            m33 * m31,
-            m22 * m22 + m32 * m32,
-            m33 * m32,
-            m33 * m33)
+    inv = np.empty((10,) + np.shape(m33))
+    inv[0] = m00 * m00 + m10 * m10 + m20 * m20 + m30 * m30
+    inv[1] = m11 * m10 + m21 * m20 + m31 * m30
+    inv[2] = m22 * m20 + m32 * m30
+    inv[3] = m33 * m30
+    inv[4] = m11 * m11 + m21 * m21 + m31 * m31
+    inv[5] = m22 * m21 + m32 * m31
+    inv[6] = m33 * m31
+    inv[7] = m22 * m22 + m32 * m32
+    inv[8] = m33 * m32
+    inv[9] = m33 * m33
+    return inv
 
 
 def _log(x: np.ndarray) -> np.ndarray:
@@ -100,17 +103,20 @@ def _log(x: np.ndarray) -> np.ndarray:
 _ENTRY = np.empty((4, 4), dtype=int)
 for _e, (_i, _j) in enumerate(_UPPER):
     _ENTRY[_i, _j] = _ENTRY[_j, _i] = _e
-_UPPER_FLAT = np.array([4 * i + j for i, j in _UPPER])
+
+
+_MIRROR = np.array([4 * min(i, j) + max(i, j) for i in range(4) for j in range(4)])
+
+
+def _upper_mirrored(a: np.ndarray) -> np.ndarray:
+    """(..., 4, 4) with the upper triangle of ``a`` mirrored below it (a rounded product is not exactly symmetric)."""
+    return a.reshape(a.shape[:-2] + (16,))[..., _MIRROR].reshape(a.shape)
 
 
 def _full(upper: np.ndarray) -> np.ndarray:
     """Symmetric (..., 4, 4) from an upper triangle stacked on axis 0."""
-    return np.ascontiguousarray(np.moveaxis(upper[_ENTRY], (0, 1), (-2, -1)))
-
-
-def _upper_of(full: np.ndarray) -> np.ndarray:
-    """The upper triangle (10, ...) of symmetric (..., 4, 4)."""
-    return np.moveaxis(full.reshape(full.shape[:-2] + (16,))[..., _UPPER_FLAT], -1, 0)
+    gathered = upper[_ENTRY]
+    return np.ascontiguousarray(gathered.transpose(tuple(range(2, gathered.ndim)) + (0, 1)))
 
 
 def _sequential_sum(terms):
@@ -163,15 +169,15 @@ class Evaluation:
         self.geometry = geometry          # (14, S, K, N): c, s, 1/r, e, s-vector, s.e, q_i, g, q
         self.information = information    # (10, S, K)
         self.cost = cost                  # (S, K)
-        self.extra = extra                # objective-specific: 10 arrays (S, K)
+        self.extra = extra                # objective-specific: (10, S, K), or 10 arrays (S, K)
 
     def gradient(self, pick=None) -> np.ndarray:
         """Gradients (S, N) at candidate ``pick[s]`` of each problem s (default: all of them, (S, K, N))."""
         if pick is None:
-            return self.problem._gradient(self.geometry, self.problem._z(np.stack(self.extra)))
+            return self.problem._gradient(self.geometry, self.problem._z(np.asarray(self.extra)))
         rows = np.arange(self.cost.shape[0])
         geometry = self.geometry[:, rows, pick][:, :, None, :]
-        z = self.problem._z(np.stack([x[rows, pick] for x in self.extra])[:, :, None])
+        z = self.problem._z(np.asarray(self.extra)[:, rows, pick][:, :, None])
         return self.problem._gradient(geometry, z)[:, 0, :]
 
 
@@ -229,19 +235,25 @@ class StepProblem:
         e0x, e0y, q0x, q0y, vx, vy = self._target
         d0x, d0y = self._d0
         step, speed = self.step_length, self.speed
-        c = np.cos(headings)
-        s = np.sin(headings)
+        out = np.empty((14,) + np.broadcast_shapes(headings.shape, d0x.shape))
+        c, s, ir, ex, ey, sx, sy, se, qix, qiy, gx, gy, qx, qy = out
+        np.cos(headings, out=c)
+        np.sin(headings, out=s)
         dx = d0x - step * c
         dy = d0y - step * s
-        ir = 1.0 / np.sqrt(dx * dx + dy * dy)
-        ex = dx * ir
-        ey = dy * ir
-        sx = vx - speed * c
-        sy = vy - speed * s
-        se = sx * ex + sy * ey
-        qix = (sx - se * ex) * ir
-        qiy = (sy - se * ey) * ir
-        return np.stack((c, s, ir, ex, ey, sx, sy, se, qix, qiy, e0x + ex, e0y + ey, q0x + qix, q0y + qiy))
+        np.divide(1.0, np.sqrt(dx * dx + dy * dy), out=ir)
+        np.multiply(dx, ir, out=ex)
+        np.multiply(dy, ir, out=ey)
+        np.subtract(vx, speed * c, out=sx)
+        np.subtract(vy, speed * s, out=sy)
+        np.add(sx * ex, sy * ey, out=se)
+        np.multiply(sx - se * ex, ir, out=qix)
+        np.multiply(sy - se * ey, ir, out=qiy)
+        np.add(e0x, ex, out=gx)
+        np.add(e0y, ey, out=gy)
+        np.add(q0x, qix, out=qx)
+        np.add(q0y, qiy, out=qy)
+        return out
 
     def _information_of(self, geometry) -> np.ndarray:
         """Upper triangle of B (10, S, K) from each UAV's terms, added in UAV order."""
@@ -282,9 +294,31 @@ class StepProblem:
             total = total + terms[..., i].reshape(shape)
         return total.reshape(10, self.count, -1)
 
-    def grid_best(self, previous, axis_offsets) -> np.ndarray:
-        """Index (S,) of each problem's best point of its full grid (``grid_information``'s order)."""
-        return np.argmin(self._rank_of(self.grid_information(previous, axis_offsets)), axis=1)
+    def grid_best(self, previous, axis_offsets, block: int = 8192) -> np.ndarray:
+        """Index (S,) of each problem's best point of its full grid (``grid_information``'s order),
+        a few problems at a time (about ``block`` grid points: the arrays stay in cache)."""
+        previous = np.asarray(previous, dtype=float).reshape(self.count, self.n)
+        size = max(1, block // np.asarray(axis_offsets).size ** self.n)
+        return np.concatenate([np.argmin(part._rank_of(part.grid_information(previous[rows], axis_offsets)), axis=1)
+                               for part, rows in self._parts(size)])
+
+    def _parts(self, size: int):
+        """``(problem, rows)`` for consecutive runs of at most ``size`` of the stacked problems."""
+        if self.count <= size:
+            yield self, slice(None)
+            return
+        for start in range(0, self.count, size):
+            rows = slice(start, start + size)
+            part = copy.copy(self)
+            part._target = tuple(a[rows] for a in self._target)
+            part._d0 = tuple(a[rows] for a in self._d0)
+            part._info = self._info[:, rows]
+            part.count = len(range(*rows.indices(self.count)))
+            self._slice_more(part, rows)
+            yield part, rows
+
+    def _slice_more(self, part, rows):
+        """Per-problem attributes of a subclass, for ``_parts``."""
 
     # --- objective-specific -----------------------------------------------------------------
     def _cost_of(self, b):
@@ -296,7 +330,7 @@ class StepProblem:
         return self._cost_of(b)[0]
 
     def _z(self, extra) -> np.ndarray:
-        """Upper triangle of Z in ``dJ = -tr(Z dB)``, (10, S, K)."""
+        """Z in ``dJ = -tr(Z dB)``, (S, K, 4, 4)."""
         raise NotImplementedError
 
     def _gradient(self, geometry, z) -> np.ndarray:
@@ -304,7 +338,7 @@ class StepProblem:
         ``d' = -dp_i/dpsi = V dt (s, -c)``, ``s' = -du_i/dpsi = V (s, -c)``: ``r' = e.d'``,
         ``e' = (d' - e r')/r``, ``q_i' = (s' - (s'.e + s.e') e - (s.e) e')/r - q_i r'/r``."""
         c, s, ir, ex, ey, sx, sy, se, qix, qiy, gx, gy, qx, qy = geometry
-        z00, z01, z02, z03, z11, z12, z13, z22, z23, z33 = z[..., None]
+        z = np.moveaxis(z, (-2, -1), (0, 1))[..., None]           # Z[a][b]: (S, K, 1)
         step, speed = self.step_length, self.speed
         ddx = step * s
         ddy = -step * c
@@ -318,12 +352,9 @@ class StepProblem:
         dqx = (dsx - dse * ex - se * dex) * ir - qix * dr_r
         dqy = (dsy - dse * ey - se * dey) * ir - qiy * dr_r
         # delay row h = (gx, gy, 0, 0), Doppler row h = (qx, qy, gx, gy)
-        delay = dex * (z00 * gx + z01 * gy) + dey * (z01 * gx + z11 * gy)
-        zh0 = z00 * qx + z01 * qy + z02 * gx + z03 * gy
-        zh1 = z01 * qx + z11 * qy + z12 * gx + z13 * gy
-        zh2 = z02 * qx + z12 * qy + z22 * gx + z23 * gy
-        zh3 = z03 * qx + z13 * qy + z23 * gx + z33 * gy
-        doppler = dqx * zh0 + dqy * zh1 + dex * zh2 + dey * zh3
+        delay = dex * (z[0, 0] * gx + z[0, 1] * gy) + dey * (z[0, 1] * gx + z[1, 1] * gy)
+        zh = z[:, 0] * qx + z[:, 1] * qy + z[:, 2] * gx + z[:, 3] * gy       # Z h, (4, S, K, N)
+        doppler = dqx * zh[0] + dqy * zh[1] + dex * zh[2] + dey * zh[3]
         return -2.0 * (self.w_delay * delay + self.w_doppler * doppler)
 
     # --- one problem (S = 1) ------------------------------------------------------------------
@@ -371,7 +402,7 @@ class OneStepAheadProblem(StepProblem):
 
     def _z(self, extra):
         b_inv = _full(extra)
-        return _upper_of(b_inv @ self.ata @ b_inv)             # Z = B^-1 A^T A B^-1
+        return _upper_mirrored(b_inv @ self.ata @ b_inv)        # Z = B^-1 A^T A B^-1
 
 
 class EntropyProblem(StepProblem):
@@ -382,6 +413,9 @@ class EntropyProblem(StepProblem):
     def _setup(self):
         # log det P- = -log det P-^-1, from the Cholesky diagonal of the information
         self.log_offset = (-self._log_det(self._info) + self.log_det_r)[:, 0]   # (S,)
+
+    def _slice_more(self, part, rows):
+        part.log_offset = self.log_offset[rows]
 
     @staticmethod
     def _diagonal_product(factor):
@@ -399,7 +433,7 @@ class EntropyProblem(StepProblem):
         return -self._diagonal_product(_cholesky(b))
 
     def _z(self, extra):
-        return np.stack(_inverse(extra))                         # B^-1
+        return _full(_inverse(extra))                            # B^-1
 
     def innovation_covariance(self, headings) -> np.ndarray:
         """``S = H P- H^T + R`` for headings (N,) of the one problem (the textbook form, for checks)."""
