@@ -68,7 +68,6 @@ def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.nda
     c = float(settings.turn_limit)
     previous = np.asarray(previous, dtype=float)
     count = previous.shape[0]
-    rows = np.arange(count)
     delta = np.minimum(c, np.maximum(-c, np.asarray(start, dtype=float)))
     first = problem.evaluate((previous + delta)[:, None, :])
     cost = first.cost[:, 0]
@@ -76,34 +75,53 @@ def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.nda
     evaluations = np.ones(count, dtype=int)
     scale0 = 2.0 * c
     ladder = np.array([0.5 ** j for j in range(settings.max_backtracks + 1)])[None, :, None]
-    going = np.ones(count, dtype=bool)
+    ladder_index = np.arange(ladder.shape[1])[None, :]
+    # the problems still going, compacted: their rows of the full arrays are ``rows``
+    rows = np.arange(count)
+    out_delta, out_cost, out_evaluations = delta.copy(), cost.copy(), evaluations.copy()
+    part, prev = problem, previous
+
+    def settle(keep):
+        """Record the problems that stop (``~keep``) and drop them from the compacted set."""
+        nonlocal rows, part, prev, delta, cost, grad, evaluations
+        done = rows[~keep]
+        out_delta[done], out_cost[done], out_evaluations[done] = delta[~keep], cost[~keep], evaluations[~keep]
+        rows, prev, delta, cost, grad, evaluations = (a[keep] for a in (rows, prev, delta, cost, grad, evaluations))
+        part = part.subset(keep)
+
     with np.errstate(all="ignore"):
         for _ in range(settings.max_iterations):
             steepest = _first_max(np.abs(grad))
-            going &= np.isfinite(steepest) & (steepest != 0.0)
-            if not going.any():
+            keep = np.isfinite(steepest) & (steepest != 0.0)
+            if not keep.all():
+                settle(keep)
+                steepest = steepest[keep]
+            if rows.size == 0:
                 break
             direction = grad * (scale0 / steepest)[:, None]
             trial = np.minimum(c, np.maximum(-c, delta[:, None, :] - ladder * direction[:, None, :]))   # (S, L, N)
             decrease = _ordered_sum((delta[:, None, :] - trial) * grad[:, None, :])           # (S, L)
             tried = decrease > 0.0
-            evaluation = problem.evaluate(previous[:, None, :] + trial)
+            evaluation = part.evaluate(prev[:, None, :] + trial)
             accepted = tried & (evaluation.cost <= cost[:, None] - ARMIJO * decrease)
             found = accepted.any(axis=1)
             pick = np.argmax(accepted, axis=1)
-            ladder_index = np.arange(accepted.shape[1])[None, :]
-            evaluations += np.where(going, np.sum(tried & ((ladder_index <= pick[:, None]) | ~found[:, None]), axis=1), 0)
-            going &= found
-            new = trial[rows, pick]
+            evaluations += np.sum(tried & ((ladder_index <= pick[:, None]) | ~found[:, None]), axis=1)
+            at = np.arange(rows.size)
+            new = trial[at, pick]
             step = _first_max(np.abs(new - delta))
-            delta = np.where(going[:, None], new, delta)
-            cost = np.where(going, evaluation.cost[rows, pick], cost)
-            going &= ~(step < settings.tolerance)
-            if not going.any():
+            delta = np.where(found[:, None], new, delta)
+            cost = np.where(found, evaluation.cost[at, pick], cost)
+            keep = found & ~(step < settings.tolerance)
+            if keep.any():
+                grad = evaluation.gradient(pick)        # rows that stop here are dropped below
+                evaluations += keep
+            if not keep.all():
+                settle(keep)
+            if rows.size == 0:
                 break
-            grad = np.where(going[:, None], evaluation.gradient(pick), grad)
-            evaluations += going
-    return delta, cost, evaluations
+        out_delta[rows], out_cost[rows], out_evaluations[rows] = delta, cost, evaluations
+    return out_delta, out_cost, out_evaluations
 
 
 def _ordered_sum(terms: np.ndarray) -> np.ndarray:

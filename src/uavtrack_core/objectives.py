@@ -309,16 +309,21 @@ class StepProblem:
             return
         for start in range(0, self.count, size):
             rows = slice(start, start + size)
-            part = copy.copy(self)
-            part._target = tuple(a[rows] for a in self._target)
-            part._d0 = tuple(a[rows] for a in self._d0)
-            part._info = self._info[:, rows]
-            part.count = len(range(*rows.indices(self.count)))
-            self._slice_more(part, rows)
-            yield part, rows
+            yield self.subset(rows), rows
 
-    def _slice_more(self, part, rows):
-        """Per-problem attributes of a subclass, for ``_parts``."""
+    def subset(self, rows) -> "StepProblem":
+        """The stack of the problems ``rows`` (a slice, indices or a boolean mask) of this one."""
+        part = copy.copy(self)
+        part._target = tuple(a[rows] for a in self._target)
+        part._d0 = tuple(a[rows] for a in self._d0)
+        part._info = self._info[:, rows]
+        part.count = part._info.shape[1]
+        part.stacked = True
+        self._subset_more(part, rows)
+        return part
+
+    def _subset_more(self, part, rows):
+        """Per-problem attributes of a subclass, for ``subset``."""
 
     # --- objective-specific -----------------------------------------------------------------
     def _cost_of(self, b):
@@ -414,7 +419,7 @@ class EntropyProblem(StepProblem):
         # log det P- = -log det P-^-1, from the Cholesky diagonal of the information
         self.log_offset = (-self._log_det(self._info) + self.log_det_r)[:, 0]   # (S,)
 
-    def _slice_more(self, part, rows):
+    def _subset_more(self, part, rows):
         part.log_offset = self.log_offset[rows]
 
     @staticmethod
