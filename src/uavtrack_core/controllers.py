@@ -16,8 +16,12 @@ name, ``package.module:Class``, or the name of an entry point in group ``uavtrac
   ``global_search.grid_points`` offsets per UAV (a scrambled Sobol set of the largest power of two within
   ``global_search.max_candidates`` points when the grid would be larger), then the
   same gradient search from it. It tells how far the local search falls short.
-  The full grid's costs come from per-UAV terms of the information matrix
-  (``StepProblem.grid_costs``), which is exact and makes the grid cheap.
+  The full grid's B comes from per-UAV terms of the information matrix, added in the
+  order of a direct evaluation (``StepProblem.grid_best``): exact, and the grid is cheap.
+
+``Controller.choose_many`` plans for S filters at once (the Monte-Carlo seeds): the search
+runs on the stacked problems (``objectives.StepProblem``) with a mask of those still going,
+so each filter's headings are those ``choose`` (which is ``choose_many`` at S = 1) gives it.
   Default 21 points (3 degrees apart at C = 30 degrees): see paper_scenario.yaml for
   the measured trade against 41 and 81 points.
 """

@@ -1,18 +1,20 @@
 """Monte-Carlo runs of many seeds at once: ``simulate`` for a stack of S seeds in lockstep.
 
 Each step does, for all seeds together, what is the same arithmetic for every seed: the
-EKF predict and update (``ekf.predict_many``/``update_many``), the NIS gate
-(``gating.pair_nis_many``), the UAVs' flight and clean measurements, and afterwards the
-metrics (``metrics.pcrlb_many``). What differs from seed to seed in its control flow runs
-per seed: the controller's search (its iteration count depends on the data), a gated or
-repaired update. The truth and the measurement noise do not depend on the controller and
-are drawn up front, from the same streams and in the same order as ``simulate``.
+EKF predict and update (``ekf.predict_many``/``update_many``), the controller's search
+(``Controller.choose_many``: the projected-gradient search with a per-seed mask for the seeds
+still going, and the global grid), the NIS gate (``gating.pair_nis_many``), the UAVs' flight
+and clean measurements, and afterwards the metrics (``metrics.pcrlb_many``). What differs from
+seed to seed in its control flow runs per seed: a gated or repaired update, and a controller
+without ``choose_many`` (``osa-rh``, user controllers: one instance per seed, as they may keep
+state). The truth and the measurement noise do not depend on the controller and are drawn up
+front, from the same streams and in the same order as ``simulate``.
 
 Every stacked operation is element-wise or a per-slice matmul/solve, and the Tracker uses
-the same functions for its one filter, so each seed's numbers equal
-``simulate(scenario, controller, seed)`` bit for bit, whatever the other seeds in the stack
-(tests/core/test_montecarlo.py). ``step_seconds`` of a seed is its own search time plus
-its 1/S share of the stacked work.
+the same functions for its one filter (the controller's ``choose`` is ``choose_many`` at
+S = 1), so each seed's numbers equal ``simulate(scenario, controller, seed)`` bit for bit,
+whatever the other seeds in the stack (tests/core/test_montecarlo.py). ``step_seconds`` of a
+seed is its 1/S share of the step (its own search time for a per-seed controller).
 """
 
 from __future__ import annotations
@@ -64,6 +66,31 @@ def _yaw_round_trip(headings: np.ndarray) -> np.ndarray:
     return np.array([yaw_through_quaternion(h) for h in headings.ravel().tolist()]).reshape(headings.shape)
 
 
+_DRAWS: dict = {}
+
+
+def _draws(scenario, seed: int, steps: int):
+    """A seed's truth (T+1, 4) and measurement noise (T+1, N, 2), as ``simulate`` draws them. Kept for
+    the other controllers flown on the same seeds in this process (they do not depend on the controller)."""
+    key = (id(scenario), seed, steps)
+    found = _DRAWS.get(key)
+    if found is not None and found[0] is scenario:
+        return found[1]
+    truth = np.empty((steps + 1, 4))
+    noise = np.empty((steps + 1, scenario.n_uavs, 2))
+    target = TargetTruth(scenario, seed)
+    truth[0] = target.state
+    for k in range(1, steps + 1):
+        truth[k] = target.step()
+    for j in range(scenario.n_uavs):
+        agent = UavAgent(scenario, j, seed)
+        noise[1:, j] = agent.noise_std * agent.rng.standard_normal((steps, 2))
+    if len(_DRAWS) > 256:
+        _DRAWS.clear()
+    _DRAWS[key] = (scenario, (truth, noise))
+    return truth, noise
+
+
 def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, shadow: str | None = None,
                    shadow_seeds=()) -> SeedRuns:
     """Fly ``controller`` for every seed in ``seeds`` (``simulate`` per seed, stacked).
@@ -90,13 +117,7 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
     truth = np.empty((count, steps + 1, 4))
     noise = np.empty((count, steps + 1, n, 2))
     for i, seed in enumerate(seeds):
-        target = TargetTruth(scenario, seed)
-        truth[i, 0] = target.state
-        for k in range(1, steps + 1):
-            truth[i, k] = target.step()
-        for j in range(n):
-            agent = UavAgent(scenario, j, seed)
-            noise[i, 1:, j] = agent.noise_std * agent.rng.standard_normal((steps, 2))
+        truth[i], noise[i] = _draws(scenario, seed, steps)
 
     runs = SeedRuns(controller, seeds, truth, np.empty((count, steps + 1, 4)), np.empty((count, steps + 1, 4, 4)),
                     np.empty((count, steps + 1, n, 2)), np.empty((count, steps + 1, n)),
