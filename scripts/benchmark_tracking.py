@@ -4,10 +4,12 @@
     benchmark_tracking.py --seeds N --steps T --json OUT [--workers W] [--chunk C] [--plots DIR] [--shadow-seeds S]
 
 The runs are ``montecarlo.simulate_seeds`` tasks of one controller and C seeds each
-(the seeds flown in lockstep, the filter and flight arithmetic stacked), spread over W
-worker processes (default: every core). Each seed's numbers equal ``simulate`` of that
-seed bit for bit, so they do not depend on W or C. ``controller_steps_per_s`` is
-(controllers x seeds x steps) / wall time, to compare machines. Per controller: ``rmse_mean`` (time average over k = 1..T of the RMSE over seeds),
+(the seeds flown in lockstep, the filter, flight and controller search stacked; default C = 50:
+a larger stack costs less per seed), spread over W worker processes (default: every core).
+Each seed's numbers equal ``simulate`` of that seed bit for bit, so they do not depend on W
+or C. ``controller_steps_per_s`` is (controllers x seeds x steps) / wall time, to compare
+machines; ``cpu_s`` (and ``cpu_s_per_controller``) the tasks' CPU time, which a shared
+machine's load does not inflate as much as the wall time. Per controller: ``rmse_mean`` (time average over k = 1..T of the RMSE over seeds),
 ``nees_mean``, ``pcrlb_mean`` (time average of ``sqrt(mean over seeds of tr([J_k^-1]_pos))``),
 ``diverged_fraction``, ``final100_rmse`` (RMSE over the last 100 steps) and the
 base's per-step compute (``Run.step_seconds``) median and 99th percentile.
@@ -54,12 +56,13 @@ def _init(scenario_path):
 def _task(args):
     """One controller over a chunk of seeds: [(seed, RunMetrics, (cost, shadow cost) or None)]."""
     controller, seeds, steps, shadow, shadow_seeds = args
+    started = time.process_time()
     runs = simulate_seeds(_SCENARIO, controller, seeds, steps=steps, shadow=shadow, shadow_seeds=shadow_seeds)
     out = []
     for i, run_metrics in enumerate(runs.run_metrics(_SCENARIO)):
         pair = (runs.cost[i, 1:].copy(), runs.shadow_cost[i, 1:].copy()) if seeds[i] in shadow_seeds else None
         out.append((controller, seeds[i], run_metrics, pair))
-    return out
+    return out, time.process_time() - started
 
 
 def _finite(value):
@@ -138,8 +141,10 @@ def main(argv=None) -> int:
     else:
         pool = ProcessPoolExecutor(max_workers=args.workers, initializer=_init, initargs=(args.scenario,))
         outputs = pool.map(_task, tasks)
+    cpu = {c: 0.0 for c in CONTROLLERS}
     try:
-        for chunk in outputs:
+        for chunk, seconds in outputs:
+            cpu[chunk[0][0]] += seconds
             for controller, seed, run_metrics, pair in chunk:
                 results[controller].append(run_metrics)
                 if pair is not None:
@@ -165,6 +170,9 @@ def main(argv=None) -> int:
         "cpu_count": os.cpu_count(),
         "controller_steps": len(CONTROLLERS) * args.seeds * args.steps,
         "controller_steps_per_s": len(CONTROLLERS) * args.seeds * args.steps / wall,
+        # CPU seconds of the tasks (process time: what a loaded machine's wall time hides), total and per controller
+        "cpu_s": round(sum(cpu.values()), 3),
+        "cpu_s_per_controller": {c: round(v, 3) for c, v in cpu.items()},
         "controllers": {c: {k: summaries[c][k] for k in keys} for c in CONTROLLERS},
         # sqrt(mean over k = 1..T of ||e_k||^2) of each seed, seeds 0..N-1: for paired comparisons
         "per_seed_rmse": {c: [float(np.sqrt(np.mean(m.squared_error[1:])))
@@ -209,7 +217,7 @@ def main(argv=None) -> int:
 
     header = f"{'controller':<11} {'rmse':>9} {'pcrlb':>8} {'rmse/crlb':>9} {'nees':>9} {'div':>5} {'last100':>9} {'ms med':>7} {'ms p99':>7}"
     print(f"{args.seeds} seeds x {args.steps} steps, {args.workers} workers, {wall:.1f} s "
-          f"({document['controller_steps_per_s']:.0f} controller-steps/s)")
+          f"({document['controller_steps_per_s']:.0f} controller-steps/s; tasks' CPU {document['cpu_s']:.1f} s)")
     print(header)
     for c in CONTROLLERS:
         s = summaries[c]

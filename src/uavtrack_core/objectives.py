@@ -76,16 +76,17 @@ def _inverse(factor) -> np.ndarray:
     m31 = -(l31 * m11 + l32 * m21) * m33
     m30 = -(l30 * m00 + l31 * m10 + l32 * m20) * m33
     inv = np.empty((10,) + np.shape(m33))
-    inv[0] = m00 * m00 + m10 * m10 + m20 * m20 + m30 * m30
-    inv[1] = m11 * m10 + m21 * m20 + m31 * m30
-    inv[2] = m22 * m20 + m32 * m30
-    inv[3] = m33 * m30
-    inv[4] = m11 * m11 + m21 * m21 + m31 * m31
-    inv[5] = m22 * m21 + m32 * m31
-    inv[6] = m33 * m31
-    inv[7] = m22 * m22 + m32 * m32
-    inv[8] = m33 * m32
-    inv[9] = m33 * m33
+    add, mul = np.add, np.multiply
+    add(m00 * m00 + m10 * m10 + m20 * m20, m30 * m30, out=inv[0])
+    add(m11 * m10 + m21 * m20, m31 * m30, out=inv[1])
+    add(m22 * m20, m32 * m30, out=inv[2])
+    mul(m33, m30, out=inv[3])
+    add(m11 * m11 + m21 * m21, m31 * m31, out=inv[4])
+    add(m22 * m21, m32 * m31, out=inv[5])
+    mul(m33, m31, out=inv[6])
+    add(m22 * m22, m32 * m32, out=inv[7])
+    mul(m33, m32, out=inv[8])
+    mul(m33, m33, out=inv[9])
     return inv
 
 

@@ -66,6 +66,7 @@ def test_benchmark_per_seed_results_do_not_depend_on_workers(tmp_path):
             assert one["controllers"][name][key] == two["controllers"][name][key]
     assert one["gradient_vs_global"] == two["gradient_vs_global"]
     assert two["controller_steps"] == 5 * 3 * 25 and two["controller_steps_per_s"] > 0
+    assert set(two["cpu_s_per_controller"]) == set(two["controllers"]) and two["cpu_s"] > 0
 
 
 @pytest.mark.parametrize("controller", ["osa", "mem", "osa-global", "mem-global"])
