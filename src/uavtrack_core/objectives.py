@@ -95,7 +95,7 @@ def _log(x: np.ndarray) -> np.ndarray:
     flat = x.ravel().tolist()
     log = math.log
     try:
-        out = [log(v) for v in flat]
+        out = list(map(log, flat))
     except ValueError:
         out = [log(v) if v > 0.0 else (-math.inf if v == 0.0 else math.nan) for v in flat]
     return np.array(out).reshape(x.shape)
