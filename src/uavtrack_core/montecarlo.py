@@ -7,7 +7,7 @@ still going, and the global grid), the NIS gate (``gating.pair_nis_many``), the 
 and clean measurements, and afterwards the metrics (``metrics.pcrlb_many``). What differs from
 seed to seed in its control flow runs per seed: a gated or repaired update, and a controller
 without ``choose_many`` (``osa-rh``, user controllers: one instance per seed, as they may keep
-state). The truth and the measurement noise do not depend on the controller and are drawn up
+state; ``osa-rh``'s ``plan_stacked`` plans for all of them at once). The truth and the measurement noise do not depend on the controller and are drawn up
 front, from the same streams and in the same order as ``simulate``.
 
 Every stacked operation is element-wise or a per-slice matmul/solve, and the Tracker uses
@@ -145,6 +145,9 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
             commands[:] = decision.headings
             runs.cost[:, k] = decision.cost
         else:
+            stacked = getattr(choosers[0], "plan_stacked", None)    # a controller that plans every seed at once (osa-rh)
+            if stacked is not None:
+                stacked([c.implementation for c in choosers], state_pred, cov_pred, position, seen_heading, k)
             for i in range(count):
                 t0 = time.perf_counter()
                 decision = choosers[i].choose(state_pred[i], cov_pred[i], position[i], seen_heading[i], index=k)
