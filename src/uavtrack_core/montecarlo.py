@@ -1,18 +1,20 @@
 """Monte-Carlo runs of many seeds at once: ``simulate`` for a stack of S seeds in lockstep.
 
 Each step does, for all seeds together, what is the same arithmetic for every seed: the
-EKF predict and update (``ekf.predict_many``/``update_many``), the NIS gate
-(``gating.pair_nis_many``), the UAVs' flight and clean measurements, and afterwards the
-metrics (``metrics.pcrlb_many``). What differs from seed to seed in its control flow runs
-per seed: the controller's search (its iteration count depends on the data), a gated or
-repaired update. The truth and the measurement noise do not depend on the controller and
-are drawn up front, from the same streams and in the same order as ``simulate``.
+EKF predict and update (``ekf.predict_many``/``update_many``), the controller's search
+(``Controller.choose_many``: the projected-gradient search with a per-seed mask for the seeds
+still going, and the global grid), the NIS gate (``gating.pair_nis_many``), the UAVs' flight
+and clean measurements, and afterwards the metrics (``metrics.pcrlb_many``). What differs from
+seed to seed in its control flow runs per seed: a gated or repaired update, and a controller
+without ``choose_many`` (``osa-rh``, user controllers: one instance per seed, as they may keep
+state; ``osa-rh``'s ``plan_stacked`` plans for all of them at once). The truth and the measurement noise do not depend on the controller and are drawn up
+front, from the same streams and in the same order as ``simulate``.
 
 Every stacked operation is element-wise or a per-slice matmul/solve, and the Tracker uses
-the same functions for its one filter, so each seed's numbers equal
-``simulate(scenario, controller, seed)`` bit for bit, whatever the other seeds in the stack
-(tests/core/test_montecarlo.py). ``step_seconds`` of a seed is its own search time plus
-its 1/S share of the stacked work.
+the same functions for its one filter (the controller's ``choose`` is ``choose_many`` at
+S = 1), so each seed's numbers equal ``simulate(scenario, controller, seed)`` bit for bit,
+whatever the other seeds in the stack (tests/core/test_montecarlo.py). ``step_seconds`` of a
+seed is its 1/S share of the step (its own search time for a per-seed controller).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from . import ekf, gating, metrics
 from .agents import TargetTruth, UavAgent, initial_estimate
 from .angles import yaw_through_quaternion
 from .controllers import make_controller
-from .uav import LIMIT_TOLERANCE, heading_vector
+from .uav import heading_vector, limit_headings
 
 
 @dataclass
@@ -64,12 +66,29 @@ def _yaw_round_trip(headings: np.ndarray) -> np.ndarray:
     return np.array([yaw_through_quaternion(h) for h in headings.ravel().tolist()]).reshape(headings.shape)
 
 
-def _limit(previous: np.ndarray, commanded: np.ndarray, turn_limit: float) -> np.ndarray:
-    """``uav.limit_heading`` element-wise (numpy's mod equals Python's float %)."""
-    two_pi = 2.0 * np.pi
-    delta = np.mod(commanded - previous + np.pi, two_pi) - np.pi
-    clamped = np.mod(previous + np.copysign(turn_limit, delta) + np.pi, two_pi) - np.pi
-    return np.where(np.abs(delta) <= turn_limit + LIMIT_TOLERANCE, commanded, clamped)
+_DRAWS: dict = {}
+
+
+def _draws(scenario, seed: int, steps: int):
+    """A seed's truth (T+1, 4) and measurement noise (T+1, N, 2), as ``simulate`` draws them. Kept for
+    the other controllers flown on the same seeds in this process (they do not depend on the controller)."""
+    key = (id(scenario), seed, steps)
+    found = _DRAWS.get(key)
+    if found is not None and found[0] is scenario:
+        return found[1]
+    truth = np.empty((steps + 1, 4))
+    noise = np.empty((steps + 1, scenario.n_uavs, 2))
+    target = TargetTruth(scenario, seed)
+    truth[0] = target.state
+    for k in range(1, steps + 1):
+        truth[k] = target.step()
+    for j in range(scenario.n_uavs):
+        agent = UavAgent(scenario, j, seed)
+        noise[1:, j] = agent.noise_std * agent.rng.standard_normal((steps, 2))
+    if len(_DRAWS) > 256:
+        _DRAWS.clear()
+    _DRAWS[key] = (scenario, (truth, noise))
+    return truth, noise
 
 
 def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, shadow: str | None = None,
@@ -77,7 +96,8 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
     """Fly ``controller`` for every seed in ``seeds`` (``simulate`` per seed, stacked).
 
     ``shadow`` names a controller evaluated, without being flown, at every state of the
-    seeds in ``shadow_seeds`` (its objective in ``shadow_cost``), as ``simulate(shadow=...)``.
+    seeds in ``shadow_seeds`` (its objective in ``shadow_cost``), as ``simulate(shadow=...)``;
+    one that stacks is evaluated after the run, for all those states at once.
     """
     seeds = [int(s) for s in seeds]
     steps = scenario.steps if steps is None else int(steps)
@@ -87,7 +107,9 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
     speed, dt, step_length = scenario.uav_speed, scenario.dt, scenario.uav_speed * scenario.dt
     turn_limit = scenario.turn_limit
     gate = gating.gate_threshold(scenario.gate_probability)
-    choosers = [make_controller(controller, scenario) for _ in seeds]   # one per seed: a controller may keep state
+    chooser = make_controller(controller, scenario)
+    # a controller that cannot plan for the whole stack gets one instance per seed: it may keep state
+    choosers = None if chooser.stacks else [chooser] + [make_controller(controller, scenario) for _ in seeds[1:]]
     shadow_chooser = make_controller(shadow, scenario) if shadow else None
     shadow_rows = [i for i, s in enumerate(seeds) if s in set(int(x) for x in shadow_seeds)] if shadow else []
 
@@ -95,13 +117,7 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
     truth = np.empty((count, steps + 1, 4))
     noise = np.empty((count, steps + 1, n, 2))
     for i, seed in enumerate(seeds):
-        target = TargetTruth(scenario, seed)
-        truth[i, 0] = target.state
-        for k in range(1, steps + 1):
-            truth[i, k] = target.step()
-        for j in range(n):
-            agent = UavAgent(scenario, j, seed)
-            noise[i, 1:, j] = agent.noise_std * agent.rng.standard_normal((steps, 2))
+        truth[i], noise[i] = _draws(scenario, seed, steps)
 
     runs = SeedRuns(controller, seeds, truth, np.empty((count, steps + 1, 4)), np.empty((count, steps + 1, 4, 4)),
                     np.empty((count, steps + 1, n, 2)), np.empty((count, steps + 1, n)),
@@ -118,25 +134,38 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
     seen_heading = _yaw_round_trip(heading)
     commands = np.empty((count, n))
     search_seconds = np.empty(count)
+    shadow_inputs = []
     for k in range(1, steps + 1):
         started = time.perf_counter()
         state_pred, cov_pred = ekf.predict_many(state, cov, a, q)
-        stacked = getattr(choosers[0], "plan_stacked", None)    # a controller that plans every seed at once (osa-rh)
-        if stacked is not None:
-            stacked([c.implementation for c in choosers], state_pred, cov_pred, position, seen_heading, k)
-        for i in range(count):
+        if choosers is None:
             t0 = time.perf_counter()
-            decision = choosers[i].choose(state_pred[i], cov_pred[i], position[i], seen_heading[i], index=k)
-            search_seconds[i] = time.perf_counter() - t0
-            commands[i] = decision.headings
-            runs.cost[i, k] = decision.cost
+            decision = chooser.choose_many(state_pred, cov_pred, position, seen_heading, index=k)
+            search_seconds[:] = (time.perf_counter() - t0) / count
+            commands[:] = decision.headings
+            runs.cost[:, k] = decision.cost
+        else:
+            stacked = getattr(choosers[0], "plan_stacked", None)    # a controller that plans every seed at once (osa-rh)
+            if stacked is not None:
+                stacked([c.implementation for c in choosers], state_pred, cov_pred, position, seen_heading, k)
+            for i in range(count):
+                t0 = time.perf_counter()
+                decision = choosers[i].choose(state_pred[i], cov_pred[i], position[i], seen_heading[i], index=k)
+                search_seconds[i] = time.perf_counter() - t0
+                commands[i] = decision.headings
+                runs.cost[i, k] = decision.cost
         t_shadow = time.perf_counter()
-        for i in shadow_rows:
-            runs.shadow_cost[i, k] = shadow_chooser.choose(state_pred[i], cov_pred[i], position[i],
-                                                           seen_heading[i]).cost
+        if shadow_rows and shadow_chooser.stacks:
+            # it does not steer the run: evaluated for every recorded step at once, after the run
+            shadow_inputs.append((state_pred[shadow_rows], cov_pred[shadow_rows], position[shadow_rows],
+                                  seen_heading[shadow_rows]))
+        else:
+            for i in shadow_rows:
+                runs.shadow_cost[i, k] = shadow_chooser.choose(state_pred[i], cov_pred[i], position[i],
+                                                               seen_heading[i]).cost
         shadow_seconds = time.perf_counter() - t_shadow
         # the UAVs fly the commands as they arrive (through a quaternion) and measure the new truth
-        heading = _limit(heading, _yaw_round_trip(commands), turn_limit)
+        heading = limit_headings(heading, _yaw_round_trip(commands), turn_limit)[0]
         direction = heading_vector(heading)
         position = position + step_length * direction
         velocity = speed * direction
@@ -167,7 +196,18 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
         runs.step_seconds[:, k] = search_seconds + shared
         runs.estimate[:, k], runs.covariance[:, k] = state, cov
         runs.uav_positions[:, k], runs.uav_headings[:, k] = position, heading
+    if shadow_inputs:
+        runs.shadow_cost[shadow_rows, 1:] = _stacked_costs(shadow_chooser, shadow_inputs).T
     return runs
+
+
+def _stacked_costs(chooser, inputs, batch: int = 512) -> np.ndarray:
+    """``chooser.choose_many(...).cost`` of every step's inputs (T lists of R filters), (T, R), in batches."""
+    steps, rows = len(inputs), len(inputs[0][0])
+    stacked = [np.concatenate([step[j] for step in inputs]) for j in range(4)]   # step-major, (T * R, ...)
+    costs = np.concatenate([chooser.choose_many(*(a[start:start + batch] for a in stacked)).cost
+                            for start in range(0, steps * rows, batch)])
+    return costs.reshape(steps, rows)
 
 
 def _all_cholesky(cov: np.ndarray) -> bool:
