@@ -51,11 +51,11 @@ class SearchSettings:
 
 
 def _first_max(values: np.ndarray) -> np.ndarray:
-    """``max`` over the last axis as Python's ``max`` of a sequence takes it (the first of equals; NaN not propagated)."""
-    best = values[..., 0]
-    for i in range(1, values.shape[-1]):
-        best = np.where(values[..., i] > best, values[..., i], best)
-    return best
+    """``max`` over the last axis of values >= 0 (or NaN) as Python's ``max`` of a sequence takes it: NaN
+    if the first is NaN (no later value compares greater), else the largest of the others that are not
+    NaN (``fmax`` skips them) and the first."""
+    first = values[..., 0]
+    return np.where(np.isnan(first), first, np.fmax.reduce(values, axis=-1))
 
 
 def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.ndarray,
@@ -129,11 +129,9 @@ def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.nda
 
 
 def _ordered_sum(terms: np.ndarray) -> np.ndarray:
-    """``sum`` over the last axis in index order, as Python's ``sum`` of the N terms."""
-    total = terms[..., 0]
-    for i in range(1, terms.shape[-1]):
-        total = total + terms[..., i]
-    return total
+    """``sum`` over the last axis in index order, as Python's ``sum`` of the N terms (an accumulation is
+    sequential; numpy's ``sum`` adds pairwise)."""
+    return np.add.accumulate(terms, axis=-1)[..., -1]
 
 
 def uses_full_grid(n_uavs: int, settings: SearchSettings) -> bool:

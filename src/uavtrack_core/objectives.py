@@ -261,7 +261,9 @@ class StepProblem:
         rows = geometry[10:]                                         # g_x, g_y, q_x, q_y: (4, S, K, N)
         terms = (self.w_first * rows[_X]) * rows[_Y]                 # (10, S, K, N)
         terms[_TWO] = terms[_TWO] + (self.w_doppler * rows[_U]) * rows[_V]
-        return _sequential_sum([self._info] + [terms[..., i] for i in range(self.n)])
+        # self._info + terms[..., 0] + terms[..., 1] + ... in that order, as one accumulation
+        info = np.broadcast_to(self._info[..., None], terms.shape[:-1] + (1,))
+        return np.add.accumulate(np.concatenate([info, terms], axis=-1), axis=-1)[..., -1]
 
     def evaluate(self, headings) -> Evaluation:
         """Costs of candidate headings (S, K, N) (``.cost``, (S, K)) and their gradients on request."""
