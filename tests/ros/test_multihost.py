@@ -181,7 +181,9 @@ def test_a_cut_off_uav_host_goes_stale_flies_its_failsafe_and_rejoins(ros_env, t
     assert cut_at <= down["after_step"] and cut_at + cut_for <= up["after_step"]
     stale = [f for f in s["faults"] if f["kind"] == "uav_stale" and f["node"] == "uav1"]
     rejoined = [f for f in s["faults"] if f["kind"] == "uav_rejoined" and f["node"] == "uav1"]
-    assert len(stale) == 1 and down["after_step"] <= stale[0]["step"] <= down["after_step"] + 5
+    # stale while it is cut off (how many steps after the cut depends on the machine's load: a realtime
+    # step is 0.1 s here, and one hog on a core put it 6 steps after)
+    assert len(stale) == 1 and down["after_step"] <= stale[0]["step"] < up["after_step"]
     assert len(rejoined) == 1 and up["after_step"] <= rejoined[0]["step"] < steps
     assert s["uav_last_used_step"]["uav1"] == steps     # its measurements are used again to the end
     log = (out / "logs" / "uav1.log").read_text()
