@@ -16,7 +16,11 @@ import time
 
 from .links import established_tcp_links, silent_links
 
-SILENT_S = 5.0
+#: longer than any silence a live link shows: Fast DDS itself blocks a process's TCP I/O thread for 5 s
+#: after a failed TLS handshake (TCPChannelResourceSecure::connect), and a 5 s threshold stopped a UAV
+#: process in 1 of 12 stress runs (scripts/stress_secure.py) where 107 runs before the watch existed had
+#: shown no dead link: most likely a live link it took for dead (not investigated further)
+SILENT_S = 10.0
 CHECK_PERIOD_S = 1.0
 
 
