@@ -170,8 +170,7 @@ def main() -> int:
     args, ros_args = parser.parse_known_args()
     from uavtrack_msgs_py.runtime import run_nodes
 
-    # the base on the executor the real base needs (its measurement callback takes the message info)
-    return run_nodes(lambda: build(args), [sys.argv[0], *ros_args], "single" if args.role == "base" else None)
+    return run_nodes(lambda: build(args), [sys.argv[0], *ros_args])
 
 
 if __name__ == "__main__":

@@ -110,7 +110,8 @@ class TreeSampler:
                         kind = process_kind(handle.read().decode(errors="replace").split("\0"))
                 except OSError:
                     continue
-                if kind is None:
+                # None: not ours; a run_system not started by us: a child forked but not yet exec'd
+                if kind is None or (kind == "orchestrator" and parents[pid] != root):
                     continue
                 self.kinds[pid] = kind
             self.cpu[pid] = cpu

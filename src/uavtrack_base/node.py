@@ -91,7 +91,7 @@ class BaseStationNode(Node):
         self.respawning = {int(i) - 1 for i in respawning or []}
         self.done = Future()
         self.step = 0               # the step being collected (0: not started)
-        # step -> (tau, f, source ns), or None: arrived but dropped at the boundary
+        # step -> (tau, f, wall ns of its arrival here), or None: arrived but dropped at the boundary
         self.measurements: list[dict[int, tuple[float, float, int] | None]] = [{} for _ in range(self.n)]
         self.deadline_timer = None
         self.counts = {"missing": 0, "late": 0, "timeouts": 0}
@@ -112,7 +112,7 @@ class BaseStationNode(Node):
             endpoints.subscription(self, Odometry, topics.uav_topic(i, topics.UAV_ODOM),
                                    lambda msg, i=i: self.on_odometry(i, msg), qos.CONTROL)
             endpoints.subscription(self, Vector3Stamped, topics.uav_topic(i, topics.UAV_MEASUREMENT),
-                                   lambda msg, info, i=i: self.on_measurement(i, msg, info), qos.CONTROL)
+                                   lambda msg, i=i: self.on_measurement(i, msg), qos.CONTROL)
         if sc.mode == "realtime":
             endpoints.subscription(self, ClockMsg, topics.CLOCK, self.on_clock, qos.CLOCK)
         self.start_timer = self.create_timer(0.02, self.try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -181,7 +181,8 @@ class BaseStationNode(Node):
         elif k == self.step:
             self.try_close()
 
-    def on_measurement(self, i: int, msg: Vector3Stamped, info) -> None:
+    def on_measurement(self, i: int, msg: Vector3Stamped) -> None:
+        arrived_ns = time.time_ns()
         tau, doppler, k, frame = conversions.measurement_from_message(msg, self.dt)
         reason = validation.check_arrival(tau, doppler, frame, k, topics.uav_frame(i), max(self.step, 1),
                                           self.scenario.future_steps)
@@ -192,8 +193,7 @@ class BaseStationNode(Node):
                 if k == self.step:
                     self.try_close()
             return
-        source_ns = int(info.get("source_timestamp", 0)) if isinstance(info, dict) else 0
-        self.measurements[i][k] = (tau, doppler, source_ns)
+        self.measurements[i][k] = (tau, doppler, arrived_ns)
         if k == self.step:
             self.try_close()
 
@@ -287,10 +287,10 @@ class BaseStationNode(Node):
         z = np.full(2 * self.n, np.nan)
         positions = np.zeros((self.n, 2))
         headings = np.zeros(self.n)
-        newest_source_ns = 0
+        newest_arrival_ns = 0
         used = []
         for i in arrived:
-            tau, doppler, source_ns = self.measurements[i][k]
+            tau, doppler, arrival_ns = self.measurements[i][k]
             positions[i], headings[i] = self.fleet.state_at(i, k)
             if validation.check_range(tau, doppler, positions[i], *self.noise_std, self.scenario.max_target_speed,
                                       self.scenario.uav_speed) is not None:
@@ -298,7 +298,7 @@ class BaseStationNode(Node):
                 continue
             z[i], z[self.n + i] = tau, doppler
             used.append(i)
-            newest_source_ns = max(newest_source_ns, source_ns)
+            newest_arrival_ns = max(newest_arrival_ns, arrival_ns)
         self.counts["missing"] += self.n - len(used)
         for i in range(self.n):
             self.measurements[i] = {s: m for s, m in self.measurements[i].items() if s > k}
@@ -327,7 +327,7 @@ class BaseStationNode(Node):
         last = k >= self.scenario.steps
         if not last:
             self.command_next(k)
-        self.publish_reports(k, result, [int(i) for i in result.used], newest_source_ns)
+        self.publish_reports(k, result, [int(i) for i in result.used], newest_arrival_ns)
         self.rejected_step = []
         if last:
             self.finish()
@@ -360,7 +360,7 @@ class BaseStationNode(Node):
         tr = self.tracker
         self.estimate_pub.publish(conversions.estimate_message(tr.state, tr.covariance, k, self.dt))
 
-    def publish_reports(self, k: int, result, used, newest_source_ns: int = 0) -> None:
+    def publish_reports(self, k: int, result, used, newest_arrival_ns: int = 0) -> None:
         """/diagnostics and /visualization of step k (after its commands have gone out)."""
         tr = self.tracker
         values = {
@@ -380,8 +380,8 @@ class BaseStationNode(Node):
             "covariance_repairs_total": tr.covariance_repairs,
             "nis_window_normalised": self.nis_window.mean_normalised,
             "diverging": int(self.diverging),
-            "measurement_to_command_ms": (self.commands_sent_ns - newest_source_ns) / 1e6
-            if newest_source_ns and self.commands_sent_ns > newest_source_ns else 0.0,
+            "measurement_to_command_ms": (self.commands_sent_ns - newest_arrival_ns) / 1e6
+            if newest_arrival_ns and self.commands_sent_ns > newest_arrival_ns else 0.0,
             "plan_ms": tr.plan_seconds * 1e3,
             "controller_faults_total": tr.controller.faults,
             "controller_last_fault": tr.controller.last_fault or "",
@@ -423,7 +423,7 @@ class BaseStationNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(BaseStationNode, args, executor_kind="single")   # its measurement callback takes the message info
+    return run_node(BaseStationNode, args)
 
 
 if __name__ == "__main__":

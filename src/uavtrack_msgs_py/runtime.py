@@ -39,25 +39,21 @@ def wait_for_acknowledgements(node, publishers, timeout_s: float) -> list[str]:
     return pending
 
 
-#: ``UAVTRACK_EXECUTOR``: ``single`` (default) SingleThreadedExecutor, ``events`` rclpy's EventsExecutor
-EXECUTORS = ("single", "events")
-DEFAULT_EXECUTOR = "single"
+#: ``UAVTRACK_EXECUTOR``: ``events`` (default) rclpy's EventsExecutor, ``single`` SingleThreadedExecutor
+EXECUTORS = ("events", "single")
+DEFAULT_EXECUTOR = "events"
 
 
 def make_executor(required: str | None = None):
     """The nodes' executor: ``required`` if the node needs one kind, else ``UAVTRACK_EXECUTOR`` or
     ``DEFAULT_EXECUTOR``.
 
-    rclpy 7.1's experimental EventsExecutor dispatches from the middleware's events instead of
-    rebuilding a wait set on every wake-up. With it the sim and UAV processes need about half the CPU
-    per step (32 UAVs in one fleet: 25 against 41-57 ms), but it is not the default: under a load
-    average of 16-20, two of three ``tests/ros`` runs with it failed the tests that kill or cut off a
-    UAV process at step S (the run ended before the kill landed: no node died), which the run with
-    SingleThreadedExecutor in the same window did not (it failed others: the suite itself is not
-    reliable at that load). An earlier session saw 1 bare-loop run in 6 never start with every
-    process on it. It cannot call a callback that takes the message info, nor a raw one
-    ("SystemError: null argument to internal routine"): the base (message info) always asks for
-    ``single``. Its spin needs a finite timeout (the infinite-deadline wait never returns)."""
+    rclpy 7.1's (experimental) EventsExecutor dispatches from the middleware's events instead of
+    rebuilding a wait set on every wake-up: py-spy put about half of every node process's CPU in
+    SingleThreadedExecutor's wait-set rebuild and task wrapping. It cannot call a callback that
+    takes the message info, nor a raw one ("SystemError: null argument to internal routine"), so no
+    node's callback does; and its spin needs a finite timeout (the infinite-deadline wait never
+    returns). ``single`` is kept for comparison and as a fallback."""
     kind = required or os.environ.get("UAVTRACK_EXECUTOR", DEFAULT_EXECUTOR)
     if kind not in EXECUTORS:
         raise ScenarioError(f"UAVTRACK_EXECUTOR must be one of {', '.join(EXECUTORS)}, got {kind!r}", "UAVTRACK_EXECUTOR")

@@ -166,11 +166,12 @@ def test_a_respawned_uav_rejoins_a_secure_run(ros_env, tmp_path):
     """A UAV process SIGKILLed and respawned reconnects over TLS and flies to the end (UAV processes
     only connect: one that listened on its old port stayed cut off, see uavtrack_tools.secure.plan)."""
     out = tmp_path / "run"
-    result = run_secure(ros_env, out, "--secure", "--steps", "60", "--kill", "uav1@20", "--respawn", timeout=240)
+    # 100 steps after the kill: the orchestrator's kill lands a few steps late, and the run must still be on
+    result = run_secure(ros_env, out, "--secure", "--steps", "120", "--kill", "uav1@20", "--respawn", timeout=240)
     assert result.returncode == 0, result.stdout + result.stderr
     s = summary(out)
     # a respawned process that met Fast DDS's dead-link race is stopped and restarted again (secure.watch)
     healed = Counter(f["node"] for f in s["faults"] if f["kind"] == "dead_link")
     assert s["complete"] and s["fault_counts"]["node_died"] == 1 + sum(healed.values())
     assert s["nodes"]["uav1"]["restarts"] == 1 + healed["uav1"]
-    assert s["uav_last_used_step"] == {"uav1": 60, "uav2": 60}, s["faults"]
+    assert s["uav_last_used_step"] == {"uav1": 120, "uav2": 120}, s["faults"]
