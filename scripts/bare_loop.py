@@ -54,9 +54,9 @@ def build(args):
             self.publish_step()
 
         def publish_step(self):
-            self.clock.publish(conversions.clock_message(self.k, dt))
-            self.truth.publish(conversions.truth_message(state, self.k, dt))
-            self.viz.publish(markers.target_markers(state, self.k, dt))
+            self.clock.publish(conversions.clock_cdr(self.k, dt))
+            self.truth.publish(conversions.truth_cdr(state, self.k, dt))
+            self.viz.publish(markers.target_markers_cdr(state, self.k, dt))
 
         def on_estimate(self, msg):
             if stamp_step(msg.header.stamp, dt) != self.k:
@@ -81,7 +81,7 @@ def build(args):
             self.publish_odometry()
 
         def publish_odometry(self):
-            self.odom.publish(conversions.uav_odometry_message(self.index, (250.0, 250.0), 0.5, 10.0, self.k, dt))
+            self.odom.publish(conversions.uav_odometry_cdr(self.index, (250.0, 250.0), 0.5, 10.0, self.k, dt))
 
         def on_truth(self, msg):
             self.truths.add(stamp_step(msg.header.stamp, dt))
@@ -95,7 +95,7 @@ def build(args):
             while self.k + 1 in self.truths and self.k + 1 in self.commands:
                 self.k += 1
                 self.publish_odometry()
-                self.meas.publish(conversions.measurement_message(self.index, 2000.0, 5.0, self.k, dt))
+                self.meas.publish(conversions.measurement_cdr(self.index, 2000.0, 5.0, self.k, dt))
                 if self.k >= steps:
                     self.done.set_result(0)
 
@@ -134,18 +134,18 @@ def build(args):
         def close_step(self, k):
             self.have.pop(k, None)
             self.k = k
-            self.estimate.publish(conversions.estimate_message(state, covariance, k, dt))
+            self.estimate.publish(conversions.estimate_cdr(state, covariance, k, dt))
             now = time.monotonic()
             self.first = now if self.first is None else self.first
             self.last = now
             if k < steps:
                 for pub in self.cmds:
-                    pub.publish(conversions.command_message(0.5, k + 1, dt))
+                    pub.publish(conversions.command_cdr(0.5, k + 1, dt))
             statuses = [diagnostics.status(diagnostics.FILTER_STATUS, diagnostics.OK, "bare", {"step": k})]
             statuses += [diagnostics.status(diagnostics.link_status_name(i), diagnostics.OK, "ok",
                                             {"last_step": k, "staleness_steps": 0}) for i in range(n)]
-            self.diag.publish(diagnostics.diagnostics_message(k, dt, statuses))
-            self.viz.publish(markers.base_markers(state, covariance, np.zeros((n, 2)), np.zeros(n), k, dt))
+            self.diag.publish(diagnostics.diagnostics_cdr(k, dt, statuses))
+            self.viz.publish(markers.base_markers_cdr(state, covariance, np.zeros((n, 2)), np.zeros(n), k, dt))
             if k >= steps:
                 print(json.dumps({"steps": steps, "loop_s": self.last - self.first}), flush=True)
                 self.done.set_result(0)

@@ -349,7 +349,7 @@ class BaseStationNode(Node):
                                    f"[{controller.faults} controller faults so far]")
         self.fleet.sent(k + 1, decision.headings)
         for i, pub in enumerate(self.cmd_pubs):
-            pub.publish(conversions.command_message(float(decision.headings[i]), k + 1, self.dt))
+            pub.publish(conversions.command_cdr(float(decision.headings[i]), k + 1, self.dt))
         self.commands_sent_ns = time.time_ns()
         self.step = k + 1
         self.step_started = time.monotonic()
@@ -358,7 +358,7 @@ class BaseStationNode(Node):
 
     def publish_estimate(self, k: int) -> None:
         tr = self.tracker
-        self.estimate_pub.publish(conversions.estimate_message(tr.state, tr.covariance, k, self.dt))
+        self.estimate_pub.publish(conversions.estimate_cdr(tr.state, tr.covariance, k, self.dt))
 
     def publish_reports(self, k: int, result, used, newest_arrival_ns: int = 0) -> None:
         """/diagnostics and /visualization of step k (after its commands have gone out)."""
@@ -407,9 +407,9 @@ class BaseStationNode(Node):
                 diagnostics.STALE if stale >= diagnostics.STALE_STEPS else diagnostics.OK,
                 "stale" if stale >= diagnostics.STALE_STEPS else "ok",
                 {"last_step": self.fleet.last_step[i], "staleness_steps": stale}))
-        self.diag_pub.publish(diagnostics.diagnostics_message(k, self.dt, statuses))
+        self.diag_pub.publish(diagnostics.diagnostics_cdr(k, self.dt, statuses))
         positions, headings = self.fleet.states_at(k)
-        self.viz_pub.publish(markers.base_markers(tr.state, tr.covariance, positions, headings, k, self.dt))
+        self.viz_pub.publish(markers.base_markers_cdr(tr.state, tr.covariance, positions, headings, k, self.dt))
 
     def finish(self) -> None:
         if not self.done.done():

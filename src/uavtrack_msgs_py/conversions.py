@@ -16,6 +16,9 @@ Field mapping (all SI, frame ``map`` = ENU with the base station at the origin):
   ``/uavN/odom`` with the same stamp.
 * ``/uavN/cmd_heading`` (geometry_msgs/QuaternionStamped): commanded yaw in ``map``;
   the stamp is the step the command is for.
+
+The nodes publish the ``*_cdr`` forms (serialized, see ``cdr``); the ``*_message`` forms are the same
+bytes read back as message objects, for tools and tests.
 """
 
 from __future__ import annotations
@@ -25,29 +28,43 @@ import math
 import numpy as np
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
 from uavtrack_core.angles import quaternion_to_yaw, yaw_to_quaternion
 
 from . import topics
-from .stamps import stamp_step, step_stamp
+from .cdr import CdrWriter
+from .stamps import stamp_step, step_nanoseconds
+
+_IDENTITY = (0.0, 0.0, 0.0, 1.0)
+
+
+def clock_cdr(step: int, dt: float) -> bytes:
+    """rosgraph_msgs/Clock of step k, serialized."""
+    w = CdrWriter()
+    ns = step_nanoseconds(step, dt)
+    w.time(ns // 1_000_000_000, ns % 1_000_000_000)
+    return bytes(w)
 
 
 def clock_message(step: int, dt: float) -> Clock:
-    return Clock(clock=step_stamp(step, dt))
+    return deserialize_message(clock_cdr(step, dt), Clock)
 
 
-def _point_odometry(state, step: int, dt: float, child_frame: str) -> Odometry:
-    msg = Odometry()
-    msg.header.stamp = step_stamp(step, dt)
-    msg.header.frame_id = topics.MAP_FRAME
-    msg.child_frame_id = child_frame
-    msg.pose.pose.position.x = float(state[0])
-    msg.pose.pose.position.y = float(state[1])
-    msg.pose.pose.orientation.w = 1.0
-    msg.twist.twist.linear.x = float(state[2])
-    msg.twist.twist.linear.y = float(state[3])
-    return msg
+_ZERO_COVARIANCE = (0.0,) * 36
+
+
+def _odometry_cdr(step: int, dt: float, child_frame: str, x: float, y: float, orientation, pose_covariance,
+                  vx: float, vy: float, twist_covariance) -> bytes:
+    """nav_msgs/Odometry in ``map``, serialized: planar position, ``orientation`` (x, y, z, w), twist.linear
+    (vx, vy), the two 6x6 covariances row-major."""
+    w = CdrWriter()
+    w.header(step_nanoseconds(step, dt), topics.MAP_FRAME)
+    w.string(child_frame)
+    w.float64s(x, y, 0.0, *orientation, *pose_covariance)
+    w.float64s(vx, vy, 0.0, 0.0, 0.0, 0.0, *twist_covariance)
+    return bytes(w)
 
 
 def _point_state(msg: Odometry) -> np.ndarray:
@@ -55,9 +72,14 @@ def _point_state(msg: Odometry) -> np.ndarray:
                      msg.twist.twist.linear.x, msg.twist.twist.linear.y])
 
 
+def truth_cdr(state, step: int, dt: float) -> bytes:
+    """Target truth ``[x, y, vx, vy]`` at step k, serialized nav_msgs/Odometry."""
+    x, y, vx, vy = (float(v) for v in state[:4])
+    return _odometry_cdr(step, dt, topics.TARGET_FRAME, x, y, _IDENTITY, _ZERO_COVARIANCE, vx, vy, _ZERO_COVARIANCE)
+
+
 def truth_message(state, step: int, dt: float) -> Odometry:
-    """Target truth ``[x, y, vx, vy]`` at step k."""
-    return _point_odometry(state, step, dt, topics.TARGET_FRAME)
+    return deserialize_message(truth_cdr(state, step, dt), Odometry)
 
 
 def truth_from_message(msg: Odometry, dt: float) -> tuple[np.ndarray, int]:
@@ -65,16 +87,18 @@ def truth_from_message(msg: Odometry, dt: float) -> tuple[np.ndarray, int]:
     return _point_state(msg), stamp_step(msg.header.stamp, dt)
 
 
+def estimate_cdr(state, covariance, step: int, dt: float) -> bytes:
+    """The estimate, serialized nav_msgs/Odometry: P's position block in pose.covariance[0:2, 0:2], its
+    velocity block in twist.covariance[0:2, 0:2], the rest 0."""
+    x, y, vx, vy = (float(v) for v in state[:4])
+    p = np.asarray(covariance, dtype=float).tolist()
+    pose = (p[0][0], p[0][1], 0.0, 0.0, 0.0, 0.0, p[1][0], p[1][1]) + _ZERO_COVARIANCE[:28]
+    twist = (p[2][2], p[2][3], 0.0, 0.0, 0.0, 0.0, p[3][2], p[3][3]) + _ZERO_COVARIANCE[:28]
+    return _odometry_cdr(step, dt, topics.TARGET_FRAME, x, y, _IDENTITY, pose, vx, vy, twist)
+
+
 def estimate_message(state, covariance, step: int, dt: float) -> Odometry:
-    """The estimate with P's position block in pose.covariance and velocity block in twist.covariance."""
-    msg = _point_odometry(state, step, dt, topics.TARGET_FRAME)
-    pose_cov = np.zeros((6, 6))
-    twist_cov = np.zeros((6, 6))
-    pose_cov[:2, :2] = covariance[:2, :2]
-    twist_cov[:2, :2] = covariance[2:4, 2:4]
-    msg.pose.covariance = pose_cov.ravel().tolist()
-    msg.twist.covariance = twist_cov.ravel().tolist()
-    return msg
+    return deserialize_message(estimate_cdr(state, covariance, step, dt), Odometry)
 
 
 def estimate_from_message(msg: Odometry, dt: float) -> tuple[np.ndarray, np.ndarray, int]:
@@ -85,18 +109,14 @@ def estimate_from_message(msg: Odometry, dt: float) -> tuple[np.ndarray, np.ndar
     return _point_state(msg), cov, stamp_step(msg.header.stamp, dt)
 
 
+def uav_odometry_cdr(index: int, position, heading: float, speed: float, step: int, dt: float) -> bytes:
+    """UAV ``index``'s state after step k, serialized nav_msgs/Odometry (REP-105: twist in the body frame)."""
+    return _odometry_cdr(step, dt, topics.uav_frame(index), float(position[0]), float(position[1]),
+                         yaw_to_quaternion(heading), _ZERO_COVARIANCE, float(speed), 0.0, _ZERO_COVARIANCE)
+
+
 def uav_odometry_message(index: int, position, heading: float, speed: float, step: int, dt: float) -> Odometry:
-    """UAV ``index``'s state after step k (REP-105: twist in the body frame)."""
-    msg = Odometry()
-    msg.header.stamp = step_stamp(step, dt)
-    msg.header.frame_id = topics.MAP_FRAME
-    msg.child_frame_id = topics.uav_frame(index)
-    msg.pose.pose.position.x = float(position[0])
-    msg.pose.pose.position.y = float(position[1])
-    q = msg.pose.pose.orientation
-    q.x, q.y, q.z, q.w = yaw_to_quaternion(heading)
-    msg.twist.twist.linear.x = float(speed)
-    return msg
+    return deserialize_message(uav_odometry_cdr(index, position, heading, speed, step, dt), Odometry)
 
 
 def uav_state_from_message(msg: Odometry, dt: float) -> tuple[np.ndarray, float, int]:
@@ -106,13 +126,16 @@ def uav_state_from_message(msg: Odometry, dt: float) -> tuple[np.ndarray, float,
             quaternion_to_yaw(q.x, q.y, q.z, q.w), stamp_step(msg.header.stamp, dt))
 
 
+def measurement_cdr(index: int, tau: float, doppler: float, step: int, dt: float) -> bytes:
+    """Serialized geometry_msgs/Vector3Stamped: (tau, f, 0) in UAV ``index``'s frame."""
+    w = CdrWriter()
+    w.header(step_nanoseconds(step, dt), topics.uav_frame(index))
+    w.float64s(float(tau), float(doppler), 0.0)
+    return bytes(w)
+
+
 def measurement_message(index: int, tau: float, doppler: float, step: int, dt: float) -> Vector3Stamped:
-    msg = Vector3Stamped()
-    msg.header.stamp = step_stamp(step, dt)
-    msg.header.frame_id = topics.uav_frame(index)
-    msg.vector.x = float(tau)
-    msg.vector.y = float(doppler)
-    return msg
+    return deserialize_message(measurement_cdr(index, tau, doppler, step, dt), Vector3Stamped)
 
 
 def measurement_from_message(msg: Vector3Stamped, dt: float) -> tuple[float, float, int, str]:
@@ -120,13 +143,16 @@ def measurement_from_message(msg: Vector3Stamped, dt: float) -> tuple[float, flo
     return msg.vector.x, msg.vector.y, stamp_step(msg.header.stamp, dt), msg.header.frame_id
 
 
+def command_cdr(heading: float, step: int, dt: float) -> bytes:
+    """Serialized geometry_msgs/QuaternionStamped: yaw ``heading`` in ``map``, stamped with its step."""
+    w = CdrWriter()
+    w.header(step_nanoseconds(step, dt), topics.MAP_FRAME)
+    w.float64s(*yaw_to_quaternion(heading))
+    return bytes(w)
+
+
 def command_message(heading: float, step: int, dt: float) -> QuaternionStamped:
-    msg = QuaternionStamped()
-    msg.header.stamp = step_stamp(step, dt)
-    msg.header.frame_id = topics.MAP_FRAME
-    q = msg.quaternion
-    q.x, q.y, q.z, q.w = yaw_to_quaternion(heading)
-    return msg
+    return deserialize_message(command_cdr(heading, step, dt), QuaternionStamped)
 
 
 def command_from_message(msg: QuaternionStamped, dt: float) -> tuple[float, int]:

@@ -13,12 +13,14 @@ UAV nodes publish status ``uavN: flight`` (hardware id ``uavN``) when their own 
 
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Mapping, NamedTuple
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.serialization import deserialize_message
 
-from .stamps import stamp_step, step_stamp
+from .cdr import CdrWriter
+from .stamps import stamp_step, step_nanoseconds
 
 FILTER_STATUS = "base_station: filter"
 HARDWARE_ID = "base_station"
@@ -44,10 +46,18 @@ def _text(value) -> str:
     return str(value)
 
 
+class Status(NamedTuple):
+    """One diagnostic_msgs/DiagnosticStatus: ``values`` as (key, text) pairs."""
+    level: int
+    name: str
+    message: str
+    hardware_id: str
+    values: tuple
+
+
 def status(name: str, level: int, message: str, values: Mapping[str, object],
-           hardware_id: str = HARDWARE_ID) -> DiagnosticStatus:
-    return DiagnosticStatus(level=bytes([level]), name=name, message=message, hardware_id=hardware_id,
-                            values=[KeyValue(key=k, value=_text(v)) for k, v in values.items()])
+           hardware_id: str = HARDWARE_ID) -> Status:
+    return Status(level, name, message, hardware_id, tuple((k, _text(v)) for k, v in values.items()))
 
 
 def covariance_text(covariance: np.ndarray) -> str:
@@ -58,11 +68,25 @@ def covariance_from_text(text: str) -> np.ndarray:
     return np.array([float(v) for v in text.split(",")]).reshape(4, 4)
 
 
-def diagnostics_message(step: int, dt: float, statuses: list[DiagnosticStatus]) -> DiagnosticArray:
-    msg = DiagnosticArray()
-    msg.header.stamp = step_stamp(step, dt)
-    msg.status = statuses
-    return msg
+def diagnostics_cdr(step: int, dt: float, statuses: list[Status]) -> bytes:
+    """Serialized DiagnosticArray of step k."""
+    w = CdrWriter()
+    w.header(step_nanoseconds(step, dt), "")
+    w.uint32(len(statuses))
+    for level, name, message, hardware_id, values in statuses:
+        w.octet(level)
+        w.string(name)
+        w.string(message)
+        w.string(hardware_id)
+        w.uint32(len(values))
+        for key, text in values:
+            w.string(key)
+            w.string(text)
+    return bytes(w)
+
+
+def diagnostics_message(step: int, dt: float, statuses: list[Status]) -> DiagnosticArray:
+    return deserialize_message(diagnostics_cdr(step, dt, statuses), DiagnosticArray)
 
 
 def status_values(msg: DiagnosticArray, name: str) -> dict[str, str] | None:

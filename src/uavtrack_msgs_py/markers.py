@@ -8,32 +8,59 @@ base), ``uavs`` (one arrow per UAV along its heading, from the base).
 from __future__ import annotations
 
 import numpy as np
-from geometry_msgs.msg import Point
+from rclpy.serialization import deserialize_message
 from visualization_msgs.msg import Marker, MarkerArray
 
 from uavtrack_core.angles import yaw_to_quaternion
 
 from . import topics
-from .stamps import step_stamp
+from .cdr import CdrWriter
+from .stamps import step_nanoseconds
 
 SIGMAS = 2.0
+_IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
 
-def _marker(ns: str, ident: int, kind: int, step: int, dt: float, rgba) -> Marker:
-    m = Marker()
-    m.header.stamp = step_stamp(step, dt)
-    m.header.frame_id = topics.MAP_FRAME
-    m.ns, m.id, m.type, m.action = ns, ident, kind, Marker.ADD
-    m.color.r, m.color.g, m.color.b, m.color.a = (float(c) for c in rgba)
-    m.pose.orientation.w = 1.0
-    return m
+def _marker(w: CdrWriter, stamp_ns: int, ns: str, ident: int, kind: int, rgba, x: float, y: float,
+            orientation=_IDENTITY, scale=(1.0, 1.0, 1.0), points=()) -> None:
+    """One visualization_msgs/Marker (action ADD, in ``map``, at (x, y, 0), lasting for ever) onto ``w``;
+    ``points`` (x, y) pairs at z = 0; every other field empty."""
+    w.header(stamp_ns, topics.MAP_FRAME)
+    w.string(ns)
+    w.int32(ident)
+    w.int32(kind)
+    w.int32(Marker.ADD)
+    w.float64s(x, y, 0.0, *orientation, *scale)
+    w.float32s(*rgba)
+    w.time(0, 0)                 # lifetime
+    w.octet(0)                   # frame_locked
+    w.uint32(len(points))
+    for px, py in points:
+        w.float64s(px, py, 0.0)
+    w.uint32(0)                  # colors
+    w.string("")                 # texture_resource
+    w.header(0, "")              # texture: sensor_msgs/CompressedImage
+    w.string("")
+    w.uint32(0)
+    w.uint32(0)                  # uv_coordinates
+    w.string("")                 # text
+    w.string("")                 # mesh_resource
+    w.string("")                 # mesh_file: filename, data
+    w.uint32(0)
+    w.octet(0)                   # mesh_use_embedded_materials
+
+
+def target_markers_cdr(state, step: int, dt: float) -> bytes:
+    """Serialized MarkerArray: the target truth as a sphere."""
+    w = CdrWriter()
+    w.uint32(1)
+    _marker(w, step_nanoseconds(step, dt), "target", 0, Marker.SPHERE, (1.0, 0.2, 0.2, 1.0),
+            float(state[0]), float(state[1]), scale=(60.0, 60.0, 60.0))
+    return bytes(w)
 
 
 def target_markers(state, step: int, dt: float) -> MarkerArray:
-    m = _marker("target", 0, Marker.SPHERE, step, dt, (1.0, 0.2, 0.2, 1.0))
-    m.pose.position.x, m.pose.position.y = float(state[0]), float(state[1])
-    m.scale.x = m.scale.y = m.scale.z = 60.0
-    return MarkerArray(markers=[m])
+    return deserialize_message(target_markers_cdr(state, step, dt), MarkerArray)
 
 
 def covariance_ellipse(position_covariance: np.ndarray, sigmas: float = SIGMAS) -> tuple[float, float, float]:
@@ -45,24 +72,24 @@ def covariance_ellipse(position_covariance: np.ndarray, sigmas: float = SIGMAS) 
             float(np.arctan2(major[1], major[0])))
 
 
-def base_markers(state, covariance, positions, headings, step: int, dt: float) -> MarkerArray:
-    """Estimate, its covariance ellipse, and the UAVs with heading arrows."""
-    est = _marker("estimate", 0, Marker.SPHERE, step, dt, (0.2, 0.4, 1.0, 1.0))
-    est.pose.position.x, est.pose.position.y = float(state[0]), float(state[1])
-    est.scale.x = est.scale.y = est.scale.z = 50.0
-    ell = _marker("estimate_covariance", 0, Marker.CYLINDER, step, dt, (0.2, 0.4, 1.0, 0.3))
-    ell.pose.position.x, ell.pose.position.y = float(state[0]), float(state[1])
+def base_markers_cdr(state, covariance, positions, headings, step: int, dt: float) -> bytes:
+    """Serialized MarkerArray: the estimate, its covariance ellipse, and the UAVs with 150 m heading arrows."""
+    stamp = step_nanoseconds(step, dt)
+    x, y = float(state[0]), float(state[1])
     major, minor, yaw = covariance_ellipse(np.asarray(covariance)[:2, :2])
-    q = ell.pose.orientation
-    q.x, q.y, q.z, q.w = yaw_to_quaternion(yaw)
-    ell.scale.x, ell.scale.y, ell.scale.z = max(major, 1.0), max(minor, 1.0), 1.0
-    markers = [est, ell]
-    for i, (p, h) in enumerate(zip(positions, headings)):
-        arrow = _marker("uavs", i, Marker.ARROW, step, dt, (0.1, 0.8, 0.2, 1.0))
-        start = Point(x=float(p[0]), y=float(p[1]), z=0.0)
-        end = Point(x=float(p[0] + 150.0 * np.cos(h)), y=float(p[1] + 150.0 * np.sin(h)), z=0.0)
-        arrow.points = [start, end]
-        arrow.scale.x, arrow.scale.y, arrow.scale.z = 20.0, 40.0, 40.0
-        arrow.pose.orientation.w = 1.0
-        markers.append(arrow)
-    return MarkerArray(markers=markers)
+    positions = np.asarray(positions, dtype=float)
+    headings = np.asarray(headings, dtype=float)
+    ends = positions + 150.0 * np.stack([np.cos(headings), np.sin(headings)], axis=-1)
+    w = CdrWriter()
+    w.uint32(2 + len(positions))
+    _marker(w, stamp, "estimate", 0, Marker.SPHERE, (0.2, 0.4, 1.0, 1.0), x, y, scale=(50.0, 50.0, 50.0))
+    _marker(w, stamp, "estimate_covariance", 0, Marker.CYLINDER, (0.2, 0.4, 1.0, 0.3), x, y,
+            orientation=yaw_to_quaternion(yaw), scale=(max(major, 1.0), max(minor, 1.0), 1.0))
+    for i, (start, end) in enumerate(zip(positions.tolist(), ends.tolist())):
+        _marker(w, stamp, "uavs", i, Marker.ARROW, (0.1, 0.8, 0.2, 1.0), 0.0, 0.0, scale=(20.0, 40.0, 40.0),
+                points=(start, end))
+    return bytes(w)
+
+
+def base_markers(state, covariance, positions, headings, step: int, dt: float) -> MarkerArray:
+    return deserialize_message(base_markers_cdr(state, covariance, positions, headings, step, dt), MarkerArray)

@@ -47,9 +47,9 @@ class SimNode(Node):
 
     def publish_step(self) -> None:
         k = self.truth.step_index
-        self.clock_pub.publish(conversions.clock_message(k, self.dt))
-        self.truth_pub.publish(conversions.truth_message(self.truth.state, k, self.dt))
-        self.viz_pub.publish(markers.target_markers(self.truth.state, k, self.dt))
+        self.clock_pub.publish(conversions.clock_cdr(k, self.dt))
+        self.truth_pub.publish(conversions.truth_cdr(self.truth.state, k, self.dt))
+        self.viz_pub.publish(markers.target_markers_cdr(self.truth.state, k, self.dt))
 
     def advance(self) -> None:
         if self.truth.step_index >= self.scenario.steps:

@@ -134,7 +134,7 @@ class UavNode(Node):
 
     def publish_odometry(self) -> None:
         a = self.agent
-        self.odom_pub.publish(conversions.uav_odometry_message(self.index, a.position, a.heading, a.speed,
+        self.odom_pub.publish(conversions.uav_odometry_cdr(self.index, a.position, a.heading, a.speed,
                                                                a.step_index, self.dt))
 
     def on_truth(self, msg: Odometry) -> None:
@@ -233,7 +233,7 @@ class UavNode(Node):
             tau, doppler, fault = self.faults.apply(tau, doppler)
             self.publish_odometry()
             if fault != "dropout":
-                self.meas_pub.publish(conversions.measurement_message(self.index, tau, doppler, k, self.dt))
+                self.meas_pub.publish(conversions.measurement_cdr(self.index, tau, doppler, k, self.dt))
         self.publish_counts(k, failsafe)
         if k >= self.scenario.steps:
             self.finish()
@@ -254,7 +254,7 @@ class UavNode(Node):
         self.reported_counts = counts
         level = diagnostics.ERROR if failsafe else diagnostics.WARN
         message = "command-loss failsafe: orbiting" if failsafe else "faults handled"
-        self.diag_pub.publish(diagnostics.diagnostics_message(k, self.dt, [diagnostics.status(
+        self.diag_pub.publish(diagnostics.diagnostics_cdr(k, self.dt, [diagnostics.status(
             diagnostics.uav_status_name(self.index), level, message, {"step": k, **counts},
             hardware_id=f"uav{self.index + 1}")]))
 
