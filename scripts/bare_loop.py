@@ -7,7 +7,7 @@ executor, but no truth model, EKF, controller or UAV agent. Roles, one per proce
 
   bare_loop.py sim  --uavs N --steps S     /clock, /target/truth, /visualization; step k+1 on estimate k
   bare_loop.py uavs --uavs N --ids 1,2,..  per UAV a node /uavK/uav: on truth k and cmd k, odom and
-                                           measurement k
+                                           measurement k (several ids: one truth subscription for all)
   bare_loop.py base --uavs N --steps S     on every UAV's odom and measurement of k: estimate k,
                                            commands k+1, /diagnostics (N+1 statuses), /visualization
 
@@ -68,14 +68,15 @@ def build(args):
             self.publish_step()
 
     class Uav(Node):
-        def __init__(self, uav_id):
+        def __init__(self, uav_id, subscribe_truth=True):
             super().__init__("uav", namespace=f"/uav{uav_id}")
             self.index = uav_id - 1
             self.done = Future()
             self.odom = endpoints.publisher(self, Odometry, topics.UAV_ODOM, qos.CONTROL)
             self.meas = endpoints.publisher(self, Vector3Stamped, topics.UAV_MEASUREMENT, qos.CONTROL)
             self.diag = endpoints.publisher(self, DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
-            endpoints.subscription(self, Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL)
+            if subscribe_truth:
+                endpoints.subscription(self, Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL)
             endpoints.subscription(self, QuaternionStamped, topics.UAV_CMD_HEADING, self.on_command, qos.CONTROL)
             self.k, self.truths, self.commands = 0, set(), set()
             self.publish_odometry()
@@ -156,9 +157,17 @@ def build(args):
         yield Sim()
     elif args.role == "base":
         yield Base()
-    else:
-        for uav_id in args.ids:
-            yield Uav(uav_id)
+    elif len(args.ids) == 1:
+        yield Uav(args.ids[0])
+    else:       # a fleet: one /target/truth subscription for its UAVs, as uavtrack_uav.fleet.share_truth
+        uavs = [Uav(uav_id, subscribe_truth=False) for uav_id in args.ids]
+        yield from uavs
+
+        def on_truth(msg):
+            for uav in uavs:
+                uav.on_truth(msg)
+
+        endpoints.subscription(uavs[0], Odometry, topics.TARGET_TRUTH, on_truth, qos.CONTROL)
 
 
 def main() -> int:

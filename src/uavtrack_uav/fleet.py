@@ -15,18 +15,23 @@ is missing, repeats an id or names a UAV the scenario does not have.
 
 With ``use_sim_time``, the hosted nodes' clocks follow the container's one ``/clock``
 subscription instead of one each (``share_clock``): the same time in every node,
-with one callback per tick instead of one per UAV.
+with one callback per tick instead of one per UAV. Likewise the container holds the one
+``/target/truth`` subscription and hands each truth to every hosted UAV (``share_truth``): one
+message taken and deserialized per step instead of one per UAV (py-spy, 32-UAV fleet: 11% of the
+process in the UAVs' truth callbacks, half of it building the same Odometry 32 times).
 """
 
 from __future__ import annotations
 
 import sys
 
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from uavtrack_core.scenario import ScenarioError
+from uavtrack_msgs_py import endpoints, qos, topics
 from uavtrack_msgs_py.parameters import declare_checked
 from uavtrack_msgs_py.runtime import run_nodes
 from uavtrack_uav.node import UavNode
@@ -62,15 +67,27 @@ def share_clock(container: Node, node: Node) -> bool:
     return True
 
 
+def share_truth(container: Node, nodes: list[UavNode]) -> None:
+    """One ``/target/truth`` subscription on ``container`` for all ``nodes`` (in order)."""
+    def on_truth(msg: Odometry) -> None:
+        for node in nodes:
+            node.on_truth(msg)
+
+    endpoints.subscription(container, Odometry, topics.TARGET_TRUTH, on_truth, qos.CONTROL)
+
+
 def fleet_nodes():
     container = Node(CONTAINER_NAME)
     yield container
     ids = hosted_ids(container)
     container.get_logger().info(f"hosting UAVs {ids} in one process")
+    hosted: list[UavNode] = []
     for uav_id in ids:
-        node = UavNode(namespace=f"/uav{uav_id}")
+        node = UavNode(namespace=f"/uav{uav_id}", subscribe_truth=False)
         share_clock(container, node)
+        hosted.append(node)
         yield node
+    share_truth(container, hosted)
 
 
 def main(args=None) -> int:

@@ -56,8 +56,9 @@ RESUME_PARAMETERS = ("resume_step", "resume_x", "resume_y", "resume_heading")
 
 
 class UavNode(Node):
-    def __init__(self, namespace: str | None = None):
-        """``namespace`` ``/uavK`` when hosted in a fleet process; standalone, ``-r __ns:=/uavK`` sets it."""
+    def __init__(self, namespace: str | None = None, subscribe_truth: bool = True):
+        """``namespace`` ``/uavK`` when hosted in a fleet process; standalone, ``-r __ns:=/uavK`` sets it.
+        ``subscribe_truth`` False: the host calls ``on_truth`` (a fleet's one /target/truth subscription)."""
         super().__init__("uav", namespace=namespace)
         # uav_ids: the fleet container's parameter, seen by every node of its process when given with -p
         self.scenario = declare_scenario_parameters(self, extra_known=("uav_id", "uav_ids") + RESUME_PARAMETERS)
@@ -102,7 +103,8 @@ class UavNode(Node):
         self.diag_pub = endpoints.publisher(self, DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
         self.odom_pub = endpoints.publisher(self, Odometry, topics.UAV_ODOM, qos.CONTROL)
         self.meas_pub = endpoints.publisher(self, Vector3Stamped, topics.UAV_MEASUREMENT, qos.CONTROL)
-        endpoints.subscription(self, Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL)
+        if subscribe_truth:
+            endpoints.subscription(self, Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL)
         endpoints.subscription(self, QuaternionStamped, topics.UAV_CMD_HEADING, self.on_command, qos.CONTROL)
         self.reported_counts = self.counts(False)   # a flight status goes out only when a counter changes
         self.publish_odometry()
