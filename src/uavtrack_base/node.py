@@ -52,6 +52,7 @@ from uavtrack_base.health import NisWindow
 from uavtrack_core.agents import Tracker
 from uavtrack_core.scenario import ScenarioError
 from uavtrack_msgs_py import conversions, diagnostics, endpoints, markers, qos, topics
+from uavtrack_msgs_py.cdr import CdrError
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
 from uavtrack_msgs_py.runtime import run_node, wait_for_acknowledgements
 from uavtrack_msgs_py.stamps import stamp_step
@@ -108,11 +109,12 @@ class BaseStationNode(Node):
         self.viz_pub = endpoints.publisher(self, MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
         self.cmd_pubs = [endpoints.publisher(self, QuaternionStamped, topics.uav_topic(i, topics.UAV_CMD_HEADING),
                                              qos.CONTROL) for i in range(self.n)]
+        # raw: the base reads the few fields it needs from the serialized messages (conversions.*_from_cdr)
         for i in range(self.n):
             endpoints.subscription(self, Odometry, topics.uav_topic(i, topics.UAV_ODOM),
-                                   lambda msg, i=i: self.on_odometry(i, msg), qos.CONTROL)
+                                   lambda data, i=i: self.on_odometry(i, data), qos.CONTROL, raw=True)
             endpoints.subscription(self, Vector3Stamped, topics.uav_topic(i, topics.UAV_MEASUREMENT),
-                                   lambda msg, i=i: self.on_measurement(i, msg), qos.CONTROL)
+                                   lambda data, i=i: self.on_measurement(i, data), qos.CONTROL, raw=True)
         if sc.mode == "realtime":
             endpoints.subscription(self, ClockMsg, topics.CLOCK, self.on_clock, qos.CLOCK)
         self.start_timer = self.create_timer(0.02, self.try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -170,8 +172,12 @@ class BaseStationNode(Node):
             self.try_start()
 
     # ---------------------------------------------------------------- inputs
-    def on_odometry(self, i: int, msg: Odometry) -> None:
-        position, heading, k = conversions.uav_state_from_message(msg, self.dt)
+    def on_odometry(self, i: int, data: bytes) -> None:
+        try:
+            position, heading, k = conversions.uav_state_from_cdr(data, self.dt)
+        except CdrError as exc:
+            self.reject(i, self.step, "malformed", f"odometry ({exc})")
+            return
         if not (np.all(np.isfinite(position)) and np.isfinite(heading)):
             self.reject(i, k, "nonfinite", "odometry")
             return
@@ -181,9 +187,13 @@ class BaseStationNode(Node):
         elif k == self.step:
             self.try_close()
 
-    def on_measurement(self, i: int, msg: Vector3Stamped) -> None:
+    def on_measurement(self, i: int, data: bytes) -> None:
         arrived_ns = time.time_ns()
-        tau, doppler, k, frame = conversions.measurement_from_message(msg, self.dt)
+        try:
+            tau, doppler, k, frame = conversions.measurement_from_cdr(data, self.dt)
+        except CdrError as exc:
+            self.reject(i, self.step, "malformed", f"measurement ({exc})")
+            return
         reason = validation.check_arrival(tau, doppler, frame, k, topics.uav_frame(i), max(self.step, 1),
                                           self.scenario.future_steps)
         if reason is not None:
@@ -207,7 +217,8 @@ class BaseStationNode(Node):
         n = self.rejected[reason]
         if n <= 10 or n % 100 == 0:
             extra = f" (frame '{frame}', expected '{topics.uav_frame(i)}')" if reason == "frame" else ""
-            self.get_logger().warn(f"dropped UAV {i + 1}'s {what} stamped step {k} while collecting step "
+            stamped = "" if reason == "malformed" else f" stamped step {k}"     # a malformed one has no stamp
+            self.get_logger().warn(f"dropped UAV {i + 1}'s {what}{stamped} while collecting step "
                                    f"{self.step}: {reason}{extra} [{n} {reason} so far]")
 
     def on_clock(self, msg: ClockMsg) -> None:

@@ -2,6 +2,8 @@
 
 A measurement ``(tau, f)`` of UAV i stamped step k is dropped, with a reason, when
 
+* ``malformed`` (odometry too): its bytes are not a serialized message of the topic's type
+  (``cdr.CdrError``: a publisher of raw bytes can send anything);
 * ``nonfinite``: tau or f is NaN or infinite;
 * ``frame``: its header.frame_id is not the UAV's body frame ``uavN/base_link``;
 * ``past``: k is before the step being collected (that step was closed without it);
@@ -20,7 +22,7 @@ from __future__ import annotations
 
 import math
 
-REASONS = ("nonfinite", "frame", "past", "future", "range")
+REASONS = ("malformed", "nonfinite", "frame", "past", "future", "range")
 RANGE_SIGMAS = 6.0
 
 

@@ -82,3 +82,58 @@ class CdrWriter:
 
     def __bytes__(self) -> bytes:
         return bytes(self.buffer)
+
+
+class CdrError(ValueError):
+    """Bytes that are not a serialized message of the expected type."""
+
+
+class CdrReader:
+    """Reads the fields of one serialized message in definition order (either byte order; see
+    ``CdrWriter``). Too few bytes, an unknown encapsulation or a string without its NUL raise
+    ``CdrError``."""
+
+    __slots__ = ("data", "offset", "order")
+
+    def __init__(self, data: bytes):
+        if len(data) < _HEADER or data[0] != 0 or data[1] not in (0, 1):
+            raise CdrError(f"not a CDR message (encapsulation {bytes(data[:2]).hex() or 'missing'})")
+        self.data, self.offset, self.order = data, _HEADER, "<" if data[1] == 1 else ">"
+
+    def _unpack(self, code: str, count: int, size: int) -> tuple:
+        self.offset += -(self.offset - _HEADER) % size
+        try:
+            values = struct.unpack_from(f"{self.order}{count}{code}", self.data, self.offset)
+        except struct.error:
+            raise CdrError(f"message ends at byte {len(self.data)}, {count * size} more expected at "
+                           f"{self.offset}") from None
+        self.offset += count * size
+        return values
+
+    def uint32(self) -> int:
+        return self._unpack("I", 1, 4)[0]
+
+    def float64s(self, count: int) -> tuple:
+        return self._unpack("d", count, 8)
+
+    def time(self) -> tuple[int, int]:
+        """(sec, nanosec) of a builtin_interfaces/Time."""
+        sec = self._unpack("i", 1, 4)[0]
+        return sec, self.uint32()
+
+    def string(self) -> str:
+        size = self.uint32()
+        end = self.offset + size
+        if size == 0 or end > len(self.data) or self.data[end - 1] != 0:
+            raise CdrError(f"bad string of {size} bytes at byte {self.offset}")
+        try:
+            text = bytes(self.data[self.offset:end - 1]).decode()
+        except UnicodeDecodeError as exc:
+            raise CdrError(f"string at byte {self.offset} is not UTF-8") from exc
+        self.offset = end
+        return text
+
+    def header(self) -> tuple[int, str]:
+        """(stamp in nanoseconds, frame_id) of a std_msgs/Header."""
+        sec, nanosec = self.time()
+        return sec * 1_000_000_000 + nanosec, self.string()

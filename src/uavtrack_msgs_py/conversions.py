@@ -34,8 +34,8 @@ from rosgraph_msgs.msg import Clock
 from uavtrack_core.angles import quaternion_to_yaw, yaw_to_quaternion
 
 from . import topics
-from .cdr import CdrWriter
-from .stamps import stamp_step, step_nanoseconds
+from .cdr import CdrReader, CdrWriter
+from .stamps import nanoseconds_step, stamp_step, step_nanoseconds
 
 _IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
@@ -126,6 +126,15 @@ def uav_state_from_message(msg: Odometry, dt: float) -> tuple[np.ndarray, float,
             quaternion_to_yaw(q.x, q.y, q.z, q.w), stamp_step(msg.header.stamp, dt))
 
 
+def uav_state_from_cdr(data: bytes, dt: float) -> tuple[np.ndarray, float, int]:
+    """``uav_state_from_message`` of the serialized message (raises ``cdr.CdrError`` if it is not one)."""
+    r = CdrReader(data)
+    stamp, _frame = r.header()
+    r.string()                               # child_frame_id
+    x, y, _z, qx, qy, qz, qw = r.float64s(7)
+    return np.array([x, y]), quaternion_to_yaw(qx, qy, qz, qw), nanoseconds_step(stamp, dt)
+
+
 def measurement_cdr(index: int, tau: float, doppler: float, step: int, dt: float) -> bytes:
     """Serialized geometry_msgs/Vector3Stamped: (tau, f, 0) in UAV ``index``'s frame."""
     w = CdrWriter()
@@ -141,6 +150,14 @@ def measurement_message(index: int, tau: float, doppler: float, step: int, dt: f
 def measurement_from_message(msg: Vector3Stamped, dt: float) -> tuple[float, float, int, str]:
     """(tau, f, step, frame_id)."""
     return msg.vector.x, msg.vector.y, stamp_step(msg.header.stamp, dt), msg.header.frame_id
+
+
+def measurement_from_cdr(data: bytes, dt: float) -> tuple[float, float, int, str]:
+    """``measurement_from_message`` of the serialized message (raises ``cdr.CdrError`` if it is not one)."""
+    r = CdrReader(data)
+    stamp, frame = r.header()
+    tau, doppler, _z = r.float64s(3)
+    return tau, doppler, nanoseconds_step(stamp, dt), frame
 
 
 def command_cdr(heading: float, step: int, dt: float) -> bytes:

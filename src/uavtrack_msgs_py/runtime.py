@@ -51,9 +51,9 @@ def make_executor(required: str | None = None):
     rclpy 7.1's (experimental) EventsExecutor dispatches from the middleware's events instead of
     rebuilding a wait set on every wake-up: py-spy put about half of every node process's CPU in
     SingleThreadedExecutor's wait-set rebuild and task wrapping. It cannot call a callback that
-    takes the message info, nor a raw one ("SystemError: null argument to internal routine"), so no
-    node's callback does; and its spin needs a finite timeout (the infinite-deadline wait never
-    returns). ``single`` is kept for comparison and as a fallback."""
+    takes the message info ("SystemError: null argument to internal routine"), so no node's callback
+    does (raw ones work in rclpy 7.1.6: the base's); and its spin needs a finite timeout (the
+    infinite-deadline wait never returns). ``single`` is kept for comparison and as a fallback."""
     kind = required or os.environ.get("UAVTRACK_EXECUTOR", DEFAULT_EXECUTOR)
     if kind not in EXECUTORS:
         raise ScenarioError(f"UAVTRACK_EXECUTOR must be one of {', '.join(EXECUTORS)}, got {kind!r}", "UAVTRACK_EXECUTOR")

@@ -22,4 +22,9 @@ def stamp_nanoseconds(stamp) -> int:
 
 def stamp_step(stamp, dt: float) -> int:
     """The step a stamp names (nearest multiple of dt)."""
-    return int(round(stamp_nanoseconds(stamp) / (dt * 1e9)))
+    return nanoseconds_step(stamp_nanoseconds(stamp), dt)
+
+
+def nanoseconds_step(nanoseconds: int, dt: float) -> int:
+    """The step a time in integer nanoseconds names (nearest multiple of dt)."""
+    return int(round(nanoseconds / (dt * 1e9)))

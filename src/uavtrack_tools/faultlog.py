@@ -19,6 +19,7 @@ MAX_ENTRIES = 2000
 BASE_COUNTERS = {
     "timeouts_total": ("step_timeout", "step closed without the missing UAVs"),
     "covariance_repairs_total": ("covariance_repaired", "symmetrised, eigenvalues floored"),
+    "rejected_malformed_total": ("malformed_input", "dropped at the base's boundary"),
     "rejected_nonfinite_total": ("nonfinite_input", "dropped at the base's boundary"),
     "rejected_frame_total": ("wrong_frame", "dropped at the base's boundary"),
     "rejected_past_total": ("stamp_in_past", "dropped at the base's boundary"),

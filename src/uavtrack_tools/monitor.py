@@ -30,6 +30,16 @@ def _reader_qos(writer_qos: QoSProfile) -> QoSProfile:
                       durability=writer_qos.durability)
 
 
+
+
+def decode(data: bytes, msg_type):
+    """``data`` as a ``msg_type`` message, or None if it is not one (a raw publisher can send any bytes:
+    the base counts them as ``malformed``; the bag keeps them as they came)."""
+    try:
+        return deserialize_message(data, msg_type)
+    except RuntimeError:   # rclpy raises RMWError with Fast CDR's message
+        return None
+
 class RunCollector:
     """Per-step arrays of one run, filled message by message; ``run()`` returns them as a Run."""
 
@@ -77,7 +87,9 @@ class RunCollector:
         """Decode every deferred message into the arrays (in arrival order)."""
         deferred, self._deferred = self._deferred, []
         for topic, data, msg_type in deferred:
-            self.feed(topic, deserialize_message(data, msg_type))
+            message = decode(data, msg_type)
+            if message is not None:
+                self.feed(topic, message)
 
     def last_odometry_step(self, i: int) -> int:
         """The newest step of UAV ``i``'s odometry received (-1: none)."""
@@ -182,7 +194,12 @@ class RunMonitor:
     def consume(self, topic: str, msg_type, handler) -> None:
         """Call ``handler(message)`` for every message of ``topic``."""
         if self.recorder is not None:
-            self.recorder.listen(topic, lambda data: handler(deserialize_message(data, msg_type)))
+            def on_data(data: bytes) -> None:
+                message = decode(data, msg_type)
+                if message is not None:
+                    handler(message)
+
+            self.recorder.listen(topic, on_data)
             return
         if topic not in self.subscriptions:
             handlers = self._handlers[topic] = []

@@ -154,3 +154,34 @@ def test_base_markers(n, state, seed, step, dt):
                                scale=(20.0, 40.0, 40.0), points=[tuple(positions[i]), tuple(ends[i])]))
     got = markers.base_markers_cdr(np.array(state), cov, positions, headings, step, dt)
     assert same(got, MarkerArray(markers=expected))
+
+
+@given(st.integers(0, 200), values, values, angles, steps, dts)
+def test_the_base_reads_the_serialized_messages_as_the_message_objects(index, x, y, heading, step, dt):
+    odometry = conversions.uav_odometry_message(index, np.array([x, y]), heading, 30.0, step, dt)
+    position, yaw, k = conversions.uav_state_from_cdr(serialize_message(odometry), dt)
+    expected = conversions.uav_state_from_message(odometry, dt)
+    assert repr((position.tolist(), yaw, k)) == repr((expected[0].tolist(), *expected[1:]))
+    measurement = conversions.measurement_message(index, x, y, step, dt)
+    assert repr(conversions.measurement_from_cdr(serialize_message(measurement), dt)) == \
+        repr(conversions.measurement_from_message(measurement, dt))
+
+
+def test_bytes_that_are_not_a_message_raise_a_cdr_error():
+    import pytest
+
+    from uavtrack_msgs_py.cdr import CdrError
+
+    good = conversions.measurement_cdr(0, 1.0, 2.0, 3, 1.0)
+    # bytes 4-12 stamp, 12-16 the frame id's length, 16-31 the frame id, 36-60 the three doubles
+    assert conversions.measurement_from_cdr(good, 1.0) == (1.0, 2.0, 3, topics.uav_frame(0))
+    for data, words in ((b"", "encapsulation missing"), (b"\x07\x07abcd", "encapsulation 0707"),
+                        (good[:-1], "ends at byte"), (good[:10], "ends at byte"),
+                        (good[:12] + b"\xff\xff\xff\x7f" + good[16:], "bad string"),
+                        (good[:16] + b"\xff" * 14 + b"\x00" + good[31:], "not UTF-8")):
+        with pytest.raises(CdrError, match=words):
+            conversions.measurement_from_cdr(data, 1.0)
+    # the other byte order, as a big-endian host would send it
+    flipped = b"\x00\x00\x00\x00" + b"".join(good[i:i + 4][::-1] for i in (4, 8, 12)) + good[16:36]
+    flipped += b"".join(good[i:i + 8][::-1] for i in (36, 44, 52))
+    assert conversions.measurement_from_cdr(flipped, 1.0) == (1.0, 2.0, 3, topics.uav_frame(0))

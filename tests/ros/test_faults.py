@@ -256,3 +256,30 @@ def test_a_node_refuses_a_bad_params_file(ros_env, tmp_path):
                            "-r", "__ns:=/uav1"], env=ros_env, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2, proc.stderr
     assert "uav.turn_limit" in proc.stderr
+
+
+def test_malformed_bytes_on_a_uav_topic_are_dropped_counted_and_recorded(ros_env, tmp_path):
+    """Bytes that are not a message (a raw publisher can send any): the base drops each with reason
+    ``malformed`` and the run goes on; the bag keeps them as they came."""
+    import rclpy
+    from geometry_msgs.msg import Vector3Stamped
+
+    from uavtrack_msgs_py import endpoints, qos
+
+    garbage = [b"\x00\x01\x00\x00\x01", b"\x07\x07not cdr", b"\x00\x01\x00\x00" + b"\xff" * 40]
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("garbage", context=context)
+    try:
+        publisher = endpoints.publisher(node, Vector3Stamped, "/uav1/measurement", qos.CONTROL)
+        for data in garbage:          # transient-local: the base and the recorder get them when they match
+            publisher.publish(data)
+        out = tmp_path / "run"
+        proc = run_system(ros_env, out, "--steps", "30")
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    assert proc.returncode == 0, proc.stderr
+    s = summary_of(out)
+    assert s["complete"] and s["fault_counts"]["malformed_input"] == len(garbage), s["fault_counts"]
+    assert "malformed" in (out / "logs" / "base_station.log").read_text()
