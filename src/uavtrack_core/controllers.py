@@ -55,7 +55,10 @@ def _first_max(values: np.ndarray) -> np.ndarray:
     if the first is NaN (no later value compares greater), else the largest of the others that are not
     NaN (``fmax`` skips them) and the first."""
     first = values[..., 0]
-    return np.where(np.isnan(first), first, np.fmax.reduce(values, axis=-1))
+    top = first
+    for i in range(1, values.shape[-1]):
+        top = np.fmax(top, values[..., i])
+    return np.where(np.isnan(first), first, top)
 
 
 def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.ndarray,
@@ -75,7 +78,7 @@ def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.nda
     delta = np.minimum(c, np.maximum(-c, np.asarray(start, dtype=float)))
     first = problem.evaluate((previous + delta)[:, None, :])
     cost = first.cost[:, 0]
-    grad = first.gradient(np.zeros(count, dtype=int))
+    grad = first.gradient()[:, 0]
     evaluations = np.ones(count, dtype=int)
     scale0 = 2.0 * c
     ladder = np.array([0.5 ** j for j in range(settings.max_backtracks + 1)])[None, :, None]
@@ -129,9 +132,12 @@ def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.nda
 
 
 def _ordered_sum(terms: np.ndarray) -> np.ndarray:
-    """``sum`` over the last axis in index order, as Python's ``sum`` of the N terms (an accumulation is
-    sequential; numpy's ``sum`` adds pairwise)."""
-    return np.add.accumulate(terms, axis=-1)[..., -1]
+    """``sum`` over the last axis in index order, as Python's ``sum`` of the N terms (numpy's ``sum`` adds
+    pairwise)."""
+    total = terms[..., 0]
+    for i in range(1, terms.shape[-1]):
+        total = total + terms[..., i]
+    return total
 
 
 def uses_full_grid(n_uavs: int, settings: SearchSettings) -> bool:

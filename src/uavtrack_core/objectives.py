@@ -35,35 +35,47 @@ import numpy as np
 
 _UPPER = ((0, 0), (0, 1), (0, 2), (0, 3), (1, 1), (1, 2), (1, 3), (2, 2), (2, 3), (3, 3))
 # B's entry e of one UAV: (w1_e x_e) y_e [+ (w_f u_e) v_e for the entries with a delay part], where
-# x, y, u, v index that UAV's (g_x, g_y, q_x, q_y): the delay row is (g, 0, 0), the Doppler row (q, g)
+# x, y, u, v index that UAV's (g_x, g_y, q_x, q_y): the delay row is (g, 0, 0), the Doppler row (q, g).
+# The 13 products are taken in one call: rows _X (then _U) times rows _Y (then _V).
 _X = np.array([0, 0, 2, 2, 1, 3, 3, 0, 0, 1])
 _Y = np.array([0, 1, 0, 1, 1, 0, 1, 0, 1, 1])
 _DELAY = np.array([True, True, False, False, True, False, False, False, False, False])
-_TWO = np.flatnonzero(_DELAY)
 _U = np.array([2, 2, 3])
 _V = np.array([2, 3, 3])
+_XU = np.concatenate([_X, _U])
+_YV = np.concatenate([_Y, _V])
 
 
-def _cholesky(b):
-    """Lower Cholesky factor ``(l00, l10, l20, l30, l11, l21, l31, l22, l32, l33)`` of SPD 4 x 4s given
-    by their upper triangles ``b`` (10 arrays, or a (10, ...) array), element-wise."""
+def _cholesky(b) -> np.ndarray:
+    """Lower Cholesky factor ``(l00, l10, l20, l30, l11, l21, l31, l22, l32, l33)``, stacked on axis 0,
+    of SPD 4 x 4s given by their upper triangles ``b`` (10 arrays, or a (10, ...) array), element-wise."""
     b00, b01, b02, b03, b11, b12, b13, b22, b23, b33 = b
-    sqrt = np.sqrt
-    l00 = sqrt(b00)
-    l10 = b01 / l00
-    l20 = b02 / l00
-    l30 = b03 / l00
-    l11 = sqrt(b11 - l10 * l10)
-    l21 = (b12 - l20 * l10) / l11
-    l31 = (b13 - l30 * l10) / l11
-    l22 = sqrt(b22 - l20 * l20 - l21 * l21)
-    l32 = (b23 - l30 * l20 - l31 * l21) / l22
-    l33 = sqrt(b33 - l30 * l30 - l31 * l31 - l32 * l32)
-    return l00, l10, l20, l30, l11, l21, l31, l22, l32, l33
+    out = np.empty((10,) + np.shape(b00))
+    l00, l10, l20, l30, l11, l21, l31, l22, l32, l33 = out
+    sqrt, divide = np.sqrt, np.divide
+    sqrt(b00, out=l00)
+    divide(b01, l00, out=l10)
+    divide(b02, l00, out=l20)
+    divide(b03, l00, out=l30)
+    sqrt(b11 - l10 * l10, out=l11)
+    divide(b12 - l20 * l10, l11, out=l21)
+    divide(b13 - l30 * l10, l11, out=l31)
+    sqrt(b22 - l20 * l20 - l21 * l21, out=l22)
+    divide(b23 - l30 * l20 - l31 * l21, l22, out=l32)
+    sqrt(b33 - l30 * l30 - l31 * l31 - l32 * l32, out=l33)
+    return out
 
 
-def _inverse(factor) -> np.ndarray:
-    """Upper triangle of ``B^-1 = L^-T L^-1`` (stacked on axis 0, ``_UPPER`` order) from ``_cholesky``."""
+# B^-1 = M^T M with M = L^-1 (lower): entry (i, j) = sum_{k >= max(i, j)} m_ki m_kj, the terms in k order;
+# _M[k, i] is m_ki's place in the factor's order
+_M = {(0, 0): 0, (1, 0): 1, (2, 0): 2, (3, 0): 3, (1, 1): 4, (2, 1): 5, (3, 1): 6, (2, 2): 7, (3, 2): 8, (3, 3): 9}
+_TERMS = tuple(tuple((_M[k, i], _M[k, j]) for k in range(max(i, j), 4)) for i, j in _UPPER)
+_ALL_ENTRIES = tuple(range(10))
+
+
+def _inverse(factor, entries: tuple = _ALL_ENTRIES) -> np.ndarray:
+    """Entries ``entries`` (default: all, in ``_UPPER`` order) of the upper triangle of ``B^-1 = L^-T L^-1``,
+    stacked on axis 0, from ``_cholesky``: ``M = L^-1`` column by column, then ``sum_k m_ki m_kj``."""
     l00, l10, l20, l30, l11, l21, l31, l22, l32, l33 = factor
     m00 = 1.0 / l00
     m11 = 1.0 / l11
@@ -75,19 +87,15 @@ def _inverse(factor) -> np.ndarray:
     m32 = -l32 * m22 * m33
     m31 = -(l31 * m11 + l32 * m21) * m33
     m30 = -(l30 * m00 + l31 * m10 + l32 * m20) * m33
-    inv = np.empty((10,) + np.shape(m33))
+    m = (m00, m10, m20, m30, m11, m21, m31, m22, m32, m33)
+    out = np.empty((len(entries),) + np.shape(m00))
     add, mul = np.add, np.multiply
-    add(m00 * m00 + m10 * m10 + m20 * m20, m30 * m30, out=inv[0])
-    add(m11 * m10 + m21 * m20, m31 * m30, out=inv[1])
-    add(m22 * m20, m32 * m30, out=inv[2])
-    mul(m33, m30, out=inv[3])
-    add(m11 * m11 + m21 * m21, m31 * m31, out=inv[4])
-    add(m22 * m21, m32 * m31, out=inv[5])
-    mul(m33, m31, out=inv[6])
-    add(m22 * m22, m32 * m32, out=inv[7])
-    mul(m33, m32, out=inv[8])
-    mul(m33, m33, out=inv[9])
-    return inv
+    for total, e in zip(out, entries):
+        (a, b), *rest = _TERMS[e]
+        mul(m[a], m[b], out=total)
+        for a, b in rest:
+            add(total, m[a] * m[b], out=total)
+    return out
 
 
 def _log(x: np.ndarray) -> np.ndarray:
@@ -109,23 +117,10 @@ for _e, (_i, _j) in enumerate(_UPPER):
 _MIRROR = np.array([4 * min(i, j) + max(i, j) for i in range(4) for j in range(4)])
 
 
-def _upper_mirrored(a: np.ndarray) -> np.ndarray:
-    """(..., 4, 4) with the upper triangle of ``a`` mirrored below it (a rounded product is not exactly symmetric)."""
-    return a.reshape(a.shape[:-2] + (16,))[..., _MIRROR].reshape(a.shape)
-
-
 def _full(upper: np.ndarray) -> np.ndarray:
     """Symmetric (..., 4, 4) from an upper triangle stacked on axis 0."""
     gathered = upper[_ENTRY]
     return np.ascontiguousarray(gathered.transpose(tuple(range(2, gathered.ndim)) + (0, 1)))
-
-
-def _sequential_sum(terms):
-    """``terms[0] + terms[1] + ...`` in that order (numpy's reductions may pair them differently)."""
-    total = terms[0]
-    for term in terms[1:]:
-        total = total + term
-    return total
 
 
 _MODEL_CACHE: dict = {}
@@ -147,13 +142,18 @@ def _model_constants(kind, speed, dt, variances, transition, process_noise) -> d
     model = {
         "variances": variances, "weights": weights, "q_trace": float(np.trace(process_noise)),
         "step_length": speed * dt, "w_delay": w_delay, "w_doppler": w_doppler,
-        # per entry of B's upper triangle, each UAV's weight of its first product, (10, 1, 1, N)
-        "w_first": np.where(_DELAY[:, None], w_delay[None, :], w_doppler[None, :])[:, None, None, :],
+        # (V dt, -V dt) and (V, -V) against (s, c) for d' and s' in the gradient, (2, 1, 1, 1)
+        "_step_pair": np.array([speed * dt, -(speed * dt)])[:, None, None, None],
+        "_speed_pair": np.array([speed, -speed])[:, None, None, None],
+        # each UAV's weight of the 13 products of B's terms (``_XU``, ``_YV``), (13, 1, 1, N)
+        "w_products": np.concatenate([np.where(_DELAY[:, None], w_delay[None, :], w_doppler[None, :]),
+                                      np.broadcast_to(w_doppler, (_U.size, n))])[:, None, None, :],
         "ata": ata,
-        # tr(B^-1 A^T A) over the upper triangle: off-diagonal entries count twice; (entry, weight)
-        # of the non-zero weights (a zero weight adds an exact 0 to the sum of finite entries)
-        "ata_weights": tuple((e, float(ata[i, j]) * (1.0 if i == j else 2.0)) for e, (i, j) in enumerate(_UPPER)
-                             if ata[i, j] != 0.0),
+        # tr(B^-1 A^T A) over the upper triangle: off-diagonal entries count twice; the entries and
+        # weights of the non-zero weights (a zero weight adds an exact 0 to the sum of finite entries)
+        "ata_entries": tuple(e for e, (i, j) in enumerate(_UPPER) if ata[i, j] != 0.0),
+        "ata_values": np.array([float(ata[i, j]) * (1.0 if i == j else 2.0) for i, j in _UPPER
+                                if ata[i, j] != 0.0])[:, None, None],
         "log_det_r": float(np.sum(np.log(variances))),
     }
     if len(_MODEL_CACHE) > 64:
@@ -167,18 +167,18 @@ class Evaluation:
 
     def __init__(self, problem, geometry, information, cost, extra):
         self.problem = problem
-        self.geometry = geometry          # (14, S, K, N): c, s, 1/r, e, s-vector, s.e, q_i, g, q
+        self.geometry = geometry          # (14, S, K, N): c, s, 1/r, s-vector, s.e, e, q_i, g, q
         self.information = information    # (10, S, K)
         self.cost = cost                  # (S, K)
-        self.extra = extra                # objective-specific: (10, S, K), or 10 arrays (S, K)
+        self.extra = extra                # B's Cholesky factor, (10, S, K)
 
     def gradient(self, pick=None) -> np.ndarray:
         """Gradients (S, N) at candidate ``pick[s]`` of each problem s (default: all of them, (S, K, N))."""
         if pick is None:
-            return self.problem._gradient(self.geometry, self.problem._z(np.asarray(self.extra)))
+            return self.problem._gradient(self.geometry, self.problem._z(self.extra))
         rows = np.arange(self.cost.shape[0])
         geometry = self.geometry[:, rows, pick][:, :, None, :]
-        z = self.problem._z(np.asarray(self.extra)[:, rows, pick][:, :, None])
+        z = self.problem._z(self.extra[:, rows, pick][:, :, None])
         return self.problem._gradient(geometry, z)[:, 0, :]
 
 
@@ -188,6 +188,9 @@ class StepProblem:
     ``state_pred`` (S, 4), ``cov_pred`` (S, 4, 4), ``prev_positions`` (S, N, 2); or (4,),
     (4, 4), (N, 2) for one problem (S = 1, with the one-problem helpers ``cost``,
     ``cost_one``, ``cost_and_gradient``, ``grid_costs``, ``information``).
+    The per-problem inputs of the kernel sit in one array (``_block``, (18, S, N)), so that
+    ``subset`` is one indexing call: e0, q0, v (rows 0-5, the same for every UAV), ``p - p_prev``
+    (6-7) and the upper triangle of ``P-^-1`` (8-17).
     """
 
     kind = ""
@@ -201,7 +204,7 @@ class StepProblem:
         positions = np.asarray(prev_positions, dtype=float)
         if not self.stacked:
             positions = positions[None]
-        self.count, self.n = positions.shape[:2]
+        count, self.n = positions.shape[:2]
         self.speed = float(speed)
         self.dt = float(dt)
         self.transition = transition
@@ -214,17 +217,26 @@ class StepProblem:
         e0x, e0y = x / r0, y / r0
         ve = vx * e0x + vy * e0y
         q0x, q0y = (vx - ve * e0x) / r0, (vy - ve * e0y) / r0
-        column = (slice(None), None, None)                     # (S,) -> (S, 1, 1) against (S, K, N)
-        self._target = tuple(a[column] for a in (e0x, e0y, q0x, q0y, vx, vy))
-        d0 = states[:, None, :2] - positions                      # p - p_prev, (S, N, 2)
-        self._d0 = (d0[:, None, :, 0], d0[:, None, :, 1])
         info = np.linalg.inv(covs)
         info = 0.5 * (info + np.swapaxes(info, 1, 2))             # (S, 4, 4)
-        self._info = np.stack([info[:, i, j] for i, j in _UPPER])[:, :, None]   # (10, S, 1)
+        block = np.empty((18, count, self.n))
+        block[0:6] = np.stack([e0x, e0y, q0x, q0y, vx, vy])[:, :, None]
+        block[6:8] = np.moveaxis(states[:, None, :2] - positions, -1, 0)      # p - p_prev
+        block[8:18] = np.stack([info[:, i, j] for i, j in _UPPER])[:, :, None]
+        self._use_block(block)
         # as given: (S, ...) for a stack, without the S axis for one problem
         self.state, self.cov, self.prev_positions, self.info_pred = (
             (states, covs, positions, info) if self.stacked else (states[0], covs[0], positions[0], info[0]))
         self._setup()
+
+    def _use_block(self, block):
+        """Views of the per-problem inputs, shaped against (S, K, N)."""
+        self._block = block
+        self.count = block.shape[1]
+        self._target = block[0:4, :, None, :1]      # e0x, e0y, q0x, q0y: (4, S, 1, 1)
+        self._velocity = block[4:6, :, None, :1]    # vx, vy
+        self._d0 = block[6:8, :, None, :]           # (2, S, 1, N)
+        self._info = block[8:18, :, :1]             # (10, S, 1)
 
     def _setup(self):
         pass
@@ -232,38 +244,47 @@ class StepProblem:
     # --- the kernel -------------------------------------------------------------------------
     def _geometry(self, headings) -> np.ndarray:
         """Receiver-dependent parts of H for headings (S, K, N): ``g = e0 + e_i``, ``q = q0 + q_i`` and
-        the intermediates of the gradient, stacked (14, S, K, N) (see ``Evaluation.geometry``)."""
-        e0x, e0y, q0x, q0y, vx, vy = self._target
-        d0x, d0y = self._d0
-        step, speed = self.step_length, self.speed
-        out = np.empty((14,) + np.broadcast_shapes(headings.shape, d0x.shape))
-        c, s, ir, ex, ey, sx, sy, se, qix, qiy, gx, gy, qx, qy = out
-        np.cos(headings, out=c)
-        np.sin(headings, out=s)
-        dx = d0x - step * c
-        dy = d0y - step * s
-        np.divide(1.0, np.sqrt(dx * dx + dy * dy), out=ir)
-        np.multiply(dx, ir, out=ex)
-        np.multiply(dy, ir, out=ey)
-        np.subtract(vx, speed * c, out=sx)
-        np.subtract(vy, speed * s, out=sy)
-        np.add(sx * ex, sy * ey, out=se)
-        np.multiply(sx - se * ex, ir, out=qix)
-        np.multiply(sy - se * ey, ir, out=qiy)
-        np.add(e0x, ex, out=gx)
-        np.add(e0y, ey, out=gy)
-        np.add(q0x, qix, out=qx)
-        np.add(q0y, qiy, out=qy)
+        the intermediates of the gradient, stacked (14, S, K, N) (see ``Evaluation.geometry``); each
+        x/y pair in one call: ``d = p - p_prev - V dt c``, ``e_i = d / |d|``, ``s = v - V c``,
+        ``q_i = (s - (s.e_i) e_i) / |d|``."""
+        d0 = self._d0
+        out = np.empty((14,) + np.broadcast_shapes(headings.shape, d0.shape[1:]))
+        cs = out[0:2]
+        np.cos(headings, out=out[0])
+        np.sin(headings, out=out[1])
+        d = d0 - self.step_length * cs
+        squares = d * d
+        ir = out[2]
+        np.add(squares[0], squares[1], out=ir)
+        np.sqrt(ir, out=ir)
+        np.divide(1.0, ir, out=ir)
+        sv = out[3:5]
+        np.subtract(self._velocity, self.speed * cs, out=sv)
+        e = out[6:8]
+        np.multiply(d, ir, out=e)
+        products = sv * e
+        se = out[5]
+        np.add(products[0], products[1], out=se)
+        np.multiply(sv - se * e, ir, out=out[8:10])
+        np.add(self._target, out[6:10], out=out[10:14])        # (g, q) = (e0, q0) + (e_i, q_i)
         return out
+
+    def _uav_terms(self, geometry) -> np.ndarray:
+        """Each UAV's terms of B's upper triangle (10, S, K, N): 13 products in one call, then the
+        Doppler parts of the three entries with a delay part (00, 01, 11: ``_DELAY``) added."""
+        rows = geometry[10:]                                         # g_x, g_y, q_x, q_y: (4, S, K, N)
+        products = (self.w_products * rows[_XU]) * rows[_YV]         # (13, S, K, N)
+        np.add(products[0:2], products[10:12], out=products[0:2])
+        np.add(products[4], products[12], out=products[4])
+        return products[:10]
 
     def _information_of(self, geometry) -> np.ndarray:
         """Upper triangle of B (10, S, K) from each UAV's terms, added in UAV order."""
-        rows = geometry[10:]                                         # g_x, g_y, q_x, q_y: (4, S, K, N)
-        terms = (self.w_first * rows[_X]) * rows[_Y]                 # (10, S, K, N)
-        terms[_TWO] = terms[_TWO] + (self.w_doppler * rows[_U]) * rows[_V]
-        # self._info + terms[..., 0] + terms[..., 1] + ... in that order, as one accumulation
-        info = np.broadcast_to(self._info[..., None], terms.shape[:-1] + (1,))
-        return np.add.accumulate(np.concatenate([info, terms], axis=-1), axis=-1)[..., -1]
+        terms = self._uav_terms(geometry)
+        total = self._info + terms[..., 0]
+        for i in range(1, terms.shape[-1]):
+            np.add(total, terms[..., i], out=total)
+        return total
 
     def evaluate(self, headings) -> Evaluation:
         """Costs of candidate headings (S, K, N) (``.cost``, (S, K)) and their gradients on request."""
@@ -286,10 +307,7 @@ class StepProblem:
         axis_offsets = np.asarray(axis_offsets, dtype=float)
         n, m = self.n, axis_offsets.size
         previous = np.asarray(previous, dtype=float).reshape(self.count, n)
-        geometry = self._geometry(previous[:, None, :] + axis_offsets[None, :, None])   # (14, S, g, N)
-        rows = geometry[10:]
-        terms = (self.w_first * rows[_X]) * rows[_Y]
-        terms[_TWO] = terms[_TWO] + (self.w_doppler * rows[_U]) * rows[_V]
+        terms = self._uav_terms(self._geometry(previous[:, None, :] + axis_offsets[None, :, None]))   # (10, S, g, N)
         total = self._info.reshape((10, self.count) + (1,) * n)
         for i in range(n):
             shape = [10, self.count] + [1] * n
@@ -317,10 +335,7 @@ class StepProblem:
     def subset(self, rows) -> "StepProblem":
         """The stack of the problems ``rows`` (a slice, indices or a boolean mask) of this one."""
         part = copy.copy(self)
-        part._target = tuple(a[rows] for a in self._target)
-        part._d0 = tuple(a[rows] for a in self._d0)
-        part._info = self._info[:, rows]
-        part.count = part._info.shape[1]
+        part._use_block(self._block[:, rows])
         part.stacked = True
         self._subset_more(part, rows)
         return part
@@ -338,31 +353,35 @@ class StepProblem:
         return self._cost_of(b)[0]
 
     def _z(self, extra) -> np.ndarray:
-        """Z in ``dJ = -tr(Z dB)``, (S, K, 4, 4)."""
+        """Z in ``dJ = -tr(Z dB)``, as ``Z[a][b]`` (4, 4, S, K)."""
         raise NotImplementedError
 
     def _gradient(self, geometry, z) -> np.ndarray:
         """``dJ/dpsi_i = -2 sum_a w_a dh_a^T Z h_a`` (S, K, N), with ``dh`` from
         ``d' = -dp_i/dpsi = V dt (s, -c)``, ``s' = -du_i/dpsi = V (s, -c)``: ``r' = e.d'``,
-        ``e' = (d' - e r')/r``, ``q_i' = (s' - (s'.e + s.e') e - (s.e) e')/r - q_i r'/r``."""
-        c, s, ir, ex, ey, sx, sy, se, qix, qiy, gx, gy, qx, qy = geometry
-        z = np.moveaxis(z, (-2, -1), (0, 1))[..., None]           # Z[a][b]: (S, K, 1)
-        step, speed = self.step_length, self.speed
-        ddx = step * s
-        ddy = -step * c
-        dsx = speed * s
-        dsy = -speed * c
-        dr = ex * ddx + ey * ddy
-        dex = (ddx - ex * dr) * ir
-        dey = (ddy - ey * dr) * ir
-        dse = dsx * ex + dsy * ey + sx * dex + sy * dey
-        dr_r = dr * ir
-        dqx = (dsx - dse * ex - se * dex) * ir - qix * dr_r
-        dqy = (dsy - dse * ey - se * dey) * ir - qiy * dr_r
+        ``e' = (d' - e r')/r``, ``q_i' = (s' - (s'.e + s.e') e - (s.e) e')/r - q_i r'/r``
+        (each x/y pair in one call)."""
+        ir, se = geometry[2], geometry[5]
+        sv, e, qi, g = geometry[3:5], geometry[6:8], geometry[8:10], geometry[10:12]
+        gx, gy, qx, qy = geometry[10:14]
+        z = z[..., None]                                          # Z[a][b]: (S, K, 1)
+        sc = geometry[1::-1]                                      # (s, c)
+        dd = self._step_pair * sc                                 # d' = V dt (s, -c)
+        ds = self._speed_pair * sc                                # s' = V (s, -c)
+        products = e * dd
+        dr = products[0] + products[1]
+        de = (dd - e * dr) * ir
+        products = ds * e
+        more = sv * de
+        dse = products[0] + products[1] + more[0] + more[1]
+        dq = ((ds - dse * e) - se * de) * ir - qi * (dr * ir)
         # delay row h = (gx, gy, 0, 0), Doppler row h = (qx, qy, gx, gy)
-        delay = dex * (z[0, 0] * gx + z[0, 1] * gy) + dey * (z[0, 1] * gx + z[1, 1] * gy)
+        products = de * (z[0:2, 0] * gx + z[0:2, 1] * gy)
+        delay = products[0] + products[1]
         zh = z[:, 0] * qx + z[:, 1] * qy + z[:, 2] * gx + z[:, 3] * gy       # Z h, (4, S, K, N)
-        doppler = dqx * zh[0] + dqy * zh[1] + dex * zh[2] + dey * zh[3]
+        products = dq * zh[0:2]
+        more = de * zh[2:4]
+        doppler = products[0] + products[1] + more[0] + more[1]
         return -2.0 * (self.w_delay * delay + self.w_doppler * doppler)
 
     # --- one problem (S = 1) ------------------------------------------------------------------
@@ -405,12 +424,17 @@ class OneStepAheadProblem(StepProblem):
     kind = "osa"
 
     def _cost_of(self, b):
-        inverse = _inverse(_cholesky(b))
-        return _sequential_sum([w * inverse[e] for e, w in self.ata_weights]) + self.q_trace, inverse
+        # sum_e w_e B^-1_e over the entries of non-zero weight, in entry order (an accumulation is
+        # sequential), + tr Q; the gradient's Z comes from the factor
+        factor = _cholesky(b)
+        terms = _inverse(factor, self.ata_entries) * self.ata_values.reshape((-1,) + (1,) * (b.ndim - 1))
+        return np.add.accumulate(terms, axis=0)[-1] + self.q_trace, factor
 
     def _z(self, extra):
-        b_inv = _full(extra)
-        return _upper_mirrored(b_inv @ self.ata @ b_inv)        # Z = B^-1 A^T A B^-1
+        b_inv = _full(_inverse(extra))
+        z = b_inv @ self.ata @ b_inv                              # Z = B^-1 A^T A B^-1, (S, K, 4, 4)
+        # its upper triangle mirrored below it (a rounded product is not exactly symmetric), as Z[a][b]
+        return z.reshape(-1, 16).T[_MIRROR].reshape((4, 4) + z.shape[:-2])
 
 
 class EntropyProblem(StepProblem):
@@ -441,7 +465,7 @@ class EntropyProblem(StepProblem):
         return -self._diagonal_product(_cholesky(b))
 
     def _z(self, extra):
-        return _full(_inverse(extra))                            # B^-1
+        return _inverse(extra)[_ENTRY]                           # B^-1 as Z[a][b]
 
     def innovation_covariance(self, headings) -> np.ndarray:
         """``S = H P- H^T + R`` for headings (N,) of the one problem (the textbook form, for checks)."""
