@@ -3,13 +3,17 @@
 
     benchmark_tracking.py --seeds N --steps T --json OUT [--workers W] [--chunk C] [--plots DIR] [--shadow-seeds S]
 
-The runs are ``montecarlo.simulate_seeds`` tasks of one controller and C seeds each
-(the seeds flown in lockstep, the filter, flight and controller search stacked; default C = 50:
-a larger stack costs less per seed), spread over W worker processes (default: every core).
-Each seed's numbers equal ``simulate`` of that seed bit for bit, so they do not depend on W
-or C. ``controller_steps_per_s`` is (controllers x seeds x steps) / wall time, to compare
-machines; ``cpu_s`` (and ``cpu_s_per_controller``) the tasks' CPU time, which a shared
-machine's load does not inflate as much as the wall time. Per controller: ``rmse_mean`` (time average over k = 1..T of the RMSE over seeds),
+The runs are ``montecarlo.simulate_together`` tasks of a group of controllers and C seeds each
+(the seeds of every controller of the group flown in lockstep, the filter, flight and controller
+search stacked), spread over W worker processes (default: every core). A group is the built-in
+controllers that share a search (osa with osa-global, mem with mem-global: one stacked gradient
+search for both), the built-in none joining the first; any other controller flies alone. The
+default C splits each group's seeds into enough chunks for W tasks at least (a larger stack costs
+less per seed, an idle worker costs more). Each seed's numbers equal ``simulate`` of that seed bit
+for bit, so they do not depend on W, C or the groups. ``controller_steps_per_s`` is (controllers x
+seeds x steps) / wall time, to compare machines; ``cpu_s`` the tasks' CPU time, which a shared
+machine's load does not inflate as much as the wall time, and ``cpu_s_per_group`` (with
+``cpu_s_per_controller``: the figure of the group each controller flew in) its split. Per controller: ``rmse_mean`` (time average over k = 1..T of the RMSE over seeds),
 ``nees_mean``, ``pcrlb_mean`` (time average of ``sqrt(mean over seeds of tr([J_k^-1]_pos))``),
 ``diverged_fraction``, ``final100_rmse`` (RMSE over the last 100 steps) and the
 base's per-step compute (``Run.step_seconds``) median and 99th percentile.
@@ -37,7 +41,8 @@ from pathlib import Path
 import numpy as np
 
 from uavtrack_core import metrics
-from uavtrack_core.montecarlo import simulate_seeds
+from uavtrack_core.controllers import CONTROLLER_NAMES
+from uavtrack_core.montecarlo import simulate_together
 from uavtrack_core.scenario import load_scenario
 
 PAPER_CONTROLLERS = ("none", "osa", "mem", "osa-global", "mem-global")
@@ -54,15 +59,34 @@ def _init(scenario_path):
 
 
 def _task(args):
-    """One controller over a chunk of seeds: [(seed, RunMetrics, (cost, shadow cost) or None)]."""
-    controller, seeds, steps, shadow, shadow_seeds = args
+    """A group of controllers over a chunk of seeds: [(controller, seed, RunMetrics, (cost, shadow cost) or None)]."""
+    group, seeds, steps, shadows, shadow_seeds = args
     started = time.process_time()
-    runs = simulate_seeds(_SCENARIO, controller, seeds, steps=steps, shadow=shadow, shadow_seeds=shadow_seeds)
     out = []
-    for i, run_metrics in enumerate(runs.run_metrics(_SCENARIO)):
-        pair = (runs.cost[i, 1:].copy(), runs.shadow_cost[i, 1:].copy()) if seeds[i] in shadow_seeds else None
-        out.append((controller, seeds[i], run_metrics, pair))
+    for controller, runs in zip(group, simulate_together(_SCENARIO, group, seeds, steps=steps, shadows=shadows,
+                                                         shadow_seeds=shadow_seeds)):
+        shadowed = controller in shadows
+        for i, run_metrics in enumerate(runs.run_metrics(_SCENARIO)):
+            pair = (runs.cost[i, 1:].copy(), runs.shadow_cost[i, 1:].copy()) if shadowed and seeds[i] in shadow_seeds else None
+            out.append((controller, seeds[i], run_metrics, pair))
     return out, time.process_time() - started
+
+
+def task_groups(controllers) -> list:
+    """The controllers flown in one stack: the built-in ones that share an objective (their search is
+    one, ``controllers.choose_blocks``), in the order given, with the built-in none (no search) in the
+    first of them; every other controller alone."""
+    groups: dict = {}
+    for name in controllers:
+        builtin = name in CONTROLLER_NAMES and name != "none"
+        groups.setdefault(name.split("-")[0] if builtin else ("alone", name), []).append(name)
+    out = list(groups.values())
+    if "none" in controllers:
+        firsts = [g for g in out if g[0] in CONTROLLER_NAMES and g != ["none"]]
+        if firsts:
+            out.remove(["none"])
+            firsts[0].insert(0, "none")
+    return out
 
 
 def _finite(value):
@@ -104,8 +128,9 @@ def main(argv=None) -> int:
     parser.add_argument("--json", type=Path, required=True)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                         help="worker processes (default: every core)")
-    parser.add_argument("--chunk", type=int, default=50,
-                        help="seeds flown together per task (the search is stacked too: more is cheaper per seed)")
+    parser.add_argument("--chunk", type=int, default=None,
+                        help="seeds flown together per task (the search is stacked too: more is cheaper per seed); "
+                             "default: each group's seeds in as few chunks as give every worker a task")
     parser.add_argument("--controllers", nargs="+", default=list(PAPER_CONTROLLERS),
                         help="controllers to fly (default: the five paper controllers; add osa-rh for the "
                              "receding-horizon one, compared seed by seed with osa)")
@@ -114,7 +139,7 @@ def main(argv=None) -> int:
     parser.add_argument("--scenario", type=Path, default=None, help="params file (default: the paper scenario)")
     parser.add_argument("--plots", type=Path, default=None, help="write the Monte-Carlo RMSE plot here")
     args = parser.parse_args(argv)
-    if args.seeds < 1 or args.steps < 1 or args.workers < 1 or args.chunk < 1:
+    if args.seeds < 1 or args.steps < 1 or args.workers < 1 or (args.chunk is not None and args.chunk < 1):
         parser.error("--seeds, --steps, --workers and --chunk must be positive")
 
     scenario = load_scenario(args.scenario)
@@ -122,14 +147,17 @@ def main(argv=None) -> int:
     CONTROLLERS = tuple(args.controllers)
     shadow_seeds = min(args.shadow_seeds, args.seeds)
     shadowed = tuple(range(shadow_seeds))
+    groups = task_groups(CONTROLLERS)
+    if args.chunk is None:
+        args.chunk = math.ceil(args.seeds / math.ceil(args.workers / len(groups)))
     tasks = []
-    for controller in CONTROLLERS:
+    for group in groups:
         for first in range(0, args.seeds, args.chunk):
             seeds = list(range(first, min(args.seeds, first + args.chunk)))
-            shadow = SHADOWS.get(controller) if any(s in shadowed for s in seeds) else None
-            tasks.append((controller, seeds, args.steps, shadow, shadowed if shadow else ()))
+            shadows = {c: SHADOWS[c] for c in group if c in SHADOWS} if any(s in shadowed for s in seeds) else {}
+            tasks.append((tuple(group), seeds, args.steps, shadows, shadowed if shadows else ()))
     # longest first, for load balance
-    tasks.sort(key=lambda t: (t[3] is None, COST_ORDER[t[0]], t[1][0]))
+    tasks.sort(key=lambda t: (not t[3], min(COST_ORDER.get(c, -1) for c in t[0]), -len(t[0]), t[1][0]))
 
     started = time.perf_counter()
     results = {c: [] for c in CONTROLLERS}
@@ -141,10 +169,11 @@ def main(argv=None) -> int:
     else:
         pool = ProcessPoolExecutor(max_workers=args.workers, initializer=_init, initargs=(args.scenario,))
         outputs = pool.map(_task, tasks)
-    cpu = {c: 0.0 for c in CONTROLLERS}
+    cpu = {"+".join(g): 0.0 for g in groups}
+    group_of = {c: "+".join(g) for g in groups for c in g}
     try:
         for chunk, seconds in outputs:
-            cpu[chunk[0][0]] += seconds
+            cpu[group_of[chunk[0][0]]] += seconds
             for controller, seed, run_metrics, pair in chunk:
                 results[controller].append(run_metrics)
                 if pair is not None:
@@ -172,7 +201,8 @@ def main(argv=None) -> int:
         "controller_steps_per_s": len(CONTROLLERS) * args.seeds * args.steps / wall,
         # CPU seconds of the tasks (process time: what a loaded machine's wall time hides), total and per controller
         "cpu_s": round(sum(cpu.values()), 3),
-        "cpu_s_per_controller": {c: round(v, 3) for c, v in cpu.items()},
+        "cpu_s_per_group": {g: round(v, 3) for g, v in cpu.items()},
+        "cpu_s_per_controller": {c: round(cpu[group_of[c]], 3) for c in CONTROLLERS},
         "controllers": {c: {k: summaries[c][k] for k in keys} for c in CONTROLLERS},
         # sqrt(mean over k = 1..T of ||e_k||^2) of each seed, seeds 0..N-1: for paired comparisons
         "per_seed_rmse": {c: [float(np.sqrt(np.mean(m.squared_error[1:])))

@@ -156,19 +156,11 @@ class GuardedController:
         """``choose`` for S stacked filters with every UAV active, by the implementation's
         ``choose_many``: a Decision of arrays (S, N), (S,), (S,). Each filter's headings are
         what ``choose`` gives it alone; a filter with non-finite headings holds its own."""
-        prev = np.array(prev_headings, dtype=float)
-        count = prev.shape[0]
-        self.steps += 1
-        label = self.steps if index is None else int(index)
-        try:
-            out = self.implementation.choose_many(_read_only(states), _read_only(covariances),
-                                                  _read_only(prev_positions), _read_only(prev))
-            headings = np.array(out.headings, dtype=float)
-        except Exception as exc:   # as in choose: record it, every UAV holds heading
-            self._fault(f"step {label}: choose_many raised {type(exc).__name__}: {exc}", prev)
-            return Decision(prev, np.full(count, np.nan), np.zeros(count, dtype=int))
-        cost = np.array(out.cost, dtype=float)
-        evaluations = np.array(out.evaluations, dtype=int)
+        return choose_many_together([self], [np.shape(prev_headings)[0]], _one_plan, states, covariances,
+                                    prev_positions, prev_headings, index)[0]
+
+    def _accept_many(self, prev, headings, cost, evaluations, label) -> Decision:
+        """The checks of ``choose_many`` on its own filters' rows of a plan."""
         bad = ~np.all(np.isfinite(headings), axis=1)
         for i in np.flatnonzero(bad):
             self._fault(f"step {label}: plan returned non-finite headings {headings[i].tolist()}", prev[i])
@@ -181,3 +173,37 @@ class GuardedController:
         self.faults += 1
         self.last_fault = f"controller {self.name}: {message}"
         return Decision(prev.copy(), float("nan"), 0)
+
+
+def _one_plan(implementations, sizes, *inputs):
+    return implementations[0].choose_many(*inputs)
+
+
+def choose_many_together(guards, sizes, plan, states, covariances, prev_positions, prev_headings,
+                         index: int | None = None) -> list:
+    """``GuardedController.choose_many`` of each of ``guards`` on its block of the rows (the first
+    ``sizes[0]`` rows are ``guards[0]``'s, and so on), planned by one call
+    ``plan(implementations, sizes, states, covariances, prev_positions, prev_headings)`` (a Decision
+    of arrays over all rows, e.g. ``controllers.choose_blocks``); one Decision per guard."""
+    prev = np.array(prev_headings, dtype=float)
+    bounds = np.cumsum([0] + [int(size) for size in sizes]).tolist()
+    blocks = [slice(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:])]
+    labels = []
+    for guard in guards:
+        guard.steps += 1
+        labels.append(guard.steps if index is None else int(index))
+    try:
+        out = plan([guard.implementation for guard in guards], list(sizes), _read_only(states),
+                   _read_only(covariances), _read_only(prev_positions), _read_only(prev))
+        headings = np.array(out.headings, dtype=float)
+    except Exception as exc:   # as in choose: record it, every UAV holds heading
+        decisions = []
+        for guard, label, block in zip(guards, labels, blocks):
+            guard._fault(f"step {label}: choose_many raised {type(exc).__name__}: {exc}", prev[block])
+            count = block.stop - block.start
+            decisions.append(Decision(prev[block], np.full(count, np.nan), np.zeros(count, dtype=int)))
+        return decisions
+    cost = np.array(out.cost, dtype=float)
+    evaluations = np.array(out.evaluations, dtype=int)
+    return [guard._accept_many(prev[block], headings[block], cost[block], evaluations[block], label)
+            for guard, label, block in zip(guards, labels, blocks)]

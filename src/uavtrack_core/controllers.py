@@ -225,28 +225,65 @@ class Controller(HeadingController):
         """``choose`` for S stacked filters (every UAV active): states (S, 4), covariances (S, 4, 4),
         prev_positions (S, N, 2), prev_headings (S, N); a Decision of arrays (S, N), (S,), (S,).
         Each filter's headings are those ``choose`` gives it alone."""
-        prev_headings = np.asarray(prev_headings, dtype=float)
-        count, n = prev_headings.shape
-        if self.objective is None:
-            return Decision(prev_headings.copy(), np.full(count, np.nan), np.zeros(count, dtype=int))
-        problem = self.problem(states, covariances, prev_positions, variances=variances)
-        start = np.zeros_like(prev_headings)
-        evaluations = 0
-        if self.is_global:
-            if n not in self._offsets:
-                c = self.settings.turn_limit
-                self._offsets[n] = (candidate_offsets(n, self.settings), np.linspace(-c, c, self.settings.grid_points))
-            offsets, axis = self._offsets[n]
-            if uses_full_grid(n, self.settings):
-                # separable per-UAV terms of B: the same values as evaluating prev + offsets
-                best = problem.grid_best(prev_headings, axis)
-            else:
-                best = np.argmin(problem.costs(prev_headings[:, None, :] + offsets[None]), axis=1)
-            evaluations += len(offsets)
-            start = offsets[best]
-        delta, cost, used = projected_gradient(problem, prev_headings, start, self.settings)
-        headings = wrap_angle(prev_headings + delta)
-        return Decision(headings, cost, evaluations + used)
+        count = np.shape(prev_headings)[0]
+        return choose_blocks([self], [count], states, covariances, prev_positions, prev_headings, variances)
+
+    @property
+    def search_key(self):
+        """Controllers with equal keys search the same objective with the same settings and model:
+        their filters can share one stacked search (``choose_blocks``)."""
+        speed, dt, variances, transition, process_noise = self.problem_model
+        return (self.objective, self.settings, speed, dt, variances.tobytes(),
+                np.asarray(transition, dtype=float).tobytes(), np.asarray(process_noise, dtype=float).tobytes())
+
+    def global_start(self, problem: StepProblem, prev_headings: np.ndarray) -> tuple[np.ndarray, int]:
+        """The best offsets (S, N) of the global grid (or Sobol set) for the S problems, and its size."""
+        n = prev_headings.shape[1]
+        if n not in self._offsets:
+            c = self.settings.turn_limit
+            self._offsets[n] = (candidate_offsets(n, self.settings), np.linspace(-c, c, self.settings.grid_points))
+        offsets, axis = self._offsets[n]
+        if uses_full_grid(n, self.settings):
+            # separable per-UAV terms of B: the same values as evaluating prev + offsets
+            best = problem.grid_best(prev_headings, axis)
+        else:
+            best = np.argmin(problem.costs(prev_headings[:, None, :] + offsets[None]), axis=1)
+        return offsets[best], len(offsets)
+
+
+def choose_blocks(controllers, sizes, states, covariances, prev_positions, prev_headings, variances=None) -> Decision:
+    """``choose_many`` of several controllers at once: the first ``sizes[0]`` filters (rows) are
+    ``controllers[0]``'s, the next ``sizes[1]`` ``controllers[1]``'s, and so on. The filters of the
+    controllers with one ``search_key`` (osa and osa-global, say) run one stacked gradient search,
+    each from its own start (the global ones' from their grid's best); every operation is element-wise
+    over the rows, so each filter's headings are those its controller's ``choose`` gives it alone."""
+    prev_headings = np.asarray(prev_headings, dtype=float)
+    headings = prev_headings.copy()
+    cost = np.full(prev_headings.shape[0], np.nan)
+    evaluations = np.zeros(prev_headings.shape[0], dtype=int)
+    bounds = np.cumsum([0] + [int(size) for size in sizes])
+    groups: dict = {}
+    for controller, lo, hi in zip(controllers, bounds[:-1].tolist(), bounds[1:].tolist()):
+        if controller.objective is not None and hi > lo:
+            groups.setdefault(controller.search_key, []).append((controller, lo, hi))
+    for members in groups.values():
+        lead = members[0][0]
+        rows = np.concatenate([np.arange(lo, hi) for _, lo, hi in members])
+        prev = prev_headings[rows]
+        problem = lead.problem(np.asarray(states, dtype=float)[rows], np.asarray(covariances, dtype=float)[rows],
+                               np.asarray(prev_positions, dtype=float)[rows], variances=variances)
+        start = np.zeros_like(prev)
+        used = np.zeros(rows.size, dtype=int)
+        at = 0
+        for controller, lo, hi in members:
+            block = slice(at, at + hi - lo)
+            at += hi - lo
+            if controller.is_global:
+                start[block], used[block] = controller.global_start(problem.subset(block), prev[block])
+        delta, cost[rows], evaluations[rows] = projected_gradient(problem, prev, start, lead.settings)
+        evaluations[rows] += used
+        headings[rows] = wrap_angle(prev + delta)
+    return Decision(headings, cost, evaluations)
 
 
 CONTROLLER_NAMES = ("none", "osa", "mem", "osa-global", "mem-global")

@@ -27,7 +27,8 @@ import numpy as np
 from . import ekf, gating, metrics
 from .agents import TargetTruth, UavAgent, initial_estimate
 from .angles import yaw_through_quaternion
-from .controllers import make_controller
+from .controller_api import choose_many_together
+from .controllers import Controller, choose_blocks, make_controller
 from .uav import heading_vector, limit_headings
 
 
@@ -99,34 +100,56 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
     seeds in ``shadow_seeds`` (its objective in ``shadow_cost``), as ``simulate(shadow=...)``;
     one that stacks is evaluated after the run, for all those states at once.
     """
+    return simulate_together(scenario, [controller], seeds, steps, {controller: shadow} if shadow else None,
+                             shadow_seeds)[0]
+
+
+def simulate_together(scenario, controllers, seeds, steps: int | None = None, shadows: dict | None = None,
+                      shadow_seeds=()) -> list:
+    """``simulate_seeds`` of several controllers on the same seeds in one stack (controller-major rows):
+    the built-in ones plan in one call (``controllers.choose_blocks``: one search for osa and osa-global),
+    the filter, flight and measurements are stacked over all rows. ``shadows`` maps a controller to
+    its shadow. One :class:`SeedRuns` per controller, each seed's numbers those of ``simulate``."""
     seeds = [int(s) for s in seeds]
+    names = list(controllers)
     steps = scenario.steps if steps is None else int(steps)
-    count, n = len(seeds), scenario.n_uavs
+    per, n = len(seeds), scenario.n_uavs
+    count = per * len(names)
     a, q = scenario.transition, scenario.process_noise
     variances = scenario.measurement_variances
     speed, dt, step_length = scenario.uav_speed, scenario.dt, scenario.uav_speed * scenario.dt
     turn_limit = scenario.turn_limit
     gate = gating.gate_threshold(scenario.gate_probability)
-    chooser = make_controller(controller, scenario)
-    # a controller that cannot plan for the whole stack gets one instance per seed: it may keep state
-    choosers = None if chooser.stacks else [chooser] + [make_controller(controller, scenario) for _ in seeds[1:]]
-    shadow_chooser = make_controller(shadow, scenario) if shadow else None
-    shadow_rows = [i for i, s in enumerate(seeds) if s in set(int(x) for x in shadow_seeds)] if shadow else []
+    guards = [make_controller(name, scenario) for name in names]
+    blocks = [slice(i * per, (i + 1) * per) for i in range(len(names))]
+    # the built-in controllers plan all their rows in one call; any other plans its own block, and one
+    # that cannot plan for the whole stack gets one instance per seed: it may keep state
+    joint = [i for i, guard in enumerate(guards) if type(guard.implementation) is Controller]
+    joint_rows = np.concatenate([np.arange(count)[blocks[i]] for i in joint]) if joint else None
+    own = {i: None if guards[i].stacks else [guards[i]] + [make_controller(names[i], scenario) for _ in seeds[1:]]
+           for i in range(len(names)) if i not in joint}
+    shadow_set = set(int(x) for x in shadow_seeds)
+    shadowed = []      # (chooser, rows of the stack, their inputs per step)
+    for i, name in enumerate(names):
+        shadow = (shadows or {}).get(name)
+        if shadow:
+            shadowed.append((make_controller(shadow, scenario),
+                             [i * per + j for j, s in enumerate(seeds) if s in shadow_set], []))
 
     # controller-independent draws, in simulate's order: truth (stream TRUTH) and each UAV's noise
     truth = np.empty((count, steps + 1, 4))
     noise = np.empty((count, steps + 1, n, 2))
-    for i, seed in enumerate(seeds):
-        truth[i], noise[i] = _draws(scenario, seed, steps)
+    for j, seed in enumerate(seeds):
+        truth[j::per], noise[j::per] = _draws(scenario, seed, steps)
 
-    runs = SeedRuns(controller, seeds, truth, np.empty((count, steps + 1, 4)), np.empty((count, steps + 1, 4, 4)),
-                    np.empty((count, steps + 1, n, 2)), np.empty((count, steps + 1, n)),
-                    np.full((count, steps + 1), np.nan), np.full((count, steps + 1), np.nan),
-                    np.full((count, steps + 1), np.nan))
+    runs = SeedRuns("+".join(names), seeds * len(names), truth, np.empty((count, steps + 1, 4)),
+                    np.empty((count, steps + 1, 4, 4)), np.empty((count, steps + 1, n, 2)),
+                    np.empty((count, steps + 1, n)), np.full((count, steps + 1), np.nan),
+                    np.full((count, steps + 1), np.nan), np.full((count, steps + 1), np.nan))
     state = np.empty((count, 4))
     cov = np.empty((count, 4, 4))
-    for i, seed in enumerate(seeds):
-        state[i], cov[i] = initial_estimate(scenario, seed)
+    for j, seed in enumerate(seeds):
+        state[j::per], cov[j::per] = initial_estimate(scenario, seed)
     position = np.broadcast_to(scenario.uav_initial_positions, (count, n, 2)).copy()
     heading = np.broadcast_to(scenario.uav_initial_headings, (count, n)).astype(float)
     runs.estimate[:, 0], runs.covariance[:, 0] = state, cov
@@ -134,35 +157,47 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
     seen_heading = _yaw_round_trip(heading)
     commands = np.empty((count, n))
     search_seconds = np.empty(count)
-    shadow_inputs = []
     for k in range(1, steps + 1):
         started = time.perf_counter()
         state_pred, cov_pred = ekf.predict_many(state, cov, a, q)
-        if choosers is None:
+        if joint:
             t0 = time.perf_counter()
-            decision = chooser.choose_many(state_pred, cov_pred, position, seen_heading, index=k)
-            search_seconds[:] = (time.perf_counter() - t0) / count
-            commands[:] = decision.headings
-            runs.cost[:, k] = decision.cost
-        else:
+            rows = joint_rows
+            decisions = choose_many_together([guards[i] for i in joint], [per] * len(joint), choose_blocks,
+                                             state_pred[rows], cov_pred[rows], position[rows], seen_heading[rows], k)
+            search_seconds[rows] = (time.perf_counter() - t0) / rows.size
+            for i, decision in zip(joint, decisions):
+                commands[blocks[i]] = decision.headings
+                runs.cost[blocks[i], k] = decision.cost
+        for i, choosers in own.items():
+            block = blocks[i]
+            if choosers is None:
+                t0 = time.perf_counter()
+                decision = guards[i].choose_many(state_pred[block], cov_pred[block], position[block],
+                                                 seen_heading[block], index=k)
+                search_seconds[block] = (time.perf_counter() - t0) / per
+                commands[block] = decision.headings
+                runs.cost[block, k] = decision.cost
+                continue
             stacked = getattr(choosers[0], "plan_stacked", None)    # a controller that plans every seed at once (osa-rh)
             if stacked is not None:
-                stacked([c.implementation for c in choosers], state_pred, cov_pred, position, seen_heading, k)
-            for i in range(count):
+                stacked([c.implementation for c in choosers], state_pred[block], cov_pred[block], position[block],
+                        seen_heading[block], k)
+            for j, row in enumerate(range(block.start, block.stop)):
                 t0 = time.perf_counter()
-                decision = choosers[i].choose(state_pred[i], cov_pred[i], position[i], seen_heading[i], index=k)
-                search_seconds[i] = time.perf_counter() - t0
-                commands[i] = decision.headings
-                runs.cost[i, k] = decision.cost
+                decision = choosers[j].choose(state_pred[row], cov_pred[row], position[row], seen_heading[row], index=k)
+                search_seconds[row] = time.perf_counter() - t0
+                commands[row] = decision.headings
+                runs.cost[row, k] = decision.cost
         t_shadow = time.perf_counter()
-        if shadow_rows and shadow_chooser.stacks:
-            # it does not steer the run: evaluated for every recorded step at once, after the run
-            shadow_inputs.append((state_pred[shadow_rows], cov_pred[shadow_rows], position[shadow_rows],
-                                  seen_heading[shadow_rows]))
-        else:
-            for i in shadow_rows:
-                runs.shadow_cost[i, k] = shadow_chooser.choose(state_pred[i], cov_pred[i], position[i],
-                                                               seen_heading[i]).cost
+        for chooser, rows, inputs in shadowed:
+            if chooser.stacks:
+                # it does not steer the run: evaluated for every recorded step at once, after the run
+                inputs.append((state_pred[rows], cov_pred[rows], position[rows], seen_heading[rows]))
+            else:
+                for row in rows:
+                    runs.shadow_cost[row, k] = chooser.choose(state_pred[row], cov_pred[row], position[row],
+                                                              seen_heading[row]).cost
         shadow_seconds = time.perf_counter() - t_shadow
         # the UAVs fly the commands as they arrive (through a quaternion) and measure the new truth
         heading = limit_headings(heading, _yaw_round_trip(commands), turn_limit)[0]
@@ -196,9 +231,13 @@ def simulate_seeds(scenario, controller: str, seeds, steps: int | None = None, s
         runs.step_seconds[:, k] = search_seconds + shared
         runs.estimate[:, k], runs.covariance[:, k] = state, cov
         runs.uav_positions[:, k], runs.uav_headings[:, k] = position, heading
-    if shadow_inputs:
-        runs.shadow_cost[shadow_rows, 1:] = _stacked_costs(shadow_chooser, shadow_inputs).T
-    return runs
+    for chooser, rows, inputs in shadowed:
+        if inputs:
+            runs.shadow_cost[rows, 1:] = _stacked_costs(chooser, inputs).T
+    return [SeedRuns(name, list(seeds), *(getattr(runs, f)[blocks[i]] for f in _RECORDS)) for i, name in enumerate(names)]
+
+
+_RECORDS = ("truth", "estimate", "covariance", "uav_positions", "uav_headings", "cost", "shadow_cost", "step_seconds")
 
 
 def _stacked_costs(chooser, inputs, batch: int = 512) -> np.ndarray:
