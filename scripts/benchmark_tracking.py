@@ -31,6 +31,7 @@ from __future__ import annotations
 from uavtrack_core.files import write_json_atomic as _write_json
 
 import argparse
+import ctypes
 import math
 import os
 import sys
@@ -53,8 +54,22 @@ COST_ORDER = {"osa-rh": -1, "osa-global": 0, "mem-global": 1, "osa": 2, "mem": 3
 _SCENARIO = None
 
 
+def _hold_freed_memory():
+    """Keep freed heap memory in the process (glibc's ``mallopt``; elsewhere nothing): by default a freed
+    block above 128 KB, or a free heap top above twice that, goes back to the kernel, and the search's
+    numpy temporaries of a few hundred KB then page-fault in again at every call (335 000 faults in
+    300 steps of none+osa+osa-global, a third of its CPU on a VM)."""
+    try:
+        libc = ctypes.CDLL(None)
+        libc.mallopt(-1, 1 << 30)     # M_TRIM_THRESHOLD: no trimming below 1 GB of free top
+        libc.mallopt(-3, 32 << 20)    # M_MMAP_THRESHOLD: heap, not mmap, up to 32 MB (glibc's maximum)
+    except (OSError, AttributeError):
+        pass
+
+
 def _init(scenario_path):
     global _SCENARIO
+    _hold_freed_memory()
     _SCENARIO = load_scenario(scenario_path)
 
 
