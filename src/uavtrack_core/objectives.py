@@ -73,22 +73,30 @@ _TERMS = tuple(tuple((_M[k, i], _M[k, j]) for k in range(max(i, j), 4)) for i, j
 _ALL_ENTRIES = tuple(range(10))
 
 
-def _inverse(factor, entries: tuple = _ALL_ENTRIES) -> np.ndarray:
-    """Entries ``entries`` (default: all, in ``_UPPER`` order) of the upper triangle of ``B^-1 = L^-T L^-1``,
-    stacked on axis 0, from ``_cholesky``: ``M = L^-1`` column by column, then ``sum_k m_ki m_kj``."""
+def _inverse_factor(factor) -> np.ndarray:
+    """``M = L^-1`` (lower, in the factor's order ``(m00, m10, .., m33)``), stacked on axis 0, from
+    ``_cholesky``, column by column from the diagonal."""
     l00, l10, l20, l30, l11, l21, l31, l22, l32, l33 = factor
-    m00 = 1.0 / l00
-    m11 = 1.0 / l11
-    m22 = 1.0 / l22
-    m33 = 1.0 / l33
-    m10 = -l10 * m00 * m11
-    m21 = -l21 * m11 * m22
-    m20 = -(l20 * m00 + l21 * m10) * m22
-    m32 = -l32 * m22 * m33
-    m31 = -(l31 * m11 + l32 * m21) * m33
-    m30 = -(l30 * m00 + l31 * m10 + l32 * m20) * m33
-    m = (m00, m10, m20, m30, m11, m21, m31, m22, m32, m33)
-    out = np.empty((len(entries),) + np.shape(m00))
+    out = np.empty((10,) + np.shape(l00))
+    m00, m10, m20, m30, m11, m21, m31, m22, m32, m33 = out
+    divide, mul = np.divide, np.multiply
+    divide(1.0, l00, out=m00)
+    divide(1.0, l11, out=m11)
+    divide(1.0, l22, out=m22)
+    divide(1.0, l33, out=m33)
+    mul(-l10 * m00, m11, out=m10)
+    mul(-l21 * m11, m22, out=m21)
+    mul(-(l20 * m00 + l21 * m10), m22, out=m20)
+    mul(-l32 * m22, m33, out=m32)
+    mul(-(l31 * m11 + l32 * m21), m33, out=m31)
+    mul(-(l30 * m00 + l31 * m10 + l32 * m20), m33, out=m30)
+    return out
+
+
+def _gram(m, entries: tuple = _ALL_ENTRIES) -> np.ndarray:
+    """Entries ``entries`` (default: all, in ``_UPPER`` order) of the upper triangle of ``B^-1 = M^T M``,
+    stacked on axis 0, from ``_inverse_factor``: ``sum_{k >= max(i, j)} m_ki m_kj`` in k order."""
+    out = np.empty((len(entries),) + m.shape[1:])
     add, mul = np.add, np.multiply
     for total, e in zip(out, entries):
         (a, b), *rest = _TERMS[e]
@@ -96,6 +104,11 @@ def _inverse(factor, entries: tuple = _ALL_ENTRIES) -> np.ndarray:
         for a, b in rest:
             add(total, m[a] * m[b], out=total)
     return out
+
+
+def _inverse(factor, entries: tuple = _ALL_ENTRIES) -> np.ndarray:
+    """Entries ``entries`` of the upper triangle of ``B^-1`` (see ``_gram``) from ``_cholesky``."""
+    return _gram(_inverse_factor(factor), entries)
 
 
 def _log(x: np.ndarray) -> np.ndarray:
@@ -145,9 +158,11 @@ def _model_constants(kind, speed, dt, variances, transition, process_noise) -> d
         # (V dt, -V dt) and (V, -V) against (s, c) for d' and s' in the gradient, (2, 1, 1, 1)
         "_step_pair": np.array([speed * dt, -(speed * dt)])[:, None, None, None],
         "_speed_pair": np.array([speed, -speed])[:, None, None, None],
-        # each UAV's weight of the 13 products of B's terms (``_XU``, ``_YV``), (13, 1, 1, N)
+        # each UAV's weight of the 13 products of B's terms (``_XU``, ``_YV``), (13, N, 1, 1)
         "w_products": np.concatenate([np.where(_DELAY[:, None], w_delay[None, :], w_doppler[None, :]),
-                                      np.broadcast_to(w_doppler, (_U.size, n))])[:, None, None, :],
+                                      np.broadcast_to(w_doppler, (_U.size, n))])[:, :, None, None],
+        # each UAV's delay and Doppler weights against (N, S, K)
+        "_w_delay": w_delay[:, None, None], "_w_doppler": w_doppler[:, None, None],
         "ata": ata,
         # tr(B^-1 A^T A) over the upper triangle: off-diagonal entries count twice; the entries and
         # weights of the non-zero weights (a zero weight adds an exact 0 to the sum of finite entries)
@@ -167,17 +182,17 @@ class Evaluation:
 
     def __init__(self, problem, geometry, information, cost, extra):
         self.problem = problem
-        self.geometry = geometry          # (14, S, K, N): c, s, 1/r, s-vector, s.e, e, q_i, g, q
+        self.geometry = geometry          # (14, N, S, K): c, s, 1/r, s-vector, s.e, e, q_i, g, q
         self.information = information    # (10, S, K)
         self.cost = cost                  # (S, K)
-        self.extra = extra                # B's Cholesky factor, (10, S, K)
+        self.extra = extra                # what ``_z`` needs (OSA: L^-1, MEM: L; (10, S, K))
 
     def gradient(self, pick=None) -> np.ndarray:
         """Gradients (S, N) at candidate ``pick[s]`` of each problem s (default: all of them, (S, K, N))."""
         if pick is None:
             return self.problem._gradient(self.geometry, self.problem._z(self.extra))
         rows = np.arange(self.cost.shape[0])
-        geometry = self.geometry[:, rows, pick][:, :, None, :]
+        geometry = self.geometry[:, :, rows, pick][..., None]
         z = self.problem._z(self.extra[:, rows, pick][:, :, None])
         return self.problem._gradient(geometry, z)[:, 0, :]
 
@@ -188,9 +203,11 @@ class StepProblem:
     ``state_pred`` (S, 4), ``cov_pred`` (S, 4, 4), ``prev_positions`` (S, N, 2); or (4,),
     (4, 4), (N, 2) for one problem (S = 1, with the one-problem helpers ``cost``,
     ``cost_one``, ``cost_and_gradient``, ``grid_costs``, ``information``).
-    The per-problem inputs of the kernel sit in one array (``_block``, (18, S, N)), so that
+    The per-problem inputs of the kernel sit in one array (``_block``, (18, N, S)), so that
     ``subset`` is one indexing call: e0, q0, v (rows 0-5, the same for every UAV), ``p - p_prev``
-    (6-7) and the upper triangle of ``P-^-1`` (8-17).
+    (6-7) and the upper triangle of ``P-^-1`` (8-17). Inside, the arrays are (..., N, S, K): the
+    candidates are the innermost axis, so that the per-problem and per-UAV inputs broadcast along it
+    (an innermost UAV axis of length N would make numpy loop in runs of N).
     """
 
     kind = ""
@@ -219,10 +236,10 @@ class StepProblem:
         q0x, q0y = (vx - ve * e0x) / r0, (vy - ve * e0y) / r0
         info = np.linalg.inv(covs)
         info = 0.5 * (info + np.swapaxes(info, 1, 2))             # (S, 4, 4)
-        block = np.empty((18, count, self.n))
-        block[0:6] = np.stack([e0x, e0y, q0x, q0y, vx, vy])[:, :, None]
-        block[6:8] = np.moveaxis(states[:, None, :2] - positions, -1, 0)      # p - p_prev
-        block[8:18] = np.stack([info[:, i, j] for i, j in _UPPER])[:, :, None]
+        block = np.empty((18, self.n, count))
+        block[0:6] = np.stack([e0x, e0y, q0x, q0y, vx, vy])[:, None, :]
+        block[6:8] = (states[:, None, :2] - positions).transpose(2, 1, 0)      # p - p_prev
+        block[8:18] = np.stack([info[:, i, j] for i, j in _UPPER])[:, None, :]
         self._use_block(block)
         # as given: (S, ...) for a stack, without the S axis for one problem
         self.state, self.cov, self.prev_positions, self.info_pred = (
@@ -232,11 +249,11 @@ class StepProblem:
     def _use_block(self, block):
         """Views of the per-problem inputs, shaped against (S, K, N)."""
         self._block = block
-        self.count = block.shape[1]
-        self._target = block[0:4, :, None, :1]      # e0x, e0y, q0x, q0y: (4, S, 1, 1)
-        self._velocity = block[4:6, :, None, :1]    # vx, vy
-        self._d0 = block[6:8, :, None, :]           # (2, S, 1, N)
-        self._info = block[8:18, :, :1]             # (10, S, 1)
+        self.count = block.shape[2]
+        self._target = block[0:4, :1, :, None]      # e0x, e0y, q0x, q0y: (4, 1, S, 1)
+        self._velocity = block[4:6, :1, :, None]    # vx, vy
+        self._d0 = block[6:8, :, :, None]           # (2, N, S, 1)
+        self._info = block[8:18, 0, :, None]        # (10, S, 1)
 
     def _setup(self):
         pass
@@ -244,11 +261,12 @@ class StepProblem:
     # --- the kernel -------------------------------------------------------------------------
     def _geometry(self, headings) -> np.ndarray:
         """Receiver-dependent parts of H for headings (S, K, N): ``g = e0 + e_i``, ``q = q0 + q_i`` and
-        the intermediates of the gradient, stacked (14, S, K, N) (see ``Evaluation.geometry``); each
+        the intermediates of the gradient, stacked (14, N, S, K) (see ``Evaluation.geometry``); each
         x/y pair in one call: ``d = p - p_prev - V dt c``, ``e_i = d / |d|``, ``s = v - V c``,
         ``q_i = (s - (s.e_i) e_i) / |d|``."""
         d0 = self._d0
-        out = np.empty((14,) + np.broadcast_shapes(headings.shape, d0.shape[1:]))
+        headings = headings.transpose(2, 0, 1)                       # (N, S, K) against d0 (2, N, S, 1)
+        out = np.empty((14,) + headings.shape)
         cs = out[0:2]
         np.cos(headings, out=out[0])
         np.sin(headings, out=out[1])
@@ -270,10 +288,10 @@ class StepProblem:
         return out
 
     def _uav_terms(self, geometry) -> np.ndarray:
-        """Each UAV's terms of B's upper triangle (10, S, K, N): 13 products in one call, then the
+        """Each UAV's terms of B's upper triangle (10, N, S, K): 13 products in one call, then the
         Doppler parts of the three entries with a delay part (00, 01, 11: ``_DELAY``) added."""
-        rows = geometry[10:]                                         # g_x, g_y, q_x, q_y: (4, S, K, N)
-        products = (self.w_products * rows[_XU]) * rows[_YV]         # (13, S, K, N)
+        rows = geometry[10:]                                         # g_x, g_y, q_x, q_y: (4, N, S, K)
+        products = (self.w_products * np.take(rows, _XU, axis=0)) * np.take(rows, _YV, axis=0)   # (13, N, S, K)
         np.add(products[0:2], products[10:12], out=products[0:2])
         np.add(products[4], products[12], out=products[4])
         return products[:10]
@@ -281,9 +299,9 @@ class StepProblem:
     def _information_of(self, geometry) -> np.ndarray:
         """Upper triangle of B (10, S, K) from each UAV's terms, added in UAV order."""
         terms = self._uav_terms(geometry)
-        total = self._info + terms[..., 0]
-        for i in range(1, terms.shape[-1]):
-            np.add(total, terms[..., i], out=total)
+        total = self._info + terms[:, 0]
+        for i in range(1, terms.shape[1]):
+            np.add(total, terms[:, i], out=total)
         return total
 
     def evaluate(self, headings) -> Evaluation:
@@ -307,12 +325,12 @@ class StepProblem:
         axis_offsets = np.asarray(axis_offsets, dtype=float)
         n, m = self.n, axis_offsets.size
         previous = np.asarray(previous, dtype=float).reshape(self.count, n)
-        terms = self._uav_terms(self._geometry(previous[:, None, :] + axis_offsets[None, :, None]))   # (10, S, g, N)
+        terms = self._uav_terms(self._geometry(previous[:, None, :] + axis_offsets[None, :, None]))   # (10, N, S, g)
         total = self._info.reshape((10, self.count) + (1,) * n)
         for i in range(n):
             shape = [10, self.count] + [1] * n
             shape[2 + i] = m
-            total = total + terms[..., i].reshape(shape)
+            total = total + terms[:, i].reshape(shape)
         return total.reshape(10, self.count, -1)
 
     def grid_best(self, previous, axis_offsets, block: int = 8192) -> np.ndarray:
@@ -335,7 +353,7 @@ class StepProblem:
     def subset(self, rows) -> "StepProblem":
         """The stack of the problems ``rows`` (a slice, indices or a boolean mask) of this one."""
         part = copy.copy(self)
-        part._use_block(self._block[:, rows])
+        part._use_block(self._block[:, :, rows])
         part.stacked = True
         self._subset_more(part, rows)
         return part
@@ -364,7 +382,7 @@ class StepProblem:
         ir, se = geometry[2], geometry[5]
         sv, e, qi, g = geometry[3:5], geometry[6:8], geometry[8:10], geometry[10:12]
         gx, gy, qx, qy = geometry[10:14]
-        z = z[..., None]                                          # Z[a][b]: (S, K, 1)
+        z = z[:, :, None]                                         # Z[a][b]: (1, S, K) against (N, S, K)
         sc = geometry[1::-1]                                      # (s, c)
         dd = self._step_pair * sc                                 # d' = V dt (s, -c)
         ds = self._speed_pair * sc                                # s' = V (s, -c)
@@ -378,11 +396,11 @@ class StepProblem:
         # delay row h = (gx, gy, 0, 0), Doppler row h = (qx, qy, gx, gy)
         products = de * (z[0:2, 0] * gx + z[0:2, 1] * gy)
         delay = products[0] + products[1]
-        zh = z[:, 0] * qx + z[:, 1] * qy + z[:, 2] * gx + z[:, 3] * gy       # Z h, (4, S, K, N)
+        zh = z[:, 0] * qx + z[:, 1] * qy + z[:, 2] * gx + z[:, 3] * gy       # Z h, (4, N, S, K)
         products = dq * zh[0:2]
         more = de * zh[2:4]
         doppler = products[0] + products[1] + more[0] + more[1]
-        return -2.0 * (self.w_delay * delay + self.w_doppler * doppler)
+        return (-2.0 * (self._w_delay * delay + self._w_doppler * doppler)).transpose(1, 2, 0)
 
     # --- one problem (S = 1) ------------------------------------------------------------------
     def _one(self):
@@ -424,14 +442,18 @@ class OneStepAheadProblem(StepProblem):
     kind = "osa"
 
     def _cost_of(self, b):
-        # sum_e w_e B^-1_e over the entries of non-zero weight, in entry order (an accumulation is
-        # sequential), + tr Q; the gradient's Z comes from the factor
-        factor = _cholesky(b)
-        terms = _inverse(factor, self.ata_entries) * self.ata_values.reshape((-1,) + (1,) * (b.ndim - 1))
-        return np.add.accumulate(terms, axis=0)[-1] + self.q_trace, factor
+        # sum_e w_e B^-1_e over the entries of non-zero weight, in entry order, + tr Q (the weights in
+        # one call, the sum term by term: numpy's accumulate along an outer axis is slow); the
+        # gradient's Z comes from the same L^-1 (at the candidate it picks)
+        m = _inverse_factor(_cholesky(b))
+        terms = _gram(m, self.ata_entries) * self.ata_values.reshape((-1,) + (1,) * (b.ndim - 1))
+        total = terms[0] + terms[1] if len(terms) > 1 else terms[0].copy()
+        for term in terms[2:]:
+            np.add(total, term, out=total)
+        return np.add(total, self.q_trace, out=total), m
 
     def _z(self, extra):
-        b_inv = _full(_inverse(extra))
+        b_inv = _full(_gram(extra))
         z = b_inv @ self.ata @ b_inv                              # Z = B^-1 A^T A B^-1, (S, K, 4, 4)
         # its upper triangle mirrored below it (a rounded product is not exactly symmetric), as Z[a][b]
         return z.reshape(-1, 16).T[_MIRROR].reshape((4, 4) + z.shape[:-2])
