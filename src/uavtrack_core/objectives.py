@@ -93,17 +93,35 @@ def _inverse_factor(factor) -> np.ndarray:
     return out
 
 
+_GRAM_PLANS: dict = {}
+
+
+def _gram_plan(entries: tuple):
+    """``_gram``'s plan for ``entries``: the entries ordered by their number of terms, most first, so that
+    the t-th terms of all of them are a leading run; every term's two factors (rows of M), run by run;
+    the runs' lengths; and where each entry asked for sits in that order."""
+    plan = _GRAM_PLANS.get(entries)
+    if plan is None:
+        by_terms = sorted(entries, key=lambda e: -len(_TERMS[e]))          # stable
+        pairs = [_TERMS[e][t] for t in range(4) for e in by_terms if len(_TERMS[e]) > t]
+        runs = [n for n in (sum(len(_TERMS[e]) > t for e in by_terms) for t in range(4)) if n]
+        plan = _GRAM_PLANS[entries] = (np.array([a for a, _ in pairs]), np.array([b for _, b in pairs]), runs,
+                                       np.array([by_terms.index(e) for e in entries]))
+    return plan
+
+
 def _gram(m, entries: tuple = _ALL_ENTRIES) -> np.ndarray:
     """Entries ``entries`` (default: all, in ``_UPPER`` order) of the upper triangle of ``B^-1 = M^T M``,
-    stacked on axis 0, from ``_inverse_factor``: ``sum_{k >= max(i, j)} m_ki m_kj`` in k order."""
-    out = np.empty((len(entries),) + m.shape[1:])
-    add, mul = np.add, np.multiply
-    for total, e in zip(out, entries):
-        (a, b), *rest = _TERMS[e]
-        mul(m[a], m[b], out=total)
-        for a, b in rest:
-            add(total, m[a] * m[b], out=total)
-    return out
+    stacked on axis 0, from ``_inverse_factor``: ``sum_{k >= max(i, j)} m_ki m_kj`` in k order, every
+    product in one call and the k-th terms of all entries in one addition."""
+    left, right, runs, order = _gram_plan(entries)
+    products = np.take(m, left, axis=0) * np.take(m, right, axis=0)
+    total = products[:runs[0]]
+    start = runs[0]
+    for run in runs[1:]:
+        np.add(total[:run], products[start:start + run], out=total[:run])
+        start += run
+    return np.take(total, order, axis=0)
 
 
 def _inverse(factor, entries: tuple = _ALL_ENTRIES) -> np.ndarray:
