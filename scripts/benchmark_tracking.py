@@ -7,7 +7,7 @@ The runs are ``montecarlo.simulate_together`` tasks of a group of controllers an
 (the seeds of every controller of the group flown in lockstep, the filter, flight and controller
 search stacked), spread over W worker processes (default: every core). A group is the built-in
 controllers that share a search (osa with osa-global, mem with mem-global: one stacked gradient
-search for both), the built-in none joining the first; any other controller flies alone. The
+search for both), the built-in none joining the last; any other controller flies alone. The
 default C splits each group's seeds into enough chunks for W tasks at least (a larger stack costs
 less per seed, an idle worker costs more). Each seed's numbers equal ``simulate`` of that seed bit
 for bit, so they do not depend on W, C or the groups. ``controller_steps_per_s`` is (controllers x
@@ -90,17 +90,18 @@ def _task(args):
 def task_groups(controllers) -> list:
     """The controllers flown in one stack: the built-in ones that share an objective (their search is
     one, ``controllers.choose_blocks``), in the order given, with the built-in none (no search) in the
-    first of them; every other controller alone."""
+    last of them (of the paper's, mem+mem-global is the cheaper: no B^-1 on the grid); every other
+    controller alone."""
     groups: dict = {}
     for name in controllers:
         builtin = name in CONTROLLER_NAMES and name != "none"
         groups.setdefault(name.split("-")[0] if builtin else ("alone", name), []).append(name)
     out = list(groups.values())
     if "none" in controllers:
-        firsts = [g for g in out if g[0] in CONTROLLER_NAMES and g != ["none"]]
-        if firsts:
+        searched = [g for g in out if g[0] in CONTROLLER_NAMES and g != ["none"]]
+        if searched:
             out.remove(["none"])
-            firsts[0].insert(0, "none")
+            searched[-1].insert(0, "none")
     return out
 
 

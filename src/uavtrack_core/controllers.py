@@ -91,16 +91,17 @@ def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.nda
     def settle(keep):
         """Record the problems that stop (``~keep``) and drop them from the compacted set."""
         nonlocal rows, part, prev, delta, cost, grad, evaluations
-        done = rows[~keep]
-        out_delta[done], out_cost[done], out_evaluations[done] = delta[~keep], cost[~keep], evaluations[~keep]
-        rows, prev, delta, cost, grad, evaluations = (a[keep] for a in (rows, prev, delta, cost, grad, evaluations))
+        stop = ~keep
+        done = rows[stop]
+        out_delta[done], out_cost[done], out_evaluations[done] = delta[stop], cost[stop], evaluations[stop]
+        rows, prev, delta, cost, grad, evaluations = rows[keep], prev[keep], delta[keep], cost[keep], grad[keep], evaluations[keep]
         part = part.subset(keep)
 
     with np.errstate(all="ignore"):
         for _ in range(settings.max_iterations):
             steepest = _first_max(np.abs(grad))
             keep = np.isfinite(steepest) & (steepest != 0.0)
-            if not keep.all():
+            if np.count_nonzero(keep) < rows.size:
                 settle(keep)
                 steepest = steepest[keep]
             if rows.size == 0:
@@ -111,19 +112,22 @@ def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.nda
             tried = decrease > 0.0
             evaluation = part.evaluate(prev[:, None, :] + trial)
             accepted = tried & (evaluation.cost <= cost[:, None] - ARMIJO * decrease)
-            found = accepted.any(axis=1)
-            pick = np.argmax(accepted, axis=1)
-            evaluations += np.sum(tried & ((ladder_index <= pick[:, None]) | ~found[:, None]), axis=1)
+            pick = np.argmax(accepted, axis=1)               # the first accepted step (0 if none)
             at = np.arange(rows.size)
+            found = accepted[at, pick]
+            # the sequential ladder tries the steps up to the accepted one, or all of them
+            last = np.where(found, pick, ladder_index.size - 1)
+            evaluations += np.add.reduce(tried & (ladder_index <= last[:, None]), axis=1)
             new = trial[at, pick]
             step = _first_max(np.abs(new - delta))
             delta = np.where(found[:, None], new, delta)
             cost = np.where(found, evaluation.cost[at, pick], cost)
             keep = found & ~(step < settings.tolerance)
-            if keep.any():
+            kept = np.count_nonzero(keep)
+            if kept:
                 grad = evaluation.gradient(pick)        # rows that stop here are dropped below
                 evaluations += keep
-            if not keep.all():
+            if kept < rows.size:
                 settle(keep)
             if rows.size == 0:
                 break
