@@ -22,6 +22,8 @@ name, ``package.module:Class``, or the name of an entry point in group ``uavtrac
 ``Controller.choose_many`` plans for S filters at once (the Monte-Carlo seeds): the search
 runs on the stacked problems (``objectives.StepProblem``) with a mask of those still going,
 so each filter's headings are those ``choose`` (which is ``choose_many`` at S = 1) gives it.
+``choose_blocks`` does this for the filters of several controllers: those with the same
+objective, settings and model (osa and osa-global) share one stacked search.
   Default 21 points (3 degrees apart at C = 30 degrees): see paper_scenario.yaml for
   the measured trade against 41 and 81 points.
 """

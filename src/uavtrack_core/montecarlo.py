@@ -2,8 +2,9 @@
 
 Each step does, for all seeds together, what is the same arithmetic for every seed: the
 EKF predict and update (``ekf.predict_many``/``update_many``), the controller's search
-(``Controller.choose_many``: the projected-gradient search with a per-seed mask for the seeds
-still going, and the global grid), the NIS gate (``gating.pair_nis_many``), the UAVs' flight
+(``controllers.choose_blocks``: the projected-gradient search with a per-seed mask for the seeds
+still going, and the global grid; ``simulate_together`` flies several controllers on the same
+seeds in one stack, one search for those that share an objective), the NIS gate (``gating.pair_nis_many``), the UAVs' flight
 and clean measurements, and afterwards the metrics (``metrics.pcrlb_many``). What differs from
 seed to seed in its control flow runs per seed: a gated or repaired update, and a controller
 without ``choose_many`` (``osa-rh``, user controllers: one instance per seed, as they may keep
@@ -13,8 +14,9 @@ front, from the same streams and in the same order as ``simulate``.
 Every stacked operation is element-wise or a per-slice matmul/solve, and the Tracker uses
 the same functions for its one filter (the controller's ``choose`` is ``choose_many`` at
 S = 1), so each seed's numbers equal ``simulate(scenario, controller, seed)`` bit for bit,
-whatever the other seeds in the stack (tests/core/test_montecarlo.py). ``step_seconds`` of a
-seed is its 1/S share of the step (its own search time for a per-seed controller).
+whatever the other seeds or controllers in the stack (tests/core/test_montecarlo.py).
+``step_seconds`` of a seed is its share of the step (one over the rows of the stack; its own
+search time for a per-seed controller).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from uavtrack_core import metrics
-from uavtrack_core.montecarlo import simulate_seeds
+from uavtrack_core.montecarlo import simulate_seeds, simulate_together
 from uavtrack_core.scenario import load_scenario
 from uavtrack_core.simulation import simulate
 
@@ -80,3 +80,19 @@ def test_a_seed_does_not_depend_on_its_stack(controller):
         np.testing.assert_array_equal(runs.estimate[i], alone.estimate[0])
         np.testing.assert_array_equal(runs.uav_headings[i], alone.uav_headings[0])
         np.testing.assert_array_equal(runs.cost[i], alone.cost[0])
+
+
+def test_controllers_flown_together_equal_each_alone():
+    """osa and osa-global share one stacked search, none rides along: each controller's seeds are
+    its own runs bit for bit, shadows included."""
+    scenario = load_scenario()
+    seeds = [4, 1]
+    together = simulate_together(scenario, ["osa", "none", "osa-global"], seeds, steps=40,
+                                 shadows={"osa": "mem-global"}, shadow_seeds=[1])
+    assert [runs.controller for runs in together] == ["osa", "none", "osa-global"]
+    for runs in together:
+        shadow = "mem-global" if runs.controller == "osa" else None
+        alone = simulate_seeds(scenario, runs.controller, seeds, steps=40, shadow=shadow, shadow_seeds=[1])
+        for field in ("estimate", "covariance", "uav_positions", "uav_headings", "cost", "shadow_cost"):
+            np.testing.assert_array_equal(getattr(runs, field), getattr(alone, field))
+    assert np.isfinite(together[0].shadow_cost[1, 1:]).all() and np.isnan(together[0].shadow_cost[0]).all()
