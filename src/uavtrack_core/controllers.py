@@ -114,7 +114,7 @@ def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.nda
             tried = decrease > 0.0
             evaluation = part.evaluate(prev[:, None, :] + trial)
             accepted = tried & (evaluation.cost <= cost[:, None] - ARMIJO * decrease)
-            pick = np.argmax(accepted, axis=1)               # the first accepted step (0 if none)
+            pick = accepted.argmax(axis=1)                   # the first accepted step (0 if none)
             at = np.arange(rows.size)
             found = accepted[at, pick]
             # the sequential ladder tries the steps up to the accepted one, or all of them

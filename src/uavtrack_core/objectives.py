@@ -115,13 +115,13 @@ def _gram(m, entries: tuple = _ALL_ENTRIES) -> np.ndarray:
     stacked on axis 0, from ``_inverse_factor``: ``sum_{k >= max(i, j)} m_ki m_kj`` in k order, every
     product in one call and the k-th terms of all entries in one addition."""
     left, right, runs, order = _gram_plan(entries)
-    products = np.take(m, left, axis=0) * np.take(m, right, axis=0)
+    products = m.take(left, axis=0) * m.take(right, axis=0)        # (methods: no Python wrapper)
     total = products[:runs[0]]
     start = runs[0]
     for run in runs[1:]:
         np.add(total[:run], products[start:start + run], out=total[:run])
         start += run
-    return np.take(total, order, axis=0)
+    return total.take(order, axis=0)
 
 
 def _inverse(factor, entries: tuple = _ALL_ENTRIES) -> np.ndarray:
@@ -134,7 +134,7 @@ def _log(x: np.ndarray) -> np.ndarray:
     flat = x.ravel().tolist()
     log = math.log
     try:
-        out = list(map(log, flat))
+        return np.fromiter(map(log, flat), dtype=float, count=len(flat)).reshape(x.shape)
     except ValueError:
         out = [log(v) if v > 0.0 else (-math.inf if v == 0.0 else math.nan) for v in flat]
     return np.array(out).reshape(x.shape)
@@ -309,7 +309,7 @@ class StepProblem:
         """Each UAV's terms of B's upper triangle (10, N, S, K): 13 products in one call, then the
         Doppler parts of the three entries with a delay part (00, 01, 11: ``_DELAY``) added."""
         rows = geometry[10:]                                         # g_x, g_y, q_x, q_y: (4, N, S, K)
-        products = (self.w_products * np.take(rows, _XU, axis=0)) * np.take(rows, _YV, axis=0)   # (13, N, S, K)
+        products = (self.w_products * rows.take(_XU, axis=0)) * rows.take(_YV, axis=0)   # (13, N, S, K)
         np.add(products[0:2], products[10:12], out=products[0:2])
         np.add(products[4], products[12], out=products[4])
         return products[:10]
@@ -356,7 +356,7 @@ class StepProblem:
         a few problems at a time (about ``block`` grid points: the arrays stay in cache)."""
         previous = np.asarray(previous, dtype=float).reshape(self.count, self.n)
         size = max(1, block // np.asarray(axis_offsets).size ** self.n)
-        return np.concatenate([np.argmin(part._rank_of(part.grid_information(previous[rows], axis_offsets)), axis=1)
+        return np.concatenate([part._rank_of(part.grid_information(previous[rows], axis_offsets)).argmin(axis=1)
                                for part, rows in self._parts(size)])
 
     def _parts(self, size: int):
