@@ -22,6 +22,8 @@ name, ``package.module:Class``, or the name of an entry point in group ``uavtrac
 ``Controller.choose_many`` plans for S filters at once (the Monte-Carlo seeds): the search
 runs on the stacked problems (``objectives.StepProblem``) with a mask of those still going,
 so each filter's headings are those ``choose`` (which is ``choose_many`` at S = 1) gives it.
+``choose_blocks`` does this for the filters of several controllers: those with the same
+objective, settings and model (osa and osa-global) share one stacked search.
   Default 21 points (3 degrees apart at C = 30 degrees): see paper_scenario.yaml for
   the measured trade against 41 and 81 points.
 """
@@ -55,7 +57,10 @@ def _first_max(values: np.ndarray) -> np.ndarray:
     if the first is NaN (no later value compares greater), else the largest of the others that are not
     NaN (``fmax`` skips them) and the first."""
     first = values[..., 0]
-    return np.where(np.isnan(first), first, np.fmax.reduce(values, axis=-1))
+    top = first
+    for i in range(1, values.shape[-1]):
+        top = np.fmax(top, values[..., i])
+    return np.where(np.isnan(first), first, top)
 
 
 def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.ndarray,
@@ -75,7 +80,7 @@ def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.nda
     delta = np.minimum(c, np.maximum(-c, np.asarray(start, dtype=float)))
     first = problem.evaluate((previous + delta)[:, None, :])
     cost = first.cost[:, 0]
-    grad = first.gradient(np.zeros(count, dtype=int))
+    grad = first.gradient()[:, 0]
     evaluations = np.ones(count, dtype=int)
     scale0 = 2.0 * c
     ladder = np.array([0.5 ** j for j in range(settings.max_backtracks + 1)])[None, :, None]
@@ -88,16 +93,17 @@ def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.nda
     def settle(keep):
         """Record the problems that stop (``~keep``) and drop them from the compacted set."""
         nonlocal rows, part, prev, delta, cost, grad, evaluations
-        done = rows[~keep]
-        out_delta[done], out_cost[done], out_evaluations[done] = delta[~keep], cost[~keep], evaluations[~keep]
-        rows, prev, delta, cost, grad, evaluations = (a[keep] for a in (rows, prev, delta, cost, grad, evaluations))
+        stop = ~keep
+        done = rows[stop]
+        out_delta[done], out_cost[done], out_evaluations[done] = delta[stop], cost[stop], evaluations[stop]
+        rows, prev, delta, cost, grad, evaluations = rows[keep], prev[keep], delta[keep], cost[keep], grad[keep], evaluations[keep]
         part = part.subset(keep)
 
     with np.errstate(all="ignore"):
         for _ in range(settings.max_iterations):
             steepest = _first_max(np.abs(grad))
             keep = np.isfinite(steepest) & (steepest != 0.0)
-            if not keep.all():
+            if np.count_nonzero(keep) < rows.size:
                 settle(keep)
                 steepest = steepest[keep]
             if rows.size == 0:
@@ -108,19 +114,22 @@ def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.nda
             tried = decrease > 0.0
             evaluation = part.evaluate(prev[:, None, :] + trial)
             accepted = tried & (evaluation.cost <= cost[:, None] - ARMIJO * decrease)
-            found = accepted.any(axis=1)
-            pick = np.argmax(accepted, axis=1)
-            evaluations += np.sum(tried & ((ladder_index <= pick[:, None]) | ~found[:, None]), axis=1)
+            pick = accepted.argmax(axis=1)                   # the first accepted step (0 if none)
             at = np.arange(rows.size)
+            found = accepted[at, pick]
+            # the sequential ladder tries the steps up to the accepted one, or all of them
+            last = np.where(found, pick, ladder_index.size - 1)
+            evaluations += np.add.reduce(tried & (ladder_index <= last[:, None]), axis=1)
             new = trial[at, pick]
             step = _first_max(np.abs(new - delta))
             delta = np.where(found[:, None], new, delta)
             cost = np.where(found, evaluation.cost[at, pick], cost)
             keep = found & ~(step < settings.tolerance)
-            if keep.any():
+            kept = np.count_nonzero(keep)
+            if kept:
                 grad = evaluation.gradient(pick)        # rows that stop here are dropped below
                 evaluations += keep
-            if not keep.all():
+            if kept < rows.size:
                 settle(keep)
             if rows.size == 0:
                 break
@@ -129,9 +138,12 @@ def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.nda
 
 
 def _ordered_sum(terms: np.ndarray) -> np.ndarray:
-    """``sum`` over the last axis in index order, as Python's ``sum`` of the N terms (an accumulation is
-    sequential; numpy's ``sum`` adds pairwise)."""
-    return np.add.accumulate(terms, axis=-1)[..., -1]
+    """``sum`` over the last axis in index order, as Python's ``sum`` of the N terms (numpy's ``sum`` adds
+    pairwise)."""
+    total = terms[..., 0]
+    for i in range(1, terms.shape[-1]):
+        total = total + terms[..., i]
+    return total
 
 
 def uses_full_grid(n_uavs: int, settings: SearchSettings) -> bool:
@@ -219,28 +231,65 @@ class Controller(HeadingController):
         """``choose`` for S stacked filters (every UAV active): states (S, 4), covariances (S, 4, 4),
         prev_positions (S, N, 2), prev_headings (S, N); a Decision of arrays (S, N), (S,), (S,).
         Each filter's headings are those ``choose`` gives it alone."""
-        prev_headings = np.asarray(prev_headings, dtype=float)
-        count, n = prev_headings.shape
-        if self.objective is None:
-            return Decision(prev_headings.copy(), np.full(count, np.nan), np.zeros(count, dtype=int))
-        problem = self.problem(states, covariances, prev_positions, variances=variances)
-        start = np.zeros_like(prev_headings)
-        evaluations = 0
-        if self.is_global:
-            if n not in self._offsets:
-                c = self.settings.turn_limit
-                self._offsets[n] = (candidate_offsets(n, self.settings), np.linspace(-c, c, self.settings.grid_points))
-            offsets, axis = self._offsets[n]
-            if uses_full_grid(n, self.settings):
-                # separable per-UAV terms of B: the same values as evaluating prev + offsets
-                best = problem.grid_best(prev_headings, axis)
-            else:
-                best = np.argmin(problem.costs(prev_headings[:, None, :] + offsets[None]), axis=1)
-            evaluations += len(offsets)
-            start = offsets[best]
-        delta, cost, used = projected_gradient(problem, prev_headings, start, self.settings)
-        headings = wrap_angle(prev_headings + delta)
-        return Decision(headings, cost, evaluations + used)
+        count = np.shape(prev_headings)[0]
+        return choose_blocks([self], [count], states, covariances, prev_positions, prev_headings, variances)
+
+    @property
+    def search_key(self):
+        """Controllers with equal keys search the same objective with the same settings and model:
+        their filters can share one stacked search (``choose_blocks``)."""
+        speed, dt, variances, transition, process_noise = self.problem_model
+        return (self.objective, self.settings, speed, dt, variances.tobytes(),
+                np.asarray(transition, dtype=float).tobytes(), np.asarray(process_noise, dtype=float).tobytes())
+
+    def global_start(self, problem: StepProblem, prev_headings: np.ndarray) -> tuple[np.ndarray, int]:
+        """The best offsets (S, N) of the global grid (or Sobol set) for the S problems, and its size."""
+        n = prev_headings.shape[1]
+        if n not in self._offsets:
+            c = self.settings.turn_limit
+            self._offsets[n] = (candidate_offsets(n, self.settings), np.linspace(-c, c, self.settings.grid_points))
+        offsets, axis = self._offsets[n]
+        if uses_full_grid(n, self.settings):
+            # separable per-UAV terms of B: the same values as evaluating prev + offsets
+            best = problem.grid_best(prev_headings, axis)
+        else:
+            best = np.argmin(problem.costs(prev_headings[:, None, :] + offsets[None]), axis=1)
+        return offsets[best], len(offsets)
+
+
+def choose_blocks(controllers, sizes, states, covariances, prev_positions, prev_headings, variances=None) -> Decision:
+    """``choose_many`` of several controllers at once: the first ``sizes[0]`` filters (rows) are
+    ``controllers[0]``'s, the next ``sizes[1]`` ``controllers[1]``'s, and so on. The filters of the
+    controllers with one ``search_key`` (osa and osa-global, say) run one stacked gradient search,
+    each from its own start (the global ones' from their grid's best); every operation is element-wise
+    over the rows, so each filter's headings are those its controller's ``choose`` gives it alone."""
+    prev_headings = np.asarray(prev_headings, dtype=float)
+    headings = prev_headings.copy()
+    cost = np.full(prev_headings.shape[0], np.nan)
+    evaluations = np.zeros(prev_headings.shape[0], dtype=int)
+    bounds = np.cumsum([0] + [int(size) for size in sizes])
+    groups: dict = {}
+    for controller, lo, hi in zip(controllers, bounds[:-1].tolist(), bounds[1:].tolist()):
+        if controller.objective is not None and hi > lo:
+            groups.setdefault(controller.search_key, []).append((controller, lo, hi))
+    for members in groups.values():
+        lead = members[0][0]
+        rows = np.concatenate([np.arange(lo, hi) for _, lo, hi in members])
+        prev = prev_headings[rows]
+        problem = lead.problem(np.asarray(states, dtype=float)[rows], np.asarray(covariances, dtype=float)[rows],
+                               np.asarray(prev_positions, dtype=float)[rows], variances=variances)
+        start = np.zeros_like(prev)
+        used = np.zeros(rows.size, dtype=int)
+        at = 0
+        for controller, lo, hi in members:
+            block = slice(at, at + hi - lo)
+            at += hi - lo
+            if controller.is_global:
+                start[block], used[block] = controller.global_start(problem.subset(block), prev[block])
+        delta, cost[rows], evaluations[rows] = projected_gradient(problem, prev, start, lead.settings)
+        evaluations[rows] += used
+        headings[rows] = wrap_angle(prev + delta)
+    return Decision(headings, cost, evaluations)
 
 
 CONTROLLER_NAMES = ("none", "osa", "mem", "osa-global", "mem-global")
