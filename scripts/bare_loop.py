@@ -36,6 +36,7 @@ def build(args):
     from visualization_msgs.msg import MarkerArray
 
     from uavtrack_msgs_py import conversions, diagnostics, endpoints, markers, qos, topics
+    from uavtrack_msgs_py.runtime import wait_for_acknowledgements
     from uavtrack_msgs_py.stamps import stamp_step
 
     n, steps, dt = args.uavs, args.steps, 1.0
@@ -98,6 +99,9 @@ def build(args):
                 self.publish_odometry()
                 self.meas.publish(conversions.measurement_cdr(self.index, 2000.0, 5.0, self.k, dt))
                 if self.k >= steps:
+                    # as every uavtrack node: a writer destroyed with samples in flight loses them (a
+                    # bare base once waited for ever for a last measurement so lost)
+                    wait_for_acknowledgements(self, [self.odom, self.meas], 5.0)
                     self.done.set_result(0)
 
     class Base(Node):
@@ -149,6 +153,7 @@ def build(args):
             self.viz.publish(markers.base_markers_cdr(state, covariance, np.zeros((n, 2)), np.zeros(n), k, dt))
             if k >= steps:
                 print(json.dumps({"steps": steps, "loop_s": self.last - self.first}), flush=True)
+                wait_for_acknowledgements(self, [self.estimate], 5.0)
                 self.done.set_result(0)
             elif len(self.have.get(k + 1, ())) == 2 * n:
                 self.close_step(k + 1)

@@ -44,6 +44,7 @@ sys.path.insert(0, str(ROOT / "src"))
 from uavtrack_core.files import write_json_atomic  # noqa: E402
 
 RUN_SYSTEM = ROOT / "scripts" / "run_system.py"
+BARE_LOOP_TIMEOUT_S = 300.0
 BARE_LOOP = ROOT / "scripts" / "bare_loop.py"
 TICKS = os.sysconf("SC_CLK_TCK")
 PAGE = os.sysconf("SC_PAGE_SIZE")
@@ -166,7 +167,11 @@ def bare_run(n: int, k: int, steps: int) -> dict:
                                               stdout=subprocess.DEVNULL))
             base = subprocess.Popen([py, script, "base", *common], env=env, stdout=subprocess.PIPE, text=True)
             try:
-                output, _ = base.communicate(timeout=1800)
+                try:
+                    output, _ = base.communicate(timeout=BARE_LOOP_TIMEOUT_S)
+                except subprocess.TimeoutExpired:
+                    raise SystemExit(f"bare loop N={n} K={k}: no end within {BARE_LOOP_TIMEOUT_S:g} s "
+                                     f"(processes still alive: {[p.args[2] for p in procs if p.poll() is None]})")
                 for p in procs:
                     p.wait(timeout=60)
             finally:

@@ -135,8 +135,11 @@ def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor_kind: str 
         # a node that hangs while closing says where (in its log) instead of waiting silently for SIGKILL
         faulthandler.dump_traceback_later(EXIT_HANG_REPORT_S, exit=False)
         if executor is not None:
-            # drops the executor's suspended wait generator, which holds the nodes' handles: without it
-            # destroy_node can wait forever for them (seen: a bare-loop sim hung 60 s in destroy_node)
+            # the executor must let go of the nodes' handles first, or destroy_node waits for ever in
+            # destroy_when_not_in_use (seen with both executors: a bare-loop sim hung there at exit);
+            # shutdown also drops SingleThreadedExecutor's suspended wait generator, which holds them
+            for node in nodes:
+                executor.remove_node(node)
             executor.shutdown(timeout_sec=1.0)
         for node in reversed(nodes):
             closing = getattr(node, "close", None)
