@@ -39,9 +39,9 @@ def wait_for_acknowledgements(node, publishers, timeout_s: float) -> list[str]:
     return pending
 
 
-#: ``UAVTRACK_EXECUTOR``: ``events`` (default) rclpy's EventsExecutor, ``single`` SingleThreadedExecutor
-EXECUTORS = ("events", "single")
-DEFAULT_EXECUTOR = "events"
+#: ``UAVTRACK_EXECUTOR``: ``single`` (default) SingleThreadedExecutor, ``events`` rclpy's EventsExecutor
+EXECUTORS = ("single", "events")
+DEFAULT_EXECUTOR = "single"
 
 
 def make_executor(required: str | None = None):
@@ -53,7 +53,13 @@ def make_executor(required: str | None = None):
     SingleThreadedExecutor's wait-set rebuild and task wrapping. It cannot call a callback that
     takes the message info ("SystemError: null argument to internal routine"), so no node's callback
     does (raw ones work in rclpy 7.1.6: the base's); and its spin needs a finite timeout (the
-    infinite-deadline wait never returns). ``single`` is kept for comparison and as a fallback."""
+    infinite-deadline wait never returns).
+
+    Not the default: it makes the lockstep loop 1.6-1.8x faster than the orchestrator can follow on a
+    loaded machine. With a CPU hog beside ``tests/ros/test_faults.py``, the orchestrator's view of
+    the run (from its budgeted polling of every topic) fell seconds behind, and ``--kill uav2@100``
+    landed after a 300-step run had ended (both kill tests failed in 3 of 8 tries, SingleThreadedExecutor
+    in none). Making ``--kill`` and the respawn bookkeeping independent of that view comes first."""
     kind = required or os.environ.get("UAVTRACK_EXECUTOR", DEFAULT_EXECUTOR)
     if kind not in EXECUTORS:
         raise ScenarioError(f"UAVTRACK_EXECUTOR must be one of {', '.join(EXECUTORS)}, got {kind!r}", "UAVTRACK_EXECUTOR")
