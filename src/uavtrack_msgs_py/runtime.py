@@ -58,8 +58,8 @@ def make_executor(required: str | None = None):
     Not the default: it makes the lockstep loop 1.6-1.8x faster than the orchestrator can follow on a
     loaded machine. With a CPU hog beside ``tests/ros/test_faults.py``, the orchestrator's view of
     the run (from its budgeted polling of every topic) fell seconds behind, and ``--kill uav2@100``
-    landed after a 300-step run had ended (both kill tests failed in 3 of 8 tries, SingleThreadedExecutor
-    in none). Making ``--kill`` and the respawn bookkeeping independent of that view comes first."""
+    landed after a 300-step run had ended (both kill tests failed in 2 of 5 tries; SingleThreadedExecutor
+    passed 4 of 4). Making ``--kill`` and the respawn bookkeeping independent of that view comes first."""
     kind = required or os.environ.get("UAVTRACK_EXECUTOR", DEFAULT_EXECUTOR)
     if kind not in EXECUTORS:
         raise ScenarioError(f"UAVTRACK_EXECUTOR must be one of {', '.join(EXECUTORS)}, got {kind!r}", "UAVTRACK_EXECUTOR")
