@@ -164,15 +164,12 @@ def build(args):
         yield Base()
     elif len(args.ids) == 1:
         yield Uav(args.ids[0])
-    else:       # a fleet: one /target/truth subscription for its UAVs, as uavtrack_uav.fleet.share_truth
+    else:       # a fleet: one /target/truth subscription for its UAVs, as the real fleet
+        from uavtrack_uav.fleet import share_truth
+
         uavs = [Uav(uav_id, subscribe_truth=False) for uav_id in args.ids]
         yield from uavs
-
-        def on_truth(msg):
-            for uav in uavs:
-                uav.on_truth(msg)
-
-        endpoints.subscription(uavs[0], Odometry, topics.TARGET_TRUTH, on_truth, qos.CONTROL)
+        share_truth(uavs[0], uavs)
 
 
 def main() -> int:

@@ -75,9 +75,13 @@ class CdrWriter:
         self.align(4)
         self.buffer += _STAMP.pack(sec, nanosec)
 
-    def header(self, nanoseconds: int, frame_id: str) -> None:
-        """std_msgs/Header stamped ``nanoseconds`` (non-negative)."""
+    def stamp(self, nanoseconds: int) -> None:
+        """builtin_interfaces/Time of ``nanoseconds`` (non-negative)."""
         self.time(nanoseconds // 1_000_000_000, nanoseconds % 1_000_000_000)
+
+    def header(self, nanoseconds: int, frame_id: str) -> None:
+        """std_msgs/Header stamped ``nanoseconds``."""
+        self.stamp(nanoseconds)
         self.string(frame_id)
 
     def __bytes__(self) -> bytes:

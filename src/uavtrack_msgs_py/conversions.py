@@ -43,8 +43,7 @@ _IDENTITY = (0.0, 0.0, 0.0, 1.0)
 def clock_cdr(step: int, dt: float) -> bytes:
     """rosgraph_msgs/Clock of step k, serialized."""
     w = CdrWriter()
-    ns = step_nanoseconds(step, dt)
-    w.time(ns // 1_000_000_000, ns % 1_000_000_000)
+    w.stamp(step_nanoseconds(step, dt))
     return bytes(w)
 
 

@@ -68,7 +68,7 @@ def share_clock(container: Node, node: Node) -> bool:
 
 
 def share_truth(container: Node, nodes: list[UavNode]) -> None:
-    """One ``/target/truth`` subscription on ``container`` for all ``nodes`` (in order)."""
+    """One ``/target/truth`` subscription on ``container`` calling every one of ``nodes``' ``on_truth`` (in order)."""
     def on_truth(msg: Odometry) -> None:
         for node in nodes:
             node.on_truth(msg)
