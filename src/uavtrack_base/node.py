@@ -54,7 +54,7 @@ from uavtrack_core.scenario import ScenarioError
 from uavtrack_msgs_py import conversions, diagnostics, endpoints, markers, qos, topics
 from uavtrack_msgs_py.cdr import CdrError
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
-from uavtrack_msgs_py.runtime import run_node, wait_for_acknowledgements
+from uavtrack_msgs_py.runtime import kill_if_past, run_node, wait_for_acknowledgements
 from uavtrack_msgs_py.stamps import stamp_step
 
 NODE_PARAMETERS = ("min_estimate_subscribers", "absent_uavs", "respawning_uavs")
@@ -293,6 +293,7 @@ class BaseStationNode(Node):
             self.close_step(k)
 
     def close_step(self, k: int) -> None:
+        kill_if_past(self, k)
         self.cancel_deadline()
         arrived = [i for i in range(self.n) if self.measurements[i].get(k) is not None and self.fleet.reported(i, k)]
         z = np.full(2 * self.n, np.nan)

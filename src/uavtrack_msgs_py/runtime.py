@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import faulthandler
 import os
+import signal
 import sys
 import time
 from typing import Callable, Iterator
@@ -39,9 +40,9 @@ def wait_for_acknowledgements(node, publishers, timeout_s: float) -> list[str]:
     return pending
 
 
-#: ``UAVTRACK_EXECUTOR``: ``single`` (default) SingleThreadedExecutor, ``events`` rclpy's EventsExecutor
+#: ``UAVTRACK_EXECUTOR``: ``events`` (default) rclpy's EventsExecutor, ``single`` SingleThreadedExecutor
 EXECUTORS = ("single", "events")
-DEFAULT_EXECUTOR = "single"
+DEFAULT_EXECUTOR = "events"
 
 
 def make_executor(required: str | None = None):
@@ -90,6 +91,35 @@ def wait_for_start_gate(environ=os.environ, timeout_s: float = START_AFTER_TIMEO
         time.sleep(0.02)
 
 
+#: ``UAVTRACK_KILL_AFTER_STEP``: fault injection (``run_system --kill NODE@STEP``). A process started with
+#: it SIGKILLs itself when one of its nodes is about to begin the step after STEP (``kill_if_past``),
+#: so the fault lands at that step however far behind the orchestrator's view of the run is
+KILL_AFTER_STEP_VARIABLE = "UAVTRACK_KILL_AFTER_STEP"
+
+
+def kill_after_step(environ=os.environ) -> int | None:
+    """The step ``UAVTRACK_KILL_AFTER_STEP`` names (None when unset); ScenarioError if it is not a step."""
+    value = environ.get(KILL_AFTER_STEP_VARIABLE, "").strip()
+    if not value:
+        return None
+    if not value.isdigit():
+        raise ScenarioError(f"{KILL_AFTER_STEP_VARIABLE} must be a step number (an integer >= 0), got {value!r}",
+                            KILL_AFTER_STEP_VARIABLE)
+    return int(value)
+
+
+_KILL_AFTER_STEP: int | None = None   # read by run_nodes
+
+
+def kill_if_past(node, step: int) -> None:
+    """SIGKILL this process, as ``kill -9`` would, if ``step`` (the step ``node`` is about to begin) is past
+    ``UAVTRACK_KILL_AFTER_STEP``: everything of the steps up to it has been published and received."""
+    if _KILL_AFTER_STEP is not None and step > _KILL_AFTER_STEP:
+        node.get_logger().warn(f"fault injection: SIGKILL after step {_KILL_AFTER_STEP} "
+                               f"({KILL_AFTER_STEP_VARIABLE})")
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
 def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, executor_kind: str | None = None) -> int:
     """Init rclpy, build the node, spin until it reports done (``node.done`` Future) or a signal."""
     return run_nodes(lambda: iter([make_node()]), args, executor_kind)
@@ -108,6 +138,8 @@ def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor_kind: str 
     executor = None
     code = 0
     try:
+        global _KILL_AFTER_STEP
+        _KILL_AFTER_STEP = kill_after_step()
         for node in make_nodes():
             nodes.append(node)
         executor = make_executor(executor_kind)

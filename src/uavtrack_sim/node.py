@@ -22,7 +22,7 @@ from visualization_msgs.msg import MarkerArray
 from uavtrack_core.agents import TargetTruth
 from uavtrack_msgs_py import conversions, endpoints, markers, qos, topics
 from uavtrack_msgs_py.parameters import declare_scenario_parameters
-from uavtrack_msgs_py.runtime import run_node, wait_for_acknowledgements
+from uavtrack_msgs_py.runtime import kill_if_past, run_node, wait_for_acknowledgements
 from uavtrack_msgs_py.stamps import stamp_step
 
 
@@ -54,6 +54,7 @@ class SimNode(Node):
     def advance(self) -> None:
         if self.truth.step_index >= self.scenario.steps:
             return
+        kill_if_past(self, self.truth.step_index + 1)
         self.truth.step()
         self.publish_step()
 

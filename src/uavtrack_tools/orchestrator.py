@@ -34,9 +34,11 @@ from .layout import node_commands
 from .live.launch import add_live_option, live_child, live_summary, port_taken, recorder_view
 from .polling import EXECUTOR_PERIOD_S, POLL_PERIOD_S, handle_ready, take_messages
 from .processes import Child, remove_orphan_segments, shm_snapshot, stop_all
-from .supervision import FatalNodeDeath
+from .supervision import FatalNodeDeath, arm_kills
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: at most this long catching up with every queued message before a node death is handled
+DRAIN_TIMEOUT_S = 5.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -208,6 +210,7 @@ class SystemRun:
         self.monitor = self.collector = self.faultlog = self.supervisor = None
         self.signals_received: list[str] = []
         self.executor_due = 0.0
+        self.armed: dict = {}
 
     def mark(self, name: str) -> float:
         self.timings[name] = time.monotonic() - self.t_start
@@ -232,6 +235,10 @@ class SystemRun:
         # the estimate's subscribers: the sim, the monitor's gate and the recorder
         self.children = node_commands(self.scenario, self.run_dir / "params.yaml", self.run_dir,
                                       2 + (not self.args.no_record), self.args.uav_processes)
+        try:
+            self.armed = arm_kills(self.children, getattr(self.args, "kills", []))
+        except ValueError as exc:
+            return self.usage_error(str(exc))
         self.secure = None
         if self.args.secure:
             from .secure.plan import SecureSetupError, plan_for_run
@@ -247,7 +254,7 @@ class SystemRun:
         if self.secure is not None:   # each process its own profile; this one's too (its recorder and monitor)
             self.secure.write()
             for child in self.children:
-                child.extra["env"] = self.secure.env(child.name)
+                child.extra.setdefault("env", {}).update(self.secure.env(child.name))
             self.env.update(self.secure.env("run_system"))
         os.environ.update({name: self.env[name] for name in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
                                                              "OPENSSL_CONF", *PROFILE_VARIABLES) if name in self.env})
@@ -279,7 +286,7 @@ class SystemRun:
         sc, log = self.scenario, (lambda text: print(text, file=sys.stderr))
         self.collector = RunCollector(sc, sc.controller, sc.seed)
         self.faultlog = FaultLog(sc.n_uavs, sc.dt)
-        self.supervisor = Supervisor(sc, self.faultlog, self.env, self.args.respawn, getattr(self.args, "kills", []),
+        self.supervisor = Supervisor(sc, self.faultlog, self.env, self.args.respawn, self.armed,
                                      log, run_dir=self.run_dir, catch_up_timeout=self.args.stall_timeout / 2)
         if self.secure is not None:
             from .secure.watch import DeadLinkWatch
@@ -303,6 +310,8 @@ class SystemRun:
         self.monitor.absent = self.supervisor.absent      # one set: a UAV lost during start-up is not expected
         self.absent_parameter = UavListParameter(self.node, log, "absent_uavs")
         self.respawning_parameter = UavListParameter(self.node, log, "respawning_uavs")
+        if self.args.respawn:
+            self.respawning_parameter.connect()
         self.monitor.consume(ros_topics.DIAGNOSTICS, DiagnosticArray, self.faultlog.on_diagnostics)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
@@ -359,6 +368,14 @@ class SystemRun:
         if self.signals_received:
             raise Interrupted(self.signals_received[0])
 
+    def drain(self, timeout_s: float = DRAIN_TIMEOUT_S) -> None:
+        """Take every queued message, unbudgeted, until none is left (at most ``timeout_s``): the view of
+        the run is then current (the polls' budget lets it fall behind a fast loop on a loaded machine)."""
+        deadline = time.monotonic() + timeout_s
+        while take_messages(self.node.subscriptions, budget_s=max(0.0, deadline - time.monotonic())):
+            if time.monotonic() >= deadline:
+                break
+
     # ---------------------------------------------------------------- supervise
     def supervise(self) -> None:
         """Until the last estimate: open the start gate once the graph has matched, follow progress,
@@ -390,7 +407,9 @@ class SystemRun:
                 self.outcome["complete"] = True
                 self.mark("last_estimate_s")
                 return
-            supervisor.inject(self.children, done)
+            if supervisor.has_new_death(self.children):  # what to do depends on where the run is: catch up
+                self.drain()
+                done = self.collector.steps_completed
             if self.link_watch is not None:              # a UAV process with a dead TCP link is stopped
                 self.link_watch.check(self.children, done)
             try:

@@ -20,8 +20,10 @@
   failsafe) until the sim finishes. Either way the run is incomplete (exit 1,
   ``failed_node`` = base_station). During start-up it is fatal at once in both modes.
 * The sim dies: fatal at once (exit 1).
-* ``--kill NODE@STEP`` (fault injection for tests and demonstrations): SIGKILL
-  NODE once the run has completed STEP steps.
+* ``--kill NODE@STEP`` (fault injection for tests and demonstrations): the process
+  of NODE SIGKILLs itself when it is about to begin step STEP + 1 (a UAV before it
+  flies it, the base before it closes it, the sim before it publishes it), so the
+  fault lands at that step, not where the orchestrator's view of the run is.
 """
 
 from __future__ import annotations
@@ -92,16 +94,39 @@ def hosted_uavs(child) -> list[int]:
     return child.extra.get("uavs", [])
 
 
+def arm_kills(children, kills: list[tuple[str, int]]) -> dict[str, tuple[str, int]]:
+    """Give the process each ``--kill NODE@STEP`` names the variable that makes it SIGKILL itself after
+    STEP (``uavtrack_msgs_py.runtime.kill_if_past``); process name -> (NODE, STEP). ValueError if no
+    process is NODE or hosts it, or one process is named twice."""
+    from uavtrack_msgs_py.runtime import KILL_AFTER_STEP_VARIABLE
+
+    armed: dict[str, tuple[str, int]] = {}
+    for name, step in kills:
+        uav = int(name[3:]) - 1 if name.startswith("uav") else None
+        targets = [c for c in children if c.name == name or uav in hosted_uavs(c)]
+        if not targets:
+            raise ValueError(f"--kill {name}@{step}: no process of this run is {name} or hosts it "
+                             f"(its processes: {', '.join(c.name for c in children)})")
+        child = targets[0]
+        if child.name in armed:
+            first, at = armed[child.name]
+            raise ValueError(f"--kill {name}@{step}: process {child.name} is already killed by --kill {first}@{at}")
+        child.extra.setdefault("env", {})[KILL_AFTER_STEP_VARIABLE] = str(step)
+        armed[child.name] = (name, step)
+    return armed
+
+
 class Supervisor:
-    def __init__(self, scenario, faultlog, env: dict, respawn: bool, kills: list[tuple[str, int]], log,
+    def __init__(self, scenario, faultlog, env: dict, respawn: bool, armed: dict[str, tuple[str, int]], log,
                  run_dir: Path | None = None, catch_up_timeout: float = 60.0):
         self.run_dir, self.catch_up_timeout = run_dir, catch_up_timeout
         self.scenario, self.faultlog, self.env = scenario, faultlog, env
-        self.respawn, self.kills = respawn, list(kills)
+        self.respawn = respawn
         self.log = log
         self.base_dead: str | None = None
         self.handled: set[tuple[str, int]] = set()
         self.respawns: dict[str, int] = {}
+        self.armed = dict(armed)   # process name -> its --kill (NODE, STEP) (``arm_kills``)
         self.absent: set[int] = set()      # UAV indices lost during start-up and not respawned
         # lockstep: UAV index -> (the step its new process must report, monotonic deadline)
         self.respawning: dict[int, tuple[int, float]] = {}
@@ -119,17 +144,20 @@ class Supervisor:
                 self.log(f"run_system: warning: respawned uav{i + 1} has not caught up within "
                          f"{self.catch_up_timeout:g} s (odometry at step {last}, run at {done}); not waited for")
 
-    def inject(self, children, done: int) -> None:
-        for name, step in list(self.kills):
-            if done >= step:
-                self.kills.remove((name, step))
-                uav = int(name[3:]) - 1 if name.startswith("uav") else None
-                for child in children:
-                    if (child.name == name or uav in hosted_uavs(child)) and child.alive():
-                        child.signal(signal.SIGKILL)
-                        self.faultlog.add(done, "killed_on_request", name, f"SIGKILL (--kill {name}@{step})",
-                                          pid=child.pid)
-                        self.log(f"run_system: fault injection: SIGKILL {name} (pid {child.pid}) after step {done}")
+    def killed_on_request(self, child, code: int) -> None:
+        """Record the death of an armed process by its own SIGKILL; its next start is not armed."""
+        from uavtrack_msgs_py.runtime import KILL_AFTER_STEP_VARIABLE
+        name, step = self.armed.pop(child.name, (None, 0))
+        child.extra.get("env", {}).pop(KILL_AFTER_STEP_VARIABLE, None)
+        if name is None or code != -signal.SIGKILL:
+            return
+        self.faultlog.add(step, "killed_on_request", name, f"SIGKILL (--kill {name}@{step})", pid=child.pid)
+        self.log(f"run_system: fault injection: {name} (process {child.name}, pid {child.pid}) SIGKILLed itself "
+                 f"after step {step}")
+
+    def has_new_death(self, children) -> bool:
+        """Whether a child has exited with a non-zero code that ``check`` has not handled yet."""
+        return any(c.poll() not in (None, 0) and (c.name, c.pid) not in self.handled for c in children)
 
     def check(self, children, done: int, collector) -> None:
         """React to every child that exited with a non-zero code since the last call
@@ -139,6 +167,7 @@ class Supervisor:
             if code is None or code == 0 or (child.name, child.pid) in self.handled:
                 continue
             self.handled.add((child.name, child.pid))
+            self.killed_on_request(child, code)
             step = max(done, 0)
             if hosted_uavs(child):
                 self.uav_process_died(child, code, done, collector)
@@ -219,6 +248,13 @@ class UavListParameter:
         self.pending: tuple[int, ...] = ()
         self.accepted: tuple[int, ...] = ()
 
+    def connect(self) -> None:
+        """Create the parameter client now (its discovery of the base's services can take a while: a
+        respawn must not wait for it while the base waits for the dead UAV)."""
+        if self.client is None:
+            from rclpy.parameter_client import AsyncParameterClient
+            self.client = AsyncParameterClient(self.node, "/base_station")
+
     def update(self, indices) -> None:
         from rclpy.parameter import Parameter
 
@@ -234,9 +270,7 @@ class UavListParameter:
             self.future = None
         if wanted == self.accepted or self.future is not None:
             return
-        if self.client is None:
-            from rclpy.parameter_client import AsyncParameterClient
-            self.client = AsyncParameterClient(self.node, "/base_station")
+        self.connect()
         if self.client.services_are_ready():
             self.pending = wanted
             self.future = self.client.set_parameters(

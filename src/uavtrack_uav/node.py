@@ -49,7 +49,7 @@ from uavtrack_msgs_py import conversions, diagnostics, endpoints, qos, topics
 from uavtrack_uav.failsafe import HOLD, step_heading
 from uavtrack_uav.faults import FaultInjector
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
-from uavtrack_msgs_py.runtime import run_node, wait_for_acknowledgements
+from uavtrack_msgs_py.runtime import kill_if_past, run_node, wait_for_acknowledgements
 
 
 RESUME_PARAMETERS = ("resume_step", "resume_x", "resume_y", "resume_heading")
@@ -216,6 +216,7 @@ class UavNode(Node):
                                f"({first - k} steps behind the run); flying them without measuring")
 
     def fly_step(self, k: int, heading: float, failsafe: bool = False) -> None:
+        kill_if_past(self, k)
         truth = self.truths.pop(k, None)
         self.commands = {s: h for s, h in self.commands.items() if s > k}
         self.truths = {s: t for s, t in self.truths.items() if s > k}

@@ -58,9 +58,8 @@ def faults_of(summary, kind):
 
 def test_a_dead_uav_is_tracked_without_and_marked_stale(ros_env, tmp_path):
     out = tmp_path / "run"
-    # 4 UAVs: the kill lands a few steps after step 100 (lockstep runs on meanwhile), and the 3 left
-    # track well whatever that step (offline, a loss at any step in 95..149: final error <= 16 m); with
-    # 3 UAVs, the 2 left lose the target for some loss steps, which made this test fail by chance
+    # 4 UAVs: the 3 left track well (offline, a loss at any step in 95..149: final error <= 16 m); with
+    # 3 UAVs, the 2 left lose the target for some loss steps
     proc = run_system(ros_env, out, "--uavs", "4", "--steps", "300", "--kill", "uav2@100")
     assert proc.returncode == 0, proc.stderr
     s = summary_of(out)
@@ -68,14 +67,13 @@ def test_a_dead_uav_is_tracked_without_and_marked_stale(ros_env, tmp_path):
     died = faults_of(s, "node_died")
     assert [(f["node"], f["exit_code"]) for f in died] == [("uav2", -9)]
     assert s["nodes"]["uav2"]["exit_code"] == -9
-    # stale within 2 steps of its last report (the bag's last odometry: a UAV killed between its odometry
-    # and its measurement of a step has reported that step without a measurement), and never used again
-    last_used = s["uav_last_used_step"]["uav2"]
-    assert 100 <= last_used < 300
-    last_report = max(bag_steps(out, "/uav2/odom"))
-    gated = set(s["gated_steps"].get("uav2", []))
-    assert last_used <= last_report and all(k in gated for k in range(last_used + 1, last_report))
-    assert s["stale_uavs"]["uav2"] <= last_report + 2
+    # the process killed itself before flying step 101, however fast the loop ran: step 100 is its last
+    # report and its last use, and it is stale within 2 steps of it
+    (killed,) = faults_of(s, "killed_on_request")
+    assert (killed["node"], killed["step"]) == ("uav2", 100)
+    assert "fault injection: SIGKILL after step 100" in (out / "logs" / "uav2.log").read_text()
+    assert s["uav_last_used_step"]["uav2"] == max(bag_steps(out, "/uav2/odom")) == 100
+    assert 100 < s["stale_uavs"]["uav2"] <= 102
     assert [f["node"] for f in faults_of(s, "uav_stale")] == ["uav2"]
     assert s["uav_last_used_step"]["uav1"] == s["uav_last_used_step"]["uav3"] == s["uav_last_used_step"]["uav4"] == 300
     clean = simulate(with_formation(load_scenario(), 4), steps=300, seed=0).position_errors()[-1]
@@ -93,7 +91,7 @@ def test_a_respawned_uav_rejoins_and_lockstep_waits_for_it(ros_env, tmp_path):
     assert died["node"] == "uav2" and "respawned" in died["action"]
     assert s["nodes"]["uav2"]["restarts"] == 1 and s["nodes"]["uav2"]["exit_code"] == 0
     log = (out / "logs" / "uav2.log").read_text()
-    assert "resuming after step" in log
+    assert "resuming after step 100" in log     # it killed itself before flying step 101
     assert "UAV 2 is being respawned: waiting for it" in (out / "logs" / "base_station.log").read_text()
     # lockstep waited for the restart (however long it took), so no step was closed without uav2 ...
     assert "step_timeout" not in s["fault_counts"] and "uav_stale" not in s["fault_counts"]
@@ -248,6 +246,24 @@ def test_bad_configuration_exits_2_naming_the_key(ros_env, tmp_path):
     assert proc.returncode == 2 and "cannot read scenario file" in proc.stderr
     proc = run_system(ros_env, tmp_path / "kill", "--kill", "uav9@10", timeout=60)
     assert proc.returncode == 2 and "--kill" in proc.stderr
+    proc = run_system(ros_env, tmp_path / "fleet", "--uavs", "4", "--uav-processes", "2", "--kill", "fleet3@10",
+                      timeout=60)
+    assert proc.returncode == 2 and "--kill fleet3@10: no process of this run is fleet3" in proc.stderr, proc.stderr
+    assert not (tmp_path / "fleet").exists()
+    proc = run_system(ros_env, tmp_path / "twice", "--kill", "uav1@10", "--kill", "uav1@20", timeout=60)
+    assert proc.returncode == 2 and "already killed by --kill uav1@10" in proc.stderr, proc.stderr
+
+
+def test_the_kill_variable_names_a_step_or_the_node_exits_2(ros_env):
+    from uavtrack_core.scenario import ScenarioError
+    from uavtrack_msgs_py.runtime import KILL_AFTER_STEP_VARIABLE, kill_after_step
+
+    assert kill_after_step({}) is None and kill_after_step({KILL_AFTER_STEP_VARIABLE: "12"}) == 12
+    with pytest.raises(ScenarioError, match=KILL_AFTER_STEP_VARIABLE):
+        kill_after_step({KILL_AFTER_STEP_VARIABLE: "-3"})
+    proc = subprocess.run([sys.executable, "-m", "uavtrack_sim.node"], env={**ros_env, KILL_AFTER_STEP_VARIABLE: "x"},
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and f"{KILL_AFTER_STEP_VARIABLE} must be a step number" in proc.stderr, proc.stderr
 
 
 def test_a_node_refuses_a_bad_params_file(ros_env, tmp_path):
