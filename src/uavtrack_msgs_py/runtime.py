@@ -56,11 +56,11 @@ def make_executor(required: str | None = None):
     does (raw ones work in rclpy 7.1.6: the base's); and its spin needs a finite timeout (the
     infinite-deadline wait never returns).
 
-    Not the default: it makes the lockstep loop 1.6-1.8x faster than the orchestrator can follow on a
-    loaded machine. With a CPU hog beside ``tests/ros/test_faults.py``, the orchestrator's view of
-    the run (from its budgeted polling of every topic) fell seconds behind, and ``--kill uav2@100``
-    landed after a 300-step run had ended (both kill tests failed in 2 of 5 tries; SingleThreadedExecutor
-    passed 4 of 4). Making ``--kill`` and the respawn bookkeeping independent of that view comes first."""
+    The default since the orchestrator no longer needs to keep up with the loop: the faster loop
+    outran its view of the run on a loaded machine (its polling fell seconds behind), and
+    ``--kill uav2@100`` landed after a 300-step run had ended. Now the killed process kills itself
+    at its step (``kill_if_past``) and the orchestrator drains every queue before it handles a death.
+    ``single`` stays available (``UAVTRACK_EXECUTOR=single``) as the stable executor of rclpy."""
     kind = required or os.environ.get("UAVTRACK_EXECUTOR", DEFAULT_EXECUTOR)
     if kind not in EXECUTORS:
         raise ScenarioError(f"UAVTRACK_EXECUTOR must be one of {', '.join(EXECUTORS)}, got {kind!r}", "UAVTRACK_EXECUTOR")

@@ -43,26 +43,35 @@ def handle_ready(executor, budget_s: float = HANDLE_BUDGET_S) -> None:
 
 
 def take_messages(subscriptions, budget_s: float = HANDLE_BUDGET_S) -> int:
-    """Take the queued messages of every one of ``subscriptions`` and call its callback, directly
-    (rcl take, as rclpy's executor does for one message), for at most ``budget_s``; the count taken.
+    """Take the queued messages of ``subscriptions`` and call each one's callback, directly (rcl take, as
+    rclpy's executor does for one message), for at most ``budget_s``; the count taken.
 
-    No wait set is built: with ~100 subscriptions (32 UAVs) rebuilding it for every round of
-    ``handle_ready`` was a third of this process's CPU (py-spy)."""
+    Round-robin, one message per subscription a round, so that when the budget runs out every topic
+    has been served alike: draining each in turn starved the last ones (the estimate among them)
+    whenever messages came in faster than the budget allowed. No wait set is built: with ~100
+    subscriptions (32 UAVs) rebuilding it for every round of ``handle_ready`` was a third of this
+    process's CPU (py-spy)."""
     from rclpy.subscription import Subscription
 
     deadline = time.monotonic() + budget_s
     taken = 0
-    for subscription in list(subscriptions):
-        with subscription.handle:
-            while time.monotonic() < deadline:
+    pending = list(subscriptions)
+    while pending:
+        still = []
+        for subscription in pending:
+            if time.monotonic() >= deadline:
+                return taken
+            with subscription.handle:
                 item = subscription.handle.take_message(subscription.msg_type, subscription.raw)
-                if item is None:
-                    break
-                if subscription._callback_type is Subscription.CallbackType.MessageOnly:
-                    subscription.callback(item[0])
-                else:
-                    subscription.callback(*item)
-                taken += 1
+            if item is None:
+                continue
+            if subscription._callback_type is Subscription.CallbackType.MessageOnly:
+                subscription.callback(item[0])
+            else:
+                subscription.callback(*item)
+            taken += 1
+            still.append(subscription)
+        pending = still
     return taken
 
 

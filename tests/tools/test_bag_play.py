@@ -78,10 +78,25 @@ def test_a_played_bag_records_as_the_original_topic_by_topic(run_bag, ros_env, p
     recorded, replay = offers(run_bag), offers(tmp_path / "replay")
     for topic in played:
         assert len(replay[topic]) == 1 and all(p == replay[topic][0] for p in recorded[topic]), topic
-    # the recorded spacing divided by the rate: the player sent (DDS source timestamps) no faster than that
-    sent = [m.publish_time_ns for m in iter_raw_messages(tmp_path / "replay")]
-    duration_s = read_metadata(run_bag)["duration"]["nanoseconds"] / 1e9
-    assert (max(sent) - min(sent)) / 1e9 >= duration_s / rate - 0.01
+    # the recorded spacing divided by the rate: each message's lateness, its send time (DDS source timestamp)
+    # less its offset in the bag divided by the rate, does not fall over the play (a player faster than
+    # the rate sends later messages ever earlier). Compared by the most punctual message of each half: a
+    # scheduler stall delays a few messages by tens of ms, and when it hit the first, the span of all
+    # sends fell 34 ms short of the bag's duration / rate
+    start_ns = read_metadata(run_bag)["starting_time"]["nanoseconds_since_epoch"]
+    logged = defaultdict(list)
+    for message in iter_raw_messages(run_bag, topics=played):
+        logged[message.topic].append(message.log_time_ns)
+    sends = defaultdict(list)
+    for message in iter_raw_messages(tmp_path / "replay"):
+        sends[message.topic].append(message.publish_time_ns)
+    offset_and_lateness = sorted(((log - start_ns) / 1e9 / rate, send / 1e9 - (log - start_ns) / 1e9 / rate)
+                                 for topic in played for log, send in zip(logged[topic], sends[topic]))
+    half = len(offset_and_lateness) // 2
+    first, second = ([late for _, late in part] for part in (offset_and_lateness[:half], offset_and_lateness[half:]))
+    assert min(second) >= min(first) - 0.01, (min(first), min(second))
+    # nor slower than the rate (lateness growing over the play; at rate 1 the last would be 28.5 s late)
+    assert max(first + second) - min(first) <= 0.5, (min(first), max(first + second))
 
 
 def test_topic_echo_sees_the_played_messages(run_bag, ros_env, processes):
