@@ -3,7 +3,8 @@
 Over the last W closed steps (``filter.nis_window``) the NIS sum of a consistent
 filter is chi-square with the summed dof (2 per UAV used). The filter is
 *diverging* while the window is full and its sum exceeds that distribution's
-``filter.divergence_probability`` quantile. Steps with no measurement (dof 0)
+``filter.divergence_probability`` quantile, 2 P^-1(dof / 2, p) (P: the regularised lower incomplete
+gamma function). Steps with no measurement (dof 0)
 add nothing.
 """
 
@@ -14,9 +15,11 @@ from collections import deque
 
 class NisWindow:
     def __init__(self, window: int, probability: float):
-        from scipy.stats import chi2  # only the base needs it
+        # chi2.ppf(p, dof) is 2 gammaincinv(dof / 2, p), bit for bit (scipy 1.17); scipy.stats took 1.3 s of
+        # the base's start-up to import (the last node ready, by 1.5 s), scipy.special 0.3 s
+        from scipy.special import gammaincinv
 
-        self._ppf = chi2.ppf
+        self._gammaincinv = gammaincinv
         self._thresholds: dict[int, float] = {}     # dof -> quantile (dof takes few values)
         self.window, self.probability = int(window), float(probability)
         self.entries: deque[tuple[float, int]] = deque(maxlen=self.window)
@@ -42,7 +45,7 @@ class NisWindow:
         if not dof:
             return float("inf")
         if dof not in self._thresholds:
-            self._thresholds[dof] = float(self._ppf(self.probability, dof))
+            self._thresholds[dof] = 2.0 * float(self._gammaincinv(dof / 2.0, self.probability))
         return self._thresholds[dof]
 
     def diverging(self) -> bool:

@@ -95,8 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(resume_step/resume_x/resume_y/resume_heading) and rejoins the run; in lockstep the base waits "
                         "for it until it has caught up (at most half the stall timeout)")
     p.add_argument("--kill", action="append", default=[], metavar="NODE@STEP",
-                   help="fault injection: SIGKILL NODE (sim, base_station, uavK) once STEP steps are complete; "
-                        "repeatable")
+                   help="fault injection: the process of NODE (sim, base_station, uavK, fleetJ) SIGKILLs itself "
+                        "when it is about to begin step STEP+1; repeatable (one per process)")
     add_live_option(p)
     return p
 
@@ -211,6 +211,7 @@ class SystemRun:
         self.signals_received: list[str] = []
         self.executor_due = 0.0
         self.armed: dict = {}
+        self.start_gate: Path | None = None
 
     def mark(self, name: str) -> float:
         self.timings[name] = time.monotonic() - self.t_start
@@ -268,9 +269,13 @@ class SystemRun:
 
     # ---------------------------------------------------------------- start
     def start(self) -> None:
-        """This process's node, recorder and monitor first (their subscriptions match while the nodes
-        start), then the children. With --secure the other way round: the children in the port plan's
-        stages, this process (a listener every other connects to) last (see ``secure.plan.start_stages``)."""
+        """The children first, held at a start gate (``runtime.wait_for_start_gate``) while they import;
+        this process's node, recorder and monitor (their subscriptions exist before any node's participant
+        does, so nothing a node publishes is missed); then the gate opens. With --secure the other way
+        round: the children in the port plan's stages, this process (a listener every other connects
+        to) last (see ``secure.plan.start_stages``)."""
+        if self.secure is None:
+            self.start_children_at_gate()
         import rclpy  # after the environment is set: rclpy reads it at init
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
@@ -321,8 +326,27 @@ class SystemRun:
                 self.live.start(self.env)
             log(f"run_system: Foxglove live view on ws://localhost:{self.args.live}")
         if self.secure is None:
-            for child in self.children:
-                self.start_child(child)
+            self.open_start_gate()
+
+    def start_children_at_gate(self) -> None:
+        """Start every child held at the start gate: their imports (0.6 s of CPU each) overlap this
+        process's set-up, on a machine whose other core would otherwise wait."""
+        from uavtrack_msgs_py.runtime import START_AFTER_VARIABLE
+
+        self.start_gate = self.run_dir / "logs" / ".start_gate"
+        for child in self.children:
+            child.extra.setdefault("env", {})[START_AFTER_VARIABLE] = str(self.start_gate)
+            self.start_child(child)
+        self.mark("children_started_s")
+
+    def open_start_gate(self) -> None:
+        """Let the children create their participants; a restarted child is not held (no gate)."""
+        from uavtrack_msgs_py.runtime import START_AFTER_VARIABLE
+
+        self.start_gate.touch()
+        for child in self.children:
+            child.extra["env"].pop(START_AFTER_VARIABLE, None)
+        self.mark("start_gate_open_s")
 
     def start_child(self, child: Child) -> None:
         if self.launcher is not None:
@@ -460,6 +484,8 @@ class SystemRun:
 
         stop_all(self.children + ([self.live] if isinstance(self.live, Child) else []))
         self.mark("nodes_stopped_s")
+        if self.start_gate is not None:
+            self.start_gate.unlink(missing_ok=True)
         self.bag_summary = None
         if self.recorder is not None and self.recorder.writer is not None:
             try:

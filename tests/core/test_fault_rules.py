@@ -54,6 +54,14 @@ def test_nis_window_flags_only_a_full_window_above_the_quantile():
     assert not w.diverging() and w.mean_normalised == pytest.approx(1.0)
 
 
+@pytest.mark.parametrize("probability", [0.5, 0.95, 0.99, 0.9999])
+def test_nis_window_threshold_is_the_chi_square_quantile_exactly(probability):
+    w = NisWindow(window=1, probability=probability)
+    for dof in (1, 2, 3, 4, 7, 20, 64, 199, 1280):     # up to 64 UAVs over a window of 10
+        w.push(0.0, dof)
+        assert w.threshold() == float(chi2.ppf(probability, dof)), dof
+
+
 def test_failsafe_rule():
     # a command is flown; a non-finite one holds the heading; both reset the count
     assert step_heading(0.1, 0.3, True, None, 2, 3, C) == (0.3, 0, "command")
