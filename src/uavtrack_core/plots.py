@@ -28,6 +28,16 @@ def _pyplot():
     return plt
 
 
+def preload_in_background():
+    """Import matplotlib in a daemon thread (about 1 s), for a caller that plots after a phase of waiting;
+    the plotting functions import it as usual (Python's import lock makes them wait for the thread)."""
+    import threading
+
+    thread = threading.Thread(target=_pyplot, name="matplotlib-import", daemon=True)
+    thread.start()
+    return thread
+
+
 def _save(fig, path: Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

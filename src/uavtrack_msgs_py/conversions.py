@@ -86,6 +86,15 @@ def truth_from_message(msg: Odometry, dt: float) -> tuple[np.ndarray, int]:
     return _point_state(msg), stamp_step(msg.header.stamp, dt)
 
 
+def truth_from_cdr(data: bytes, dt: float) -> tuple[np.ndarray, int]:
+    """``truth_from_message`` of the serialized message (raises ``cdr.CdrError`` if it is not one)."""
+    r = CdrReader(data)
+    stamp, _frame = r.header()
+    r.string()                               # child_frame_id
+    values = r.float64s(45)                  # pose (position, orientation), its covariance, twist.linear x, y
+    return np.array([values[0], values[1], values[43], values[44]]), nanoseconds_step(stamp, dt)
+
+
 def estimate_cdr(state, covariance, step: int, dt: float) -> bytes:
     """The estimate, serialized nav_msgs/Odometry: P's position block in pose.covariance[0:2, 0:2], its
     velocity block in twist.covariance[0:2, 0:2], the rest 0."""
@@ -171,10 +180,21 @@ def command_message(heading: float, step: int, dt: float) -> QuaternionStamped:
     return deserialize_message(command_cdr(heading, step, dt), QuaternionStamped)
 
 
+def _commanded_heading(x: float, y: float, z: float, w: float) -> float:
+    """The yaw of a command's quaternion; NaN if it is not finite or not a rotation (norm about 0)."""
+    if not all(math.isfinite(v) for v in (x, y, z, w)) or (x * x + y * y + z * z + w * w) < 1e-12:
+        return float("nan")
+    return quaternion_to_yaw(x, y, z, w)
+
+
 def command_from_message(msg: QuaternionStamped, dt: float) -> tuple[float, int]:
     """(heading, step); the heading is NaN if the quaternion is not finite or not a yaw."""
     q = msg.quaternion
-    values = (q.x, q.y, q.z, q.w)
-    if not all(math.isfinite(v) for v in values) or (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w) < 1e-12:
-        return float("nan"), stamp_step(msg.header.stamp, dt)
-    return quaternion_to_yaw(*values), stamp_step(msg.header.stamp, dt)
+    return _commanded_heading(q.x, q.y, q.z, q.w), stamp_step(msg.header.stamp, dt)
+
+
+def command_from_cdr(data: bytes, dt: float) -> tuple[float, int]:
+    """``command_from_message`` of the serialized message (raises ``cdr.CdrError`` if it is not one)."""
+    r = CdrReader(data)
+    stamp, _frame = r.header()
+    return _commanded_heading(*r.float64s(4)), nanoseconds_step(stamp, dt)

@@ -20,6 +20,7 @@ from rclpy.serialization import deserialize_message
 
 from uavtrack_core.simulation import Run
 from uavtrack_msgs_py import conversions, diagnostics, endpoints, qos, topics
+from uavtrack_msgs_py.cdr import CdrError
 
 READER_DEPTH = 1000
 
@@ -67,10 +68,19 @@ class RunCollector:
         self._contiguous = -1          # steps_completed, kept up to date by on_estimate
         self.handlers = {topics.TARGET_TRUTH: self.on_truth, topics.TARGET_ESTIMATE: self.on_estimate,
                          topics.DIAGNOSTICS: self.on_diagnostics}
+        # the deferred topics' bytes, read field by field (``cdr.CdrReader``): rclpy's deserialisation of
+        # 900 steps' worth took 1-2 s of the summary after a 2-UAV run
+        self.raw_handlers = {topics.TARGET_TRUTH: lambda d: self._store_truth(*conversions.truth_from_cdr(d, self.dt))}
         for i in range(n):
             self.handlers[topics.uav_topic(i, topics.UAV_ODOM)] = lambda m, i=i: self.on_odometry(i, m)
             self.handlers[topics.uav_topic(i, topics.UAV_MEASUREMENT)] = lambda m, i=i: self.on_measurement(i, m)
             self.handlers[topics.uav_topic(i, topics.UAV_CMD_HEADING)] = lambda m, i=i: self.on_command(i, m)
+            self.raw_handlers[topics.uav_topic(i, topics.UAV_ODOM)] = \
+                lambda d, i=i: self._store_odometry(i, *conversions.uav_state_from_cdr(d, self.dt))
+            self.raw_handlers[topics.uav_topic(i, topics.UAV_MEASUREMENT)] = \
+                lambda d, i=i: self._store_measurement(i, *conversions.measurement_from_cdr(d, self.dt))
+            self.raw_handlers[topics.uav_topic(i, topics.UAV_CMD_HEADING)] = \
+                lambda d, i=i: self._store_command(i, *conversions.command_from_cdr(d, self.dt))
 
     def feed(self, topic: str, message) -> None:
         """Take one message of ``topic`` (messages of other topics are ignored)."""
@@ -84,9 +94,17 @@ class RunCollector:
         self._deferred.append((topic, data, msg_type))
 
     def sync(self) -> None:
-        """Decode every deferred message into the arrays (in arrival order)."""
+        """Decode every deferred message into the arrays (in arrival order); bytes that are not a message
+        are skipped (the base counted them as ``malformed``)."""
         deferred, self._deferred = self._deferred, []
         for topic, data, msg_type in deferred:
+            raw = self.raw_handlers.get(topic)
+            if raw is not None:
+                try:
+                    raw(data)
+                except CdrError:
+                    pass
+                continue
             message = decode(data, msg_type)
             if message is not None:
                 self.feed(topic, message)
@@ -101,7 +119,9 @@ class RunCollector:
         return 0 <= k <= self.scenario.steps
 
     def on_truth(self, msg):
-        state, k = conversions.truth_from_message(msg, self.dt)
+        self._store_truth(*conversions.truth_from_message(msg, self.dt))
+
+    def _store_truth(self, state, k):
         if self._valid(k):
             self.truth[k] = state
 
@@ -131,19 +151,25 @@ class RunCollector:
                 self.stale_seen.setdefault(i, k)
 
     def on_odometry(self, i, msg):
-        position, heading, k = conversions.uav_state_from_message(msg, self.dt)
+        self._store_odometry(i, *conversions.uav_state_from_message(msg, self.dt))
+
+    def _store_odometry(self, i, position, heading, k):
         if self._valid(k):
             self.positions[k, i] = position
             self.headings[k, i] = heading
 
     def on_measurement(self, i, msg):
-        tau, doppler, k, _ = conversions.measurement_from_message(msg, self.dt)
+        self._store_measurement(i, *conversions.measurement_from_message(msg, self.dt))
+
+    def _store_measurement(self, i, tau, doppler, k, _frame):
         if self._valid(k):
             self.measurements[k, i] = tau
             self.measurements[k, self.scenario.n_uavs + i] = doppler
 
     def on_command(self, i, msg):
-        heading, k = conversions.command_from_message(msg, self.dt)
+        self._store_command(i, *conversions.command_from_message(msg, self.dt))
+
+    def _store_command(self, i, heading, k):
         if self._valid(k):
             self.commands[k, i] = heading
 

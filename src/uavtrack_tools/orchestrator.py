@@ -547,6 +547,9 @@ class SystemRun:
         try:
             self.start()
             self.supervise()
+            if not self.args.no_plots:       # while the nodes exit and the bag is finished
+                from uavtrack_core.plots import preload_in_background
+                preload_in_background()
             self.finish()
             code = EXIT_OK
         except Interrupted as exc:

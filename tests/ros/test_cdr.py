@@ -165,6 +165,13 @@ def test_the_base_reads_the_serialized_messages_as_the_message_objects(index, x,
     measurement = conversions.measurement_message(index, x, y, step, dt)
     assert repr(conversions.measurement_from_cdr(serialize_message(measurement), dt)) == \
         repr(conversions.measurement_from_message(measurement, dt))
+    truth = conversions.truth_message(np.array([x, y, y, x]), step, dt)
+    state, k = conversions.truth_from_cdr(serialize_message(truth), dt)
+    expected = conversions.truth_from_message(truth, dt)
+    assert repr((state.tolist(), k)) == repr((expected[0].tolist(), expected[1]))
+    command = conversions.command_message(heading, step, dt)
+    assert repr(conversions.command_from_cdr(serialize_message(command), dt)) == \
+        repr(conversions.command_from_message(command, dt))
 
 
 def test_bytes_that_are_not_a_message_raise_a_cdr_error():
