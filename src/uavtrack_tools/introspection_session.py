@@ -25,12 +25,16 @@ def apply_domain_id(domain_id: int | None) -> None:
         os.environ["ROS_DOMAIN_ID"] = str(domain_id)
 
 
+def session_node_name(purpose: str, pid: int, hidden: bool = True) -> str:
+    """The node name of a ``RosSession`` for ``purpose`` in process ``pid``."""
+    return f"{'_uavtrack_' if hidden else 'uavtrack_'}{purpose}_{pid}"
+
+
 class RosSession:
     """``with RosSession('topic_echo') as session: session.node ...``"""
 
     def __init__(self, purpose: str, use_sim_time: bool = False, hidden: bool = True):
-        prefix = "_uavtrack_" if hidden else "uavtrack_"
-        self.node_name = f"{prefix}{purpose}_{os.getpid()}"
+        self.node_name = session_node_name(purpose, os.getpid(), hidden)
         self.use_sim_time = use_sim_time
         self.stopping = False
         self.node = None

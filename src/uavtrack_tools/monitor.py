@@ -263,6 +263,12 @@ class RunMonitor:
                 expected.pop(topics.uav_topic(i, relative), None)
         return expected
 
+    def not_subscribed_by(self, node_name: str) -> list[str]:
+        """Expected topics on which node ``node_name`` (another process's: ``uavtrack live``) has no
+        subscription yet in this node's view of the graph."""
+        return [name for name in self.expected_publishers()
+                if not any(info.node_name == node_name for info in self.node.get_subscriptions_info_by_topic(name))]
+
     def lacking_publishers(self) -> list[str]:
         """Topics still lacking publishers in this node's view of the graph (empty: complete)."""
         return [name for name, count in self.expected_publishers().items()

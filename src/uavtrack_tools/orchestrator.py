@@ -31,7 +31,7 @@ from uavtrack_core.scenario import (CONTROLLER_NAMES, MODES, ScenarioError, load
 
 from .domains import PROFILE_VARIABLES, claim_domain_id, isolated_environment
 from .layout import node_commands
-from .live.launch import add_live_option, live_child, live_summary, port_taken, recorder_view
+from .live.launch import add_live_option, live_child, live_node_name, live_summary, port_taken, recorder_view
 from .polling import EXECUTOR_PERIOD_S, POLL_PERIOD_S, handle_ready, take_messages
 from .processes import Child, remove_orphan_segments, shm_snapshot, stop_all
 from .supervision import FatalNodeDeath, arm_kills
@@ -233,9 +233,12 @@ class SystemRun:
             self.claim = claim_domain_id(self.args.domain_id)
         except RuntimeError as exc:
             return self.usage_error(str(exc))
-        # the estimate's subscribers: the sim, the monitor's gate and the recorder
+        # the estimate's subscribers: the sim, the monitor's gate and the recorder, or with --live --no-record
+        # the live process (it subscribes to every topic, the estimate among them: without it counted, the
+        # base could start with the live process and the sim before this process's gate had opened)
+        own_live = self.args.live is not None and self.args.no_record
         self.children = node_commands(self.scenario, self.run_dir / "params.yaml", self.run_dir,
-                                      2 + (not self.args.no_record), self.args.uav_processes)
+                                      2 + (not self.args.no_record) + own_live, self.args.uav_processes)
         try:
             self.armed = arm_kills(self.children, getattr(self.args, "kills", []))
         except ValueError as exc:
@@ -412,7 +415,7 @@ class SystemRun:
             if not graph_visible and not monitor.lacking_publishers():
                 graph_visible = True                     # every publisher is visible from here
                 self.mark("graph_visible_s")
-            if graph_visible and not gate_open and not monitor.unmatched():
+            if graph_visible and not gate_open and not monitor.unmatched() and not self.live_not_subscribed():
                 if self.secure is not None:              # nothing may run beside TLS (raises RunFailed)
                     self.check_secure_transport()
                 monitor.open_gate()                      # every publisher has matched: let the base start
@@ -456,6 +459,14 @@ class SystemRun:
             if done >= 0 and now - last_progress > args.stall_timeout:
                 raise RunFailed(f"no new estimate for {args.stall_timeout:g} s after step {done}")
 
+    def live_not_subscribed(self) -> list[str]:
+        """--live --no-record: the topics the ``uavtrack live`` process has not subscribed to yet. The run
+        waits for it, as for this process's own subscriptions, so the live view misses no message
+        (a UAV's transient-local history is gone once its process has exited)."""
+        if not isinstance(self.live, Child):
+            return []
+        return self.monitor.not_subscribed_by(live_node_name(self.live.pid))
+
     def check_secure_transport(self) -> None:
         from .secure.verify import not_tcp_only
         problems = not_tcp_only({"run_system": os.getpid(), **{c.name: c.pid for c in self.children if c.alive()}})
@@ -469,6 +480,8 @@ class SystemRun:
         return (f"the graph did not become complete within {self.args.startup_timeout:g} s "
                 f"(no publisher seen on: {', '.join(lacking) or 'none'}"
                 + (f"; not yet matched: {', '.join(unmatched)}" if unmatched else "")
+                + (f"; the live view has not subscribed to: {', '.join(live)}"
+                   if not lacking and not unmatched and (live := self.live_not_subscribed()) else "")
                 + f"; the base waits for every UAV's initial odometry); see {self.run_dir / 'logs'}")
 
     def finish(self) -> None:

@@ -49,6 +49,7 @@ def run_live(args, parser) -> int:
     from ..introspection_session import RosSession
     from .bridge import LiveBridge
     from .forwarder import LiveForwarder, open_server
+    from .launch import LIVE_PURPOSE
 
     forwarder = LiveForwarder(foxglove.Context())
     try:
@@ -57,7 +58,7 @@ def run_live(args, parser) -> int:
         print(f"uavtrack live: cannot serve on {args.host}:{args.port}: {error}", file=sys.stderr)
         return 1
     try:
-        with RosSession("live", hidden=False) as session:
+        with RosSession(LIVE_PURPOSE, hidden=False) as session:
             print(f"Foxglove WebSocket server listening on ws://{args.host}:{server.port}", flush=True)
             executor = SingleThreadedExecutor()
             executor.add_node(session.node)

@@ -36,6 +36,17 @@ def port_taken(port: int, host: str = HOST) -> str | None:
     return None
 
 
+#: the purpose of ``uavtrack live``'s ROS session (its node is ``uavtrack_live_<pid>``)
+LIVE_PURPOSE = "live"
+
+
+def live_node_name(pid: int) -> str:
+    """The node name of the ``uavtrack live`` process ``pid`` (the orchestrator waits for its subscriptions)."""
+    from ..introspection_session import session_node_name
+
+    return session_node_name(LIVE_PURPOSE, pid, hidden=False)
+
+
 def live_child(run_dir: Path, port: int) -> Child:
     """The ``uavtrack live`` process of a run: sim time from ``/clock``, log in ``logs/live.log``."""
     argv = [sys.executable, "-m", "uavtrack_tools.cli", "live", "--host", HOST, "--port", str(port),
