@@ -21,6 +21,8 @@ from rclpy.task import Future
 
 from uavtrack_core.scenario import ScenarioError
 
+#: seconds the nodes of a process that have finished wait, together, for their readers' acknowledgements
+FINISHED_ACK_TIMEOUT_S = 2.0
 #: seconds a node may take to destroy itself and shut rclpy down before its threads' stacks are dumped
 EXIT_HANG_REPORT_S = 2.0
 
@@ -160,6 +162,10 @@ def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor_kind: str 
                 # a finite timeout: the EventsExecutor's wait on an infinite deadline never returns
                 executor.spin_until_future_complete(all_done, timeout_sec=1.0)
             code = int(all_done.result() or 0) if all_done.done() else 0
+            if all_done.done():   # before the writers go: what the nodes published must reach its readers
+                deadline = time.monotonic() + FINISHED_ACK_TIMEOUT_S
+                for node in nodes:
+                    wait_for_acknowledgements(node, node.publishers, max(0.0, deadline - time.monotonic()))
         else:
             forever = Future()
             while rclpy.ok():

@@ -37,6 +37,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 
@@ -49,7 +50,7 @@ from uavtrack_msgs_py import conversions, diagnostics, endpoints, qos, topics
 from uavtrack_uav.failsafe import HOLD, step_heading
 from uavtrack_uav.faults import FaultInjector
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
-from uavtrack_msgs_py.runtime import kill_if_past, run_node, wait_for_acknowledgements
+from uavtrack_msgs_py.runtime import kill_if_past, run_node
 
 
 RESUME_PARAMETERS = ("resume_step", "resume_x", "resume_y", "resume_heading")
@@ -96,6 +97,7 @@ class UavNode(Node):
         self.missed_commands = 0          # consecutive steps flown without a command
         self.failsafe_steps_flown = 0
         self.failsafe_engagements = 0
+        self.finish_timer = None          # the last step flown: finish once the current callback is done
         self.unmeasured_steps = 0         # flown without their truth (lost from the history)
         self.last_unmeasured: int | None = None
         self.reported_counts: dict | None = None
@@ -238,8 +240,10 @@ class UavNode(Node):
             if fault != "dropout":
                 self.meas_pub.publish(conversions.measurement_cdr(self.index, tau, doppler, k, self.dt))
         self.publish_counts(k, failsafe)
-        if k >= self.scenario.steps:
-            self.finish()
+        if k >= self.scenario.steps and self.finish_timer is None:
+            # after this callback: a fleet's shared truth callback flies every UAV's last step first (each
+            # UAV's finishing, 32 log lines, pushed the last ones past a realtime step's deadline)
+            self.finish_timer = self.create_timer(0.0, self.finish, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def counts(self, failsafe: bool) -> dict:
         return {"clamped_commands": self.agent.clamped_commands, "ignored_commands": self.ignored_commands,
@@ -262,8 +266,11 @@ class UavNode(Node):
             hardware_id=f"uav{self.index + 1}")]))
 
     def finish(self) -> None:
+        """Done: ``run_nodes`` waits for the acknowledgements once every node of the process is (waiting here,
+        in a fleet's shared truth callback, delayed the UAVs after this one past the realtime deadline)."""
+        if self.finish_timer is not None:
+            self.finish_timer.cancel()            # one call (destroy_node destroys it)
         if not self.done.done():
-            wait_for_acknowledgements(self, [self.meas_pub, self.odom_pub, self.diag_pub], 2.0)
             counts = self.counts(False)
             self.get_logger().info(f"UAV {self.index + 1} finished: {self.agent.step_index} steps, "
                                    f"{self.agent.clamped_commands} commands clamped, {self.late_commands} late, "
