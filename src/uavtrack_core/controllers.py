@@ -57,9 +57,7 @@ def _first_max(values: np.ndarray) -> np.ndarray:
     if the first is NaN (no later value compares greater), else the largest of the others that are not
     NaN (``fmax`` skips them) and the first."""
     first = values[..., 0]
-    top = first
-    for i in range(1, values.shape[-1]):
-        top = np.fmax(top, values[..., i])
+    top = np.fmax.reduce(values, axis=-1)   # a maximum has no rounding: any order of the fold gives it
     return np.where(np.isnan(first), first, top)
 
 
@@ -140,10 +138,7 @@ def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.nda
 def _ordered_sum(terms: np.ndarray) -> np.ndarray:
     """``sum`` over the last axis in index order, as Python's ``sum`` of the N terms (numpy's ``sum`` adds
     pairwise)."""
-    total = terms[..., 0]
-    for i in range(1, terms.shape[-1]):
-        total = total + terms[..., i]
-    return total
+    return np.add.accumulate(terms, axis=-1)[..., -1]   # accumulate adds in index order, one term at a time
 
 
 def uses_full_grid(n_uavs: int, settings: SearchSettings) -> bool:

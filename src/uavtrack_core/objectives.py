@@ -195,6 +195,10 @@ def _model_constants(kind, speed, dt, variances, transition, process_noise) -> d
     return model
 
 
+
+#: the largest per-UAV term array (10 x S x K entries) ``_information_of`` sums with one accumulate
+_ACCUMULATE_MAX = 4096
+
 class Evaluation:
     """Costs of K candidate heading sets of each of S problems, with what their gradients need."""
 
@@ -317,10 +321,15 @@ class StepProblem:
     def _information_of(self, geometry) -> np.ndarray:
         """Upper triangle of B (10, S, K) from each UAV's terms, added in UAV order."""
         terms = self._uav_terms(geometry)
-        total = self._info + terms[:, 0]
-        for i in range(1, terms.shape[1]):
-            np.add(total, terms[:, i], out=total)
-        return total
+        if terms.shape[1] <= 4 or terms[:, 0].size > _ACCUMULATE_MAX:
+            # a few UAVs, or many candidates (the global search): N adds in place beat accumulate's strided copy
+            total = self._info + terms[:, 0]
+            for i in range(1, terms.shape[1]):
+                np.add(total, terms[:, i], out=total)
+            return total
+        # (info + t_0) + t_1 + ...: accumulate adds in index order, one term at a time
+        terms[:, 0] += self._info
+        return np.add.accumulate(terms, axis=1)[:, -1]
 
     def evaluate(self, headings) -> Evaluation:
         """Costs of candidate headings (S, K, N) (``.cost``, (S, K)) and their gradients on request."""
