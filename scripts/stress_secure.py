@@ -3,7 +3,8 @@
 
 The yardstick of the Fast DDS dead-link race (README, "A secure transport"): each run is
 ``run_system.py --secure --steps S --no-plots --quiet`` on a domain of its own; the figures are the
-exit codes, the failure reasons, and the medians of the start-up timings. JSON on stdout (and --json).
+exit codes, the failure reasons, the runs with a step timeout (a UAV whose data never came: the run
+completes without it), and the medians of the start-up timings. JSON on stdout (and --json).
 
     .venv/bin/python scripts/stress_secure.py --runs 60 --parallel 2 --json runs/stress_secure.json
 """
@@ -40,7 +41,9 @@ def one_run(index: int, args, workdir: Path) -> dict:
     return {"run": index, "exit_code": proc.returncode, "wall_s": round(wall, 2),
             "reason": summary.get("reason", "") or (proc.stderr.strip().splitlines() or [""])[-1],
             "timings": {k: v for k, v in summary.get("timings", {}).items() if k.endswith("_s")},
-            "dead_links": summary.get("fault_counts", {}).get("dead_link", 0)}
+            "dead_links": summary.get("fault_counts", {}).get("dead_link", 0),
+            # a UAV that never got its data: the run completes without it (a step timeout, then stale)
+            "step_timeouts": summary.get("fault_counts", {}).get("step_timeout", 0)}
 
 
 def main(argv=None) -> int:
@@ -62,6 +65,7 @@ def main(argv=None) -> int:
     result = {"runs": len(runs), "complete": sum(r["exit_code"] == 0 for r in runs), "stalled": len(stalled),
               "other_failures": [r for r in runs if r["exit_code"] != 0 and r not in stalled],
               "dead_links_healed": sum(r["dead_links"] for r in runs),
+              "runs_with_a_step_timeout": [r for r in runs if r["step_timeouts"]],
               "median_children_started_s": median("children_started_s"),
               "median_graph_visible_s": median("graph_visible_s"), "median_first_estimate_s": median("first_estimate_s"),
               "stalls": stalled, "parallel": args.parallel, "steps": args.steps}
