@@ -226,8 +226,7 @@ def test_sigint_stops_the_run_and_deletes_the_network(ros_env, tmp_path):
 
 
 def test_a_failed_run_and_bad_input_leave_no_network(ros_env, tmp_path):
-    # realtime paces the steps, so the kill lands at step 5 (a 40-step lockstep run can end before the
-    # orchestrator has seen step 5, and then there is nothing left to kill)
+    # the base kills itself before it closes step 6 (--kill), and in realtime the sim goes on without it
     result = run_multihost(ros_env, tmp_path / "a", "--mode", "realtime", "--rate", "10", "--steps", "40",
                            "--kill", "base_station@5")
     assert result.returncode == 1 and "base_station" in result.stderr

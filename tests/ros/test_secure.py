@@ -166,7 +166,7 @@ def test_a_respawned_uav_rejoins_a_secure_run(ros_env, tmp_path):
     """A UAV process SIGKILLed and respawned reconnects over TLS and flies to the end (UAV processes
     only connect: one that listened on its old port stayed cut off, see uavtrack_tools.secure.plan)."""
     out = tmp_path / "run"
-    # 100 steps after the kill: the orchestrator's kill lands a few steps late, and the run must still be on
+    # 100 steps after the kill (at step 20 exactly): time for the respawned process to reconnect over TLS
     result = run_secure(ros_env, out, "--secure", "--steps", "120", "--kill", "uav1@20", "--respawn", timeout=240)
     assert result.returncode == 0, result.stdout + result.stderr
     s = summary(out)
