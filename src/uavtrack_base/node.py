@@ -54,7 +54,7 @@ from uavtrack_core.scenario import ScenarioError
 from uavtrack_msgs_py import conversions, diagnostics, endpoints, markers, qos, topics
 from uavtrack_msgs_py.cdr import CdrError
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
-from uavtrack_msgs_py.runtime import kill_if_past, run_node, wait_for_acknowledgements
+from uavtrack_msgs_py.runtime import kill_if_past, run_node
 from uavtrack_msgs_py.stamps import stamp_step
 
 NODE_PARAMETERS = ("min_estimate_subscribers", "absent_uavs", "respawning_uavs")
@@ -425,7 +425,6 @@ class BaseStationNode(Node):
 
     def finish(self) -> None:
         if not self.done.done():
-            wait_for_acknowledgements(self, [self.estimate_pub, self.diag_pub, self.viz_pub, *self.cmd_pubs], 2.0)
             rejected = ", ".join(f"{n} {reason}" for reason, n in self.rejected.items())
             self.get_logger().info(f"base station finished: {self.step} steps, "
                                    f"{self.counts['missing']} missing, {self.counts['late']} late, "

@@ -44,6 +44,8 @@ _U = np.array([2, 2, 3])
 _V = np.array([2, 3, 3])
 _XU = np.concatenate([_X, _U])
 _YV = np.concatenate([_Y, _V])
+#: the largest per-UAV term array (10 x S x K entries) ``_information_of`` sums with one accumulate
+_ACCUMULATE_MAX = 4096
 
 
 def _cholesky(b) -> np.ndarray:
@@ -194,10 +196,6 @@ def _model_constants(kind, speed, dt, variances, transition, process_noise) -> d
     _MODEL_CACHE[key] = model
     return model
 
-
-
-#: the largest per-UAV term array (10 x S x K entries) ``_information_of`` sums with one accumulate
-_ACCUMULATE_MAX = 4096
 
 class Evaluation:
     """Costs of K candidate heading sets of each of S problems, with what their gradients need."""

@@ -22,7 +22,7 @@ from visualization_msgs.msg import MarkerArray
 from uavtrack_core.agents import TargetTruth
 from uavtrack_msgs_py import conversions, endpoints, markers, qos, topics
 from uavtrack_msgs_py.parameters import declare_scenario_parameters
-from uavtrack_msgs_py.runtime import kill_if_past, run_node, wait_for_acknowledgements
+from uavtrack_msgs_py.runtime import kill_if_past, run_node
 from uavtrack_msgs_py.stamps import stamp_step
 
 
@@ -86,7 +86,6 @@ class SimNode(Node):
 
     def finish(self) -> None:
         if not self.done.done():
-            wait_for_acknowledgements(self, [self.truth_pub, self.clock_pub, self.viz_pub], 2.0)
             self.get_logger().info(f"sim finished after step {self.truth.step_index}")
             self.done.set_result(0)
 

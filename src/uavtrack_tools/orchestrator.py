@@ -434,7 +434,7 @@ class SystemRun:
                 self.outcome["complete"] = True
                 self.mark("last_estimate_s")
                 return
-            if supervisor.has_new_death(self.children):  # what to do depends on where the run is: catch up
+            if supervisor.new_deaths(self.children):  # what to do depends on where the run is: catch up
                 self.drain()
                 done = self.collector.steps_completed
             if self.link_watch is not None:              # a UAV process with a dead TCP link is stopped

@@ -155,17 +155,15 @@ class Supervisor:
         self.log(f"run_system: fault injection: {name} (process {child.name}, pid {child.pid}) SIGKILLed itself "
                  f"after step {step}")
 
-    def has_new_death(self, children) -> bool:
-        """Whether a child has exited with a non-zero code that ``check`` has not handled yet."""
-        return any(c.poll() not in (None, 0) and (c.name, c.pid) not in self.handled for c in children)
+    def new_deaths(self, children) -> list:
+        """The children that have exited with a non-zero code that ``check`` has not handled yet."""
+        return [c for c in children if c.poll() not in (None, 0) and (c.name, c.pid) not in self.handled]
 
     def check(self, children, done: int, collector) -> None:
         """React to every child that exited with a non-zero code since the last call
         (``done``: the steps completed, -1 during start-up)."""
-        for child in children:
+        for child in self.new_deaths(children):
             code = child.poll()
-            if code is None or code == 0 or (child.name, child.pid) in self.handled:
-                continue
             self.handled.add((child.name, child.pid))
             self.killed_on_request(child, code)
             step = max(done, 0)

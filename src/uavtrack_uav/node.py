@@ -266,8 +266,7 @@ class UavNode(Node):
             hardware_id=f"uav{self.index + 1}")]))
 
     def finish(self) -> None:
-        """Done: ``run_nodes`` waits for the acknowledgements once every node of the process is (waiting here,
-        in a fleet's shared truth callback, delayed the UAVs after this one past the realtime deadline)."""
+        """Done (``run_nodes`` waits for the acknowledgements once every node of the process is)."""
         if self.finish_timer is not None:
             self.finish_timer.cancel()            # one call (destroy_node destroys it)
         if not self.done.done():
