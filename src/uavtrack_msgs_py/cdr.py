@@ -17,6 +17,7 @@ import struct
 ENCAPSULATION_CDR_LE = b"\x00\x01\x00\x00"
 _HEADER = len(ENCAPSULATION_CDR_LE)
 _U32 = struct.Struct("<I")
+_U32_BE = struct.Struct(">I")
 _I32 = struct.Struct("<i")
 _STAMP = struct.Struct("<iI")
 _ZEROS = bytes(8)
@@ -97,12 +98,13 @@ class CdrReader:
     ``CdrWriter``). Too few bytes, an unknown encapsulation or a string without its NUL raise
     ``CdrError``."""
 
-    __slots__ = ("data", "offset", "order")
+    __slots__ = ("data", "offset", "order", "_u32")
 
     def __init__(self, data: bytes):
         if len(data) < _HEADER or data[0] != 0 or data[1] not in (0, 1):
             raise CdrError(f"not a CDR message (encapsulation {bytes(data[:2]).hex() or 'missing'})")
         self.data, self.offset, self.order = data, _HEADER, "<" if data[1] == 1 else ">"
+        self._u32 = _U32 if data[1] == 1 else _U32_BE
 
     def _unpack(self, code: str, count: int, size: int) -> tuple:
         self.offset += -(self.offset - _HEADER) % size
@@ -115,7 +117,19 @@ class CdrReader:
         return values
 
     def uint32(self) -> int:
-        return self._unpack("I", 1, 4)[0]
+        offset = self.offset + -(self.offset - _HEADER) % 4       # the hot one (string lengths, counts)
+        try:
+            (value,) = self._u32.unpack_from(self.data, offset)
+        except struct.error:
+            raise CdrError(f"message ends at byte {len(self.data)}, 4 more expected at {offset}") from None
+        self.offset = offset + 4
+        return value
+
+    def octet(self) -> int:
+        if self.offset >= len(self.data):
+            raise CdrError(f"message ends at byte {len(self.data)}, 1 more expected")
+        self.offset += 1
+        return self.data[self.offset - 1]
 
     def float64s(self, count: int) -> tuple:
         return self._unpack("d", count, 8)
@@ -131,7 +145,7 @@ class CdrReader:
         if size == 0 or end > len(self.data) or self.data[end - 1] != 0:
             raise CdrError(f"bad string of {size} bytes at byte {self.offset}")
         try:
-            text = bytes(self.data[self.offset:end - 1]).decode()
+            text = str(self.data[self.offset:end - 1], "utf-8")     # bytes or a memoryview
         except UnicodeDecodeError as exc:
             raise CdrError(f"string at byte {self.offset} is not UTF-8") from exc
         self.offset = end

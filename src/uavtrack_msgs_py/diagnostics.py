@@ -19,8 +19,8 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.serialization import deserialize_message
 
-from .cdr import CdrWriter
-from .stamps import stamp_step, step_nanoseconds
+from .cdr import CdrReader, CdrWriter
+from .stamps import nanoseconds_step, stamp_nanoseconds, stamp_step, step_nanoseconds
 
 FILTER_STATUS = "base_station: filter"
 HARDWARE_ID = "base_station"
@@ -87,6 +87,49 @@ def diagnostics_cdr(step: int, dt: float, statuses: list[Status]) -> bytes:
 
 def diagnostics_message(step: int, dt: float, statuses: list[Status]) -> DiagnosticArray:
     return deserialize_message(diagnostics_cdr(step, dt, statuses), DiagnosticArray)
+
+
+class Report(NamedTuple):
+    """One DiagnosticArray, read for lookups by status name, as ``status_values`` and ``status_level``
+    read a message (the first status of a name; of a repeated key, its last value)."""
+    stamp_ns: int
+    levels: dict[str, int]
+    values: dict[str, dict[str, str]]
+
+    def step(self, dt: float) -> int:
+        return nanoseconds_step(self.stamp_ns, dt)
+
+
+def report_from_cdr(data: bytes) -> Report:
+    """The Report of a serialized DiagnosticArray, read field by field (a third of the time of rclpy's
+    deserialisation, which builds an object per key/value: 0.3 against 1.0 ms at N = 32); raises
+    ``cdr.CdrError`` if the bytes are not one."""
+    r = CdrReader(data)
+    stamp, _frame = r.header()
+    levels: dict[str, int] = {}
+    values: dict[str, dict[str, str]] = {}
+    for _ in range(r.uint32()):
+        level = r.octet()
+        name = r.string()
+        r.string()                                          # message
+        r.string()                                          # hardware_id
+        pairs = {}
+        for _ in range(r.uint32()):
+            key = r.string()
+            pairs[key] = r.string()
+        if name not in levels:
+            levels[name], values[name] = level, pairs
+    return Report(stamp, levels, values)
+
+
+def report_from_message(msg: DiagnosticArray) -> Report:
+    levels: dict[str, int] = {}
+    values: dict[str, dict[str, str]] = {}
+    for st in msg.status:
+        if st.name not in levels:
+            levels[st.name] = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
+            values[st.name] = {kv.key: kv.value for kv in st.values}
+    return Report(stamp_nanoseconds(msg.header.stamp), levels, values)
 
 
 def status_values(msg: DiagnosticArray, name: str) -> dict[str, str] | None:

@@ -17,11 +17,14 @@
 * ``/visualization``: reliable, transient-local, keep-last 100 (latched for a
   viewer that opens late, which replays to the newest markers; a reliable writer
   serves best-effort viewers too).
+* ROS's own ``/rosout`` and ``/parameter_events`` (every node writes them): as rcl offers them, so a
+  recorder that subscribes before the nodes start is matched (``ROS_TOPICS``).
 """
 
 from __future__ import annotations
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 
 CONTROL_DEPTH = 100
 
@@ -38,3 +41,11 @@ def of_topic(name: str) -> QoSProfile:
 
     special = {topics.CLOCK: CLOCK, topics.DIAGNOSTICS: DIAGNOSTICS, topics.VISUALIZATION: VISUALIZATION}
     return special.get(name, CONTROL)
+
+#: rcl's rosout publisher: reliable, transient-local, keep-last 1000, lifespan 10 s (rcl/logging_rosout.h)
+ROSOUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL, lifespan=Duration(seconds=10))
+PARAMETER_EVENTS = qos_profile_parameter_events
+#: the topics rcl itself publishes in every graph, with their types and the QoS rcl offers
+ROS_TOPICS = {"/rosout": ("rcl_interfaces/msg/Log", ROSOUT),
+              "/parameter_events": ("rcl_interfaces/msg/ParameterEvent", PARAMETER_EVENTS)}

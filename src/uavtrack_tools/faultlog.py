@@ -63,20 +63,20 @@ class FaultLog:
         self.last[(node, key)] = max(old, new)
         return max(new - old, 0)
 
-    def on_diagnostics(self, msg) -> None:
-        k = diagnostics.step_of(msg, self.dt)
-        values = diagnostics.status_values(msg, diagnostics.FILTER_STATUS)
+    def on_report(self, report: diagnostics.Report) -> None:
+        k = report.step(self.dt)
+        values = report.values.get(diagnostics.FILTER_STATUS)
         if values is not None and k > 0:
-            self._on_filter(k, values, msg)
+            self._on_filter(k, values, report)
         for i in range(self.n):
-            uav = diagnostics.status_values(msg, diagnostics.uav_status_name(i))
+            uav = report.values.get(diagnostics.uav_status_name(i))
             if uav is not None:
                 node = f"uav{i + 1}"
                 for key, (kind, action) in UAV_COUNTERS.items():
                     for _ in range(self._grew(node, key, uav.get(key))):
                         self.add(k, kind, node, action)
 
-    def _on_filter(self, k: int, values: dict, msg) -> None:
+    def _on_filter(self, k: int, values: dict, report: diagnostics.Report) -> None:
         for key, (kind, action) in BASE_COUNTERS.items():
             grew = self._grew("base_station", key, values.get(key))
             if grew:
@@ -95,7 +95,7 @@ class FaultLog:
             self.add(k, "filter_diverging" if diverging else "filter_consistent", "base_station",
                      "reported in diagnostics (level ERROR)" if diverging else "reported in diagnostics")
         for i in range(self.n):
-            stale = diagnostics.status_level(msg, diagnostics.link_status_name(i)) == diagnostics.STALE
+            stale = report.levels.get(diagnostics.link_status_name(i)) == diagnostics.STALE
             if stale != self.stale[i]:
                 self.stale[i] = stale
                 self.add(k, "uav_stale" if stale else "uav_rejoined", f"uav{i + 1}",

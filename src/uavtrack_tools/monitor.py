@@ -60,7 +60,6 @@ class RunCollector:
         self.plan_ms = np.full(t + 1, np.nan)
         self.latency_ms = np.full(t + 1, np.nan)
         self.last_filter_values: dict[str, str] = {}
-        self.last_diagnostics: DiagnosticArray | None = None
         self.stale_seen: dict[int, int] = {}      # UAV index -> first step the base marked it stale
         self._deferred: list[tuple[str, bytes, type]] = []   # (topic, CDR bytes, type) not yet decoded
         self.estimates_received = 0
@@ -135,8 +134,12 @@ class RunCollector:
                 self._contiguous += 1
 
     def on_diagnostics(self, msg):
-        k = diagnostics.step_of(msg, self.dt)
-        values = diagnostics.status_values(msg, diagnostics.FILTER_STATUS)
+        self.on_report(diagnostics.report_from_message(msg))
+
+    def on_report(self, report: diagnostics.Report):
+        """The base's numbers of one /diagnostics array (a UAV's own arrays hold none)."""
+        k = report.step(self.dt)
+        values = report.values.get(diagnostics.FILTER_STATUS)
         if values is None or not self._valid(k):
             return
         self.covariance[k] = diagnostics.covariance_from_text(values["state_covariance"])
@@ -145,9 +148,8 @@ class RunCollector:
         self.latency_ms[k] = float(values.get("measurement_to_command_ms", "nan"))
         if k >= int(self.last_filter_values.get("step", -1)):
             self.last_filter_values = values
-            self.last_diagnostics = msg
         for i in range(self.scenario.n_uavs):
-            if diagnostics.status_level(msg, diagnostics.link_status_name(i)) == diagnostics.STALE:
+            if report.levels.get(diagnostics.link_status_name(i)) == diagnostics.STALE:
                 self.stale_seen.setdefault(i, k)
 
     def on_odometry(self, i, msg):
@@ -211,22 +213,39 @@ class RunMonitor:
             types[topics.uav_topic(i, topics.UAV_ODOM)] = Odometry
             types[topics.uav_topic(i, topics.UAV_MEASUREMENT)] = Vector3Stamped
             types[topics.uav_topic(i, topics.UAV_CMD_HEADING)] = QuaternionStamped
+        self._report_handlers = [collector.on_report]
         for name, msg_type in types.items():
-            if recorder is not None and name != topics.DIAGNOSTICS:   # decoded when read, not on arrival
+            if name == topics.DIAGNOSTICS:
+                continue
+            if recorder is not None:   # decoded when read, not on arrival
                 recorder.listen(name, lambda data, name=name, msg_type=msg_type: collector.defer(name, data, msg_type))
             else:
                 self.consume(name, msg_type, collector.handlers[name])
+        # /diagnostics live, read once per array for every consumer (``consume_reports``)
+        if recorder is not None:
+            recorder.listen(topics.DIAGNOSTICS, self._on_diagnostics_data)
+        else:
+            self.consume(topics.DIAGNOSTICS, DiagnosticArray,
+                         lambda msg: self._dispatch_report(diagnostics.report_from_message(msg)))
+
+    def consume_reports(self, handler) -> None:
+        """Also call ``handler(report)`` with every /diagnostics array (``diagnostics.Report``)."""
+        self._report_handlers.append(handler)
+
+    def _on_diagnostics_data(self, data: bytes) -> None:
+        try:
+            report = diagnostics.report_from_cdr(data)
+        except CdrError:               # not a DiagnosticArray (the bag keeps it as it came)
+            return
+        self._dispatch_report(report)
+
+    def _dispatch_report(self, report) -> None:
+        for handler in self._report_handlers:
+            handler(report)
 
     def consume(self, topic: str, msg_type, handler) -> None:
-        """Call ``handler(message)`` for every message of ``topic``."""
-        if self.recorder is not None:
-            def on_data(data: bytes) -> None:
-                message = decode(data, msg_type)
-                if message is not None:
-                    handler(message)
-
-            self.recorder.listen(topic, on_data)
-            return
+        """Call ``handler(message)`` for every message of ``topic``, from an own subscription (a run not
+        recorded)."""
         if topic not in self.subscriptions:
             handlers = self._handlers[topic] = []
 

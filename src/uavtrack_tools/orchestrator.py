@@ -32,13 +32,17 @@ from uavtrack_core.scenario import (CONTROLLER_NAMES, MODES, ScenarioError, load
 from .domains import PROFILE_VARIABLES, claim_domain_id, isolated_environment
 from .layout import node_commands
 from .live.launch import add_live_option, live_child, live_node_name, live_summary, port_taken, recorder_view
-from .polling import EXECUTOR_PERIOD_S, POLL_PERIOD_S, handle_ready, take_messages
+from .polling import EXECUTOR_PERIOD_S, POLL_PERIOD_S, handle_ready, polling_executor, take_messages
 from .processes import Child, remove_orphan_segments, shm_snapshot, stop_all
 from .supervision import FatalNodeDeath, arm_kills
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 #: at most this long catching up with every queued message before a node death is handled
 DRAIN_TIMEOUT_S = 5.0
+#: how often the run's recorder looks for topics beyond those it expects (the contract's and rcl's own are
+#: subscribed before any node starts): a graph query every 0.1 s, over ~200 topics at N = 32, was 9% of
+#: this process's samples (py-spy)
+RECORDER_DISCOVERY_PERIOD_S = 1.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -141,6 +145,7 @@ def configure(args):
 def default_run_dir(scenario) -> Path:
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     return Path("runs") / f"{stamp}_{scenario.controller}_seed{scenario.seed}"
+
 
 
 class Progress:
@@ -280,8 +285,6 @@ class SystemRun:
         if self.secure is None:
             self.start_children_at_gate()
         import rclpy  # after the environment is set: rclpy reads it at init
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.parameter import Parameter
 
@@ -305,12 +308,15 @@ class SystemRun:
         self.node = Node("run_system", parameter_overrides=[Parameter("use_sim_time", value=True)])
         if not self.args.no_record:
             from .bag import BagRecorder
-            self.recorder = BagRecorder(self.node, self.run_dir / "bag", custom_data={  # the bag alone suffices
+            self.recorder = BagRecorder(self.node, self.run_dir / "bag", discovery_period=RECORDER_DISCOVERY_PERIOD_S,
+                                        custom_data={  # the bag alone suffices
                 "uavtrack.scenario": self.params_file.read_text(), "uavtrack.controller": sc.controller,
                 "uavtrack.seed": str(sc.seed)})
             # the contract's topics are subscribed before any node starts: matching overlaps their start-up
             for name, type_name in ros_topics.all_topics(sc.n_uavs).items():
                 self.recorder.expect(name, type_name, ros_qos.of_topic(name))
+            for name, (type_name, offered) in ros_qos.ROS_TOPICS.items():
+                self.recorder.expect(name, type_name, offered)
             if self.args.live is not None:        # served from the recorder's subscriptions
                 self.live = recorder_view(self.args.live, self.recorder)
             self.recorder.start()
@@ -320,8 +326,8 @@ class SystemRun:
         self.respawning_parameter = UavListParameter(self.node, log, "respawning_uavs")
         if self.args.respawn:
             self.respawning_parameter.connect()
-        self.monitor.consume(ros_topics.DIAGNOSTICS, DiagnosticArray, self.faultlog.on_diagnostics)
-        self.executor = SingleThreadedExecutor()
+        self.monitor.consume_reports(self.faultlog.on_report)
+        self.executor = polling_executor()       # the subscriptions are taken by poll()
         self.executor.add_node(self.node)
         if self.args.live is not None:
             if self.live is None:                 # --no-record: no subscriptions to share, a process of its own

@@ -77,3 +77,18 @@ def take_messages(subscriptions, budget_s: float = HANDLE_BUDGET_S) -> int:
 
 #: how often the executor runs the timers, services and clients (the subscriptions are taken directly)
 EXECUTOR_PERIOD_S = 0.05
+
+
+def polling_executor(context=None):
+    """A SingleThreadedExecutor for ``handle_ready`` that leaves every subscription to ``take_messages``:
+    none enters its wait set. Before, each ``handle_ready`` also took, through rclpy's Task machinery,
+    what had arrived since the last ``take_messages``: at N = 32 that was 46% of the orchestrator's
+    samples (py-spy), most of them messages the direct take would have had at a tenth of the cost."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.subscription import Subscription
+
+    class PollingExecutor(SingleThreadedExecutor):
+        def can_execute(self, entity) -> bool:
+            return not isinstance(entity, Subscription) and super().can_execute(entity)
+
+    return PollingExecutor(context=context)

@@ -20,6 +20,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from uavtrack_core.angles import yaw_to_quaternion
 from uavtrack_msgs_py import conversions, diagnostics, markers, topics
+from uavtrack_msgs_py.cdr import CdrError
 from uavtrack_msgs_py.stamps import step_stamp
 
 finite = st.floats(min_value=-1e7, max_value=1e7, allow_nan=False, allow_infinity=False)
@@ -127,6 +128,35 @@ def test_diagnostics(statuses, step, dt):
             level=bytes([level]), name=name, message=message, hardware_id=hardware_id,
             values=[KeyValue(key=k, value=repr(v) if isinstance(v, float) else str(v)) for k, v in pairs.items()]))
     assert same(diagnostics.diagnostics_cdr(step, dt, built), expected)
+
+
+few_names = st.sampled_from(["a", "b", "base_station: filter", "é"])      # repeated names and keys
+
+
+@given(st.lists(st.tuples(st.sampled_from([0, 1, 2, 3]), few_names, texts, texts,
+                          st.lists(st.tuples(few_names, texts), max_size=4)), max_size=6), steps, dts,
+       st.integers(0, 10**6))
+def test_a_diagnostics_report_reads_the_bytes_as_the_message(statuses, step, dt, cut):
+    """``report_from_cdr`` of rclpy's bytes equals ``report_from_message`` (first status of a name, last
+    value of a key); cut bytes raise CdrError rather than give a partial report."""
+    msg = DiagnosticArray()
+    msg.header.stamp = step_stamp(step, dt)
+    msg.status = [DiagnosticStatus(level=bytes([level]), name=name, message=message, hardware_id=hardware_id,
+                                   values=[KeyValue(key=k, value=v) for k, v in pairs])
+                  for level, name, message, hardware_id, pairs in statuses]
+    data = serialize_message(msg)
+    report = diagnostics.report_from_cdr(data)
+    assert report == diagnostics.report_from_message(msg)
+    assert report.step(dt) == step
+    for st_ in msg.status:
+        assert report.values[st_.name] == diagnostics.status_values(msg, st_.name)
+        assert report.levels[st_.name] == diagnostics.status_level(msg, st_.name)
+    try:                               # no partial report: an error, or a cut of trailing padding alone
+        partial = diagnostics.report_from_cdr(data[:cut % len(data)])
+    except CdrError:
+        pass
+    else:
+        assert partial == report and not any(data[cut % len(data):])
 
 
 @given(st.lists(finite, min_size=4, max_size=4), steps, dts)

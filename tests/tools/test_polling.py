@@ -42,3 +42,45 @@ def test_a_spent_budget_leaves_the_rest_queued():
     subscriptions = [FakeSubscription("a", 5, taken), FakeSubscription("b", 5, taken)]
     assert take_messages(subscriptions, budget_s=0.0) == 0 and taken == []
     assert take_messages(subscriptions, budget_s=60.0) == 10 and taken[:4] == ["a1", "b1", "a2", "b2"]
+
+
+def test_the_polling_executor_runs_timers_and_leaves_subscriptions_to_the_poller(ros_env):
+    """``handle_ready`` on a ``polling_executor`` fires a due timer but takes no message; ``take_messages``
+    then has every one of them (none was taken by the executor on the way)."""
+    import time
+
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    from uavtrack_tools.polling import handle_ready, polling_executor
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("poller", context=context)
+    executor = polling_executor(context=context)
+    try:
+        executor.add_node(node)
+        received, ticks = [], []
+        qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node.create_subscription(String, "/polled", lambda m: received.append(m.data), qos)
+        publisher = node.create_publisher(String, "/polled", qos)
+        node.create_timer(0.01, lambda: ticks.append(1))
+        deadline = time.monotonic() + 30.0
+        while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        for i in range(5):
+            publisher.publish(String(data=str(i)))
+        while len(ticks) < 3 and time.monotonic() < deadline:   # the messages arrive meanwhile
+            handle_ready(executor, budget_s=0.05)
+            time.sleep(0.01)
+        assert len(ticks) >= 3 and received == []
+        while len(received) < 5 and time.monotonic() < deadline:
+            take_messages(node.subscriptions)
+            time.sleep(0.01)
+        assert received == [str(i) for i in range(5)]
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
