@@ -208,6 +208,11 @@ def flatten_parameters(tree: Mapping[str, Any], prefix: str = "") -> dict[str, A
     return flat
 
 
+#: libyaml's parser with PyYAML's safe constructor (the same values as ``yaml.safe_load``): the pure-Python
+#: parser took 43 ms of every node's start-up for the paper scenario's file
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def read_params_file(path: str | os.PathLike) -> dict[str, Any]:
     """The flattened ``/**`` ros__parameters of a ROS 2 params file."""
     path = Path(path)
@@ -216,7 +221,7 @@ def read_params_file(path: str | os.PathLike) -> dict[str, Any]:
     except OSError as exc:
         raise ScenarioError(f"cannot read scenario file {path}: {exc.strerror or exc}") from exc
     try:
-        document = yaml.safe_load(text)
+        document = yaml.load(text, Loader=_SAFE_LOADER)
     except yaml.YAMLError as exc:
         raise ScenarioError(f"scenario file {path} is not valid YAML: {exc}") from exc
     if not isinstance(document, Mapping):

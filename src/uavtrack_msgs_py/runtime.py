@@ -8,6 +8,8 @@ SIGINT and SIGTERM into a clean shutdown, so no Fast DDS segment is left behind.
 from __future__ import annotations
 
 import faulthandler
+import importlib
+import inspect
 import os
 import signal
 import sys
@@ -20,6 +22,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.task import Future
 
 from uavtrack_core.scenario import ScenarioError
+
+from . import topics
 
 #: seconds the nodes of a process that have finished wait, together, for their readers' acknowledgements
 FINISHED_ACK_TIMEOUT_S = 2.0
@@ -93,6 +97,27 @@ def wait_for_start_gate(environ=os.environ, timeout_s: float = START_AFTER_TIMEO
         time.sleep(0.02)
 
 
+#: what every node process creates endpoints of: the graph's messages, rcl's own topics and the parameter
+#: services (``package/kind/Name``)
+PRELOADED_TYPES = (*sorted(set(topics.TYPES.values())), "rosgraph_msgs/msg/Clock", "rcl_interfaces/msg/Log",
+                   "rcl_interfaces/msg/ParameterEvent", "rcl_interfaces/srv/DescribeParameters",
+                   "rcl_interfaces/srv/GetParameterTypes", "rcl_interfaces/srv/GetParameters",
+                   "rcl_interfaces/srv/ListParameters", "rcl_interfaces/srv/SetParameters",
+                   "rcl_interfaces/srv/SetParametersAtomically")
+
+
+def preload_type_supports(names=PRELOADED_TYPES) -> None:
+    """Load the C type supports of ``names`` now. rclpy loads each with the first endpoint of its type,
+    after the start gate, where it delayed a node's participant by about 0.3 s (timed: 114 ms for
+    DiagnosticArray, 160 ms for QuaternionStamped's geometry_msgs, 32 ms for MarkerArray); before the
+    gate it overlaps with the launcher's own start-up."""
+    from rclpy.type_support import check_for_type_support
+
+    for name in names:
+        package, kind, type_name = name.split("/")
+        check_for_type_support(getattr(importlib.import_module(f"{package}.{kind}"), type_name))
+
+
 #: ``UAVTRACK_KILL_AFTER_STEP``: fault injection (``run_system --kill NODE@STEP``). A process started with
 #: it SIGKILLs itself when one of its nodes is about to begin the step after STEP (``kill_if_past``),
 #: so the fault lands at that step however far behind the orchestrator's view of the run is
@@ -132,6 +157,10 @@ def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor_kind: str 
     pattern), spin until every node with a ``done`` Future has completed it, or a signal.
     Nodes built before one that fails to build are destroyed too."""
     try:
+        preload_type_supports()
+        # rclpy's first log call finds its caller with inspect, which first maps every loaded module to its
+        # file (realpath of each): 0.1 s of a node's construction after the gate, here before it
+        inspect.getframeinfo(sys._getframe())
         wait_for_start_gate()
     except KeyboardInterrupt:            # stopped before it began: nothing to clean up
         return 0
