@@ -29,6 +29,7 @@ BASE_COUNTERS = {
 UAV_COUNTERS = {
     "clamped_commands": ("command_clamped", "clamped to the turn limit"),
     "ignored_commands": ("nonfinite_command", "ignored; heading held"),
+    "malformed_commands": ("malformed_input", "bytes that are not a heading command: dropped"),
     "refused_commands": ("command_refused", "not for a step still to fly: dropped"),
     "duplicate_commands": ("command_duplicate", "a second command for the same step: the later one is flown"),
     "failsafe_engagements": ("command_loss", "failsafe: orbiting at the turn limit"),

@@ -31,7 +31,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from uavtrack_core.scenario import ScenarioError
-from uavtrack_msgs_py import endpoints, qos, topics
+from uavtrack_msgs_py import conversions, endpoints, qos, topics
+from uavtrack_msgs_py.cdr import CdrError
 from uavtrack_msgs_py.parameters import declare_checked
 from uavtrack_msgs_py.runtime import run_nodes
 from uavtrack_uav.node import UavNode
@@ -68,12 +69,20 @@ def share_clock(container: Node, node: Node) -> bool:
 
 
 def share_truth(container: Node, nodes: list[UavNode]) -> None:
-    """One ``/target/truth`` subscription on ``container`` calling every one of ``nodes``' ``on_truth`` (in order)."""
-    def on_truth(msg: Odometry) -> None:
-        for node in nodes:
-            node.on_truth(msg)
+    """One raw ``/target/truth`` subscription on ``container``: each truth read once and handed to every one
+    of ``nodes`` (``take_truth``, in order)."""
+    dt = nodes[0].dt if nodes else 1.0
 
-    endpoints.subscription(container, Odometry, topics.TARGET_TRUTH, on_truth, qos.CONTROL)
+    def on_truth(data: bytes) -> None:
+        try:
+            state, k = conversions.truth_from_cdr(data, dt)
+        except CdrError as exc:
+            container.get_logger().warn(f"dropped a malformed /target/truth message ({exc})")
+            return
+        for node in nodes:
+            node.take_truth(state, k)
+
+    endpoints.subscription(container, Odometry, topics.TARGET_TRUTH, on_truth, qos.CONTROL, raw=True)
 
 
 def fleet_nodes():

@@ -47,6 +47,7 @@ from uavtrack_core.agents import UavAgent
 from uavtrack_core.uav import heading_vector
 from uavtrack_core.scenario import ScenarioError
 from uavtrack_msgs_py import conversions, diagnostics, endpoints, qos, topics
+from uavtrack_msgs_py.cdr import CdrError
 from uavtrack_uav.failsafe import HOLD, step_heading
 from uavtrack_uav.faults import FaultInjector
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
@@ -91,6 +92,7 @@ class UavNode(Node):
         self.latest_command: tuple[int, float] | None = None
         self.late_commands = 0
         self.ignored_commands = 0
+        self.malformed_commands = 0       # bytes on cmd_heading that are not a QuaternionStamped
         self.refused_commands = 0         # for a step already flown (not replayed history, not late)
         self.flown_without_command: set[int] = set()   # realtime: steps whose command may still come, late
         self.duplicate_commands = 0       # a second command for a step that already had one
@@ -105,9 +107,11 @@ class UavNode(Node):
         self.diag_pub = endpoints.publisher(self, DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
         self.odom_pub = endpoints.publisher(self, Odometry, topics.UAV_ODOM, qos.CONTROL)
         self.meas_pub = endpoints.publisher(self, Vector3Stamped, topics.UAV_MEASUREMENT, qos.CONTROL)
+        # raw: the fields are read from the serialized messages (conversions.*_from_cdr), no message objects
         if subscribe_truth:
-            endpoints.subscription(self, Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL)
-        endpoints.subscription(self, QuaternionStamped, topics.UAV_CMD_HEADING, self.on_command, qos.CONTROL)
+            endpoints.subscription(self, Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL, raw=True)
+        endpoints.subscription(self, QuaternionStamped, topics.UAV_CMD_HEADING, self.on_command, qos.CONTROL,
+                               raw=True)
         self.reported_counts = self.counts(False)   # a flight status goes out only when a counter changes
         self.publish_odometry()
         self.get_logger().info(
@@ -141,15 +145,31 @@ class UavNode(Node):
         self.odom_pub.publish(conversions.uav_odometry_cdr(self.index, a.position, a.heading, a.speed,
                                                                a.step_index, self.dt))
 
-    def on_truth(self, msg: Odometry) -> None:
-        state, k = conversions.truth_from_message(msg, self.dt)
+    def on_truth(self, data: bytes) -> None:
+        """A serialized /target/truth (bytes that are not an Odometry are dropped with a warning)."""
+        try:
+            state, k = conversions.truth_from_cdr(data, self.dt)
+        except CdrError as exc:
+            self.get_logger().warn(f"dropped a malformed /target/truth message ({exc})")
+            return
+        self.take_truth(state, k)
+
+    def take_truth(self, state, k: int) -> None:
         if k <= self.agent.step_index:
             return
         self.truths[k] = state
         self.try_fly()
 
-    def on_command(self, msg: QuaternionStamped) -> None:
-        heading, k = conversions.command_from_message(msg, self.dt)
+    def on_command(self, data: bytes) -> None:
+        """A serialized heading command; one that is not a QuaternionStamped is ignored (and counted so)."""
+        try:
+            heading, k = conversions.command_from_cdr(data, self.dt)
+        except CdrError as exc:
+            self.malformed_commands += 1
+            if self.malformed_commands <= 10:
+                self.get_logger().warn(f"dropped a malformed heading command ({exc}) [{self.malformed_commands} "
+                                       f"so far]")
+            return
         if k <= self.agent.step_index:
             # not for a step still to fly: refused, and counted unless it is the late command of a step
             # flown without one (realtime: counted late then) or the transient-local history of the steps
@@ -247,6 +267,7 @@ class UavNode(Node):
 
     def counts(self, failsafe: bool) -> dict:
         return {"clamped_commands": self.agent.clamped_commands, "ignored_commands": self.ignored_commands,
+                "malformed_commands": self.malformed_commands,
                 "refused_commands": self.refused_commands, "duplicate_commands": self.duplicate_commands,
                 "late_commands": self.late_commands, "failsafe_active": int(failsafe),
                 "failsafe_engagements": self.failsafe_engagements,
