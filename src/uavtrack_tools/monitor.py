@@ -208,15 +208,13 @@ class RunMonitor:
         self.absent: set[int] = set()                   # UAV indices lost during start-up: not expected
         self.subscriptions: dict[str, object] = {}      # topic -> own subscription (not recording)
         self._handlers: dict[str, list] = {}
-        types = {topics.TARGET_TRUTH: Odometry, topics.DIAGNOSTICS: DiagnosticArray}
+        types = {topics.TARGET_TRUTH: Odometry}
         for i in range(collector.scenario.n_uavs):
             types[topics.uav_topic(i, topics.UAV_ODOM)] = Odometry
             types[topics.uav_topic(i, topics.UAV_MEASUREMENT)] = Vector3Stamped
             types[topics.uav_topic(i, topics.UAV_CMD_HEADING)] = QuaternionStamped
         self._report_handlers = [collector.on_report]
         for name, msg_type in types.items():
-            if name == topics.DIAGNOSTICS:
-                continue
             if recorder is not None:   # decoded when read, not on arrival
                 recorder.listen(name, lambda data, name=name, msg_type=msg_type: collector.defer(name, data, msg_type))
             else:
