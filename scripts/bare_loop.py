@@ -76,21 +76,27 @@ def build(args):
             self.odom = endpoints.publisher(self, Odometry, topics.UAV_ODOM, qos.CONTROL)
             self.meas = endpoints.publisher(self, Vector3Stamped, topics.UAV_MEASUREMENT, qos.CONTROL)
             self.diag = endpoints.publisher(self, DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
+            # raw, as the UAV node: the step read from the serialized message
             if subscribe_truth:
-                endpoints.subscription(self, Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL)
-            endpoints.subscription(self, QuaternionStamped, topics.UAV_CMD_HEADING, self.on_command, qos.CONTROL)
+                endpoints.subscription(self, Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL, raw=True)
+            endpoints.subscription(self, QuaternionStamped, topics.UAV_CMD_HEADING, self.on_command, qos.CONTROL,
+                                   raw=True)
+            self.dt = dt
             self.k, self.truths, self.commands = 0, set(), set()
             self.publish_odometry()
 
         def publish_odometry(self):
             self.odom.publish(conversions.uav_odometry_cdr(self.index, (250.0, 250.0), 0.5, 10.0, self.k, dt))
 
-        def on_truth(self, msg):
-            self.truths.add(stamp_step(msg.header.stamp, dt))
+        def on_truth(self, data):
+            self.take_truth(*conversions.truth_from_cdr(data, dt))
+
+        def take_truth(self, _state, k):       # a fleet's shared truth (uavtrack_uav.fleet.share_truth)
+            self.truths.add(k)
             self.try_fly()
 
-        def on_command(self, msg):
-            self.commands.add(stamp_step(msg.header.stamp, dt))
+        def on_command(self, data):
+            self.commands.add(conversions.command_from_cdr(data, dt)[1])
             self.try_fly()
 
         def try_fly(self):
