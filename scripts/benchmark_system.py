@@ -13,9 +13,9 @@ fleet processes), in the same run and interleaved (``--repeat`` rounds, medians 
   loop rate as a ratio of it.
 
 Plus ``make run`` as a user runs it (N = 2, 900 steps, bag and plots): command to summary; and
-realtime at N = 32, rate 10, 300 steps: missing and late measurements, p99 latency from a step's last
-measurement to the next commands (publication times from the bag, and the base's own arrival-based
-figure).
+realtime at N = 32, rate 10, 300 steps, once per round: missing and late measurements, p99 latency from
+a step's last measurement to the next commands (publication times from the bag, and the base's own
+arrival-based figure); medians, and each repetition's figures.
 
 CPU and RSS come from /proc, sampled every 50 ms over the process tree (a process's CPU is its last
 sample before it exits: up to 50 ms of it may be missed).
@@ -188,6 +188,26 @@ def bare_run(n: int, k: int, steps: int) -> dict:
             "peak_rss_all_processes_mb": sampler.peak_rss / 2**20}
 
 
+def realtime_run(out: Path, quick: bool) -> dict:
+    """One realtime run at N = 32, rate 10 (300 steps; 60 with ``--quick``): missing and late measurements,
+    measurement-to-command latencies."""
+    from uavtrack_tools.layout import default_uav_processes
+
+    n, k = 32, default_uav_processes(32)
+    steps = 60 if quick else 300
+    rt = system_run(n, k, steps, out, "--mode", "realtime", "--rate", "10", "--no-plots")
+    s = rt["summary"]
+    latency = command_latency_ms(out / "bag")
+    return {"uavs": n, "uav_processes": k, "steps": steps,
+            "missing_measurements": s.get("missing_measurements"), "late_measurements": s.get("late_measurements"),
+            "late_fraction": (s.get("late_measurements") or 0) / (n * steps),
+            "publication_latency_ms_p50": float(np.percentile(latency, 50)),
+            "publication_latency_ms_p99": float(np.percentile(latency, 99)),
+            "base_arrival_to_command_ms_p99": s.get("measurement_to_command_ms_p99"),
+            "final_position_error": s.get("final_position_error"),
+            "cpu_s_per_step": rt["cpu_s_per_step"]}
+
+
 def median_figures(runs: list[dict]) -> dict:
     """Median of each numeric figure over the repetitions that have it (nested dicts alike; a process
     kind the sampler missed in one repetition is the median of the others)."""
@@ -252,7 +272,7 @@ def main() -> int:
         layouts = {n, 1} if n <= 8 else {default_uav_processes(n), 1}
         cases += [(n, k) for k in sorted(layouts, reverse=True)]
     rounds: dict[tuple[int, int], dict[str, list]] = {c: {"system": [], "bare": []} for c in cases}
-    make_runs = []
+    make_runs, realtime_runs = [], []
     results: dict = {"machine": {"cores": os.cpu_count(), "python": sys.version.split()[0]}, "repeat": args.repeat,
                      "cases": {}}
     with tempfile.TemporaryDirectory(prefix="uavtrack-bench-") as tmp:
@@ -270,6 +290,9 @@ def main() -> int:
                 print(f"round {r + 1}: N={n} K={k} ({steps} steps)", file=sys.stderr, flush=True)
                 rounds[(n, k)]["system"].append(system_run(n, k, steps, tmp / f"sys_{n}_{k}_{r}", "--no-plots"))
                 rounds[(n, k)]["bare"].append(bare_run(n, k, steps))
+            if 32 in sizes:
+                print(f"round {r + 1}: realtime N=32", file=sys.stderr, flush=True)
+                realtime_runs.append(realtime_run(tmp / f"realtime_{r}", args.quick))
         raw = {f"N{n}_K{k}": {side: [{key: v for key, v in run.items() if key != "summary"} for run in runs]
                               for side, runs in sides.items()} for (n, k), sides in rounds.items()}
         results["raw_repetitions"] = raw
@@ -282,21 +305,9 @@ def main() -> int:
                 "system_over_bare_loop_rate": statistics.median(ratios),
                 "equal_to_offline_checked_by_tests": True}
         results["make_run_n2_900_steps_command_to_summary_s"] = statistics.median(make_runs)
-        if 32 in sizes:
-            n, k = 32, default_uav_processes(32)
-            steps = 60 if args.quick else 300
-            rt = system_run(n, k, steps, tmp / "realtime", "--mode", "realtime", "--rate", "10", "--no-plots")
-            s = rt["summary"]
-            latency = command_latency_ms(tmp / "realtime" / "bag")
-            results["realtime_N32_rate10"] = {
-                "uavs": n, "uav_processes": k, "steps": steps,
-                "missing_measurements": s.get("missing_measurements"), "late_measurements": s.get("late_measurements"),
-                "late_fraction": (s.get("late_measurements") or 0) / (n * steps),
-                "publication_latency_ms_p50": float(np.percentile(latency, 50)),
-                "publication_latency_ms_p99": float(np.percentile(latency, 99)),
-                "base_arrival_to_command_ms_p99": s.get("measurement_to_command_ms_p99"),
-                "final_position_error": s.get("final_position_error"),
-                "cpu_s_per_step": rt["cpu_s_per_step"]}
+        if realtime_runs:
+            fixed = {key: realtime_runs[0][key] for key in ("uavs", "uav_processes", "steps")}
+            results["realtime_N32_rate10"] = {**median_figures(realtime_runs), **fixed, "repetitions": realtime_runs}
     text = json.dumps(results, indent=2)
     print(text)
     if args.json:
