@@ -101,9 +101,9 @@ class Report(NamedTuple):
 
 
 def report_from_cdr(data: bytes) -> Report:
-    """The Report of a serialized DiagnosticArray, read field by field (a third of the time of rclpy's
-    deserialisation, which builds an object per key/value: 0.3 against 1.0 ms at N = 32); raises
-    ``cdr.CdrError`` if the bytes are not one."""
+    """The Report of a serialized DiagnosticArray, read field by field (less than half the time of rclpy's
+    deserialisation, which builds an object per key/value: 0.41 against 0.91 ms for an N = 32 array);
+    raises ``cdr.CdrError`` if the bytes are not one."""
     r = CdrReader(data)
     stamp, _frame = r.header()
     levels: dict[str, int] = {}

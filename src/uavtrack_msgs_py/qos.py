@@ -42,6 +42,7 @@ def of_topic(name: str) -> QoSProfile:
     special = {topics.CLOCK: CLOCK, topics.DIAGNOSTICS: DIAGNOSTICS, topics.VISUALIZATION: VISUALIZATION}
     return special.get(name, CONTROL)
 
+
 #: rcl's rosout publisher: reliable, transient-local, keep-last 1000, lifespan 10 s (rcl/logging_rosout.h)
 ROSOUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.TRANSIENT_LOCAL, lifespan=Duration(seconds=10))

@@ -147,7 +147,6 @@ def default_run_dir(scenario) -> Path:
     return Path("runs") / f"{stamp}_{scenario.controller}_seed{scenario.seed}"
 
 
-
 class Progress:
     """A one-line progress bar on stderr (a line per 10% when stderr is not a terminal)."""
 
@@ -308,10 +307,10 @@ class SystemRun:
         self.node = Node("run_system", parameter_overrides=[Parameter("use_sim_time", value=True)])
         if not self.args.no_record:
             from .bag import BagRecorder
+            custom = {"uavtrack.scenario": self.params_file.read_text(),   # the bag alone suffices
+                      "uavtrack.controller": sc.controller, "uavtrack.seed": str(sc.seed)}
             self.recorder = BagRecorder(self.node, self.run_dir / "bag", discovery_period=RECORDER_DISCOVERY_PERIOD_S,
-                                        custom_data={  # the bag alone suffices
-                "uavtrack.scenario": self.params_file.read_text(), "uavtrack.controller": sc.controller,
-                "uavtrack.seed": str(sc.seed)})
+                                        custom_data=custom)
             # the contract's topics are subscribed before any node starts: matching overlaps their start-up
             for name, type_name in ros_topics.all_topics(sc.n_uavs).items():
                 self.recorder.expect(name, type_name, ros_qos.of_topic(name))

@@ -35,7 +35,7 @@ from uavtrack_msgs_py import conversions, endpoints, qos, topics
 from uavtrack_msgs_py.cdr import CdrError
 from uavtrack_msgs_py.parameters import declare_checked
 from uavtrack_msgs_py.runtime import run_nodes
-from uavtrack_uav.node import UavNode
+from uavtrack_uav.node import UavNode, warn_malformed_truth
 
 CONTAINER_NAME = "uav_fleet"
 
@@ -77,7 +77,7 @@ def share_truth(container: Node, nodes: list[UavNode]) -> None:
         try:
             state, k = conversions.truth_from_cdr(data, dt)
         except CdrError as exc:
-            container.get_logger().warn(f"dropped a malformed /target/truth message ({exc})")
+            warn_malformed_truth(container, exc)
             return
         for node in nodes:
             node.take_truth(state, k)

@@ -57,6 +57,12 @@ from uavtrack_msgs_py.runtime import kill_if_past, run_node
 RESUME_PARAMETERS = ("resume_step", "resume_x", "resume_y", "resume_heading")
 
 
+def warn_malformed_truth(node: Node, error: Exception) -> None:
+    """Bytes on /target/truth that are not a truth (any raw publisher can send them): dropped, with a
+    warning at most every 5 s."""
+    node.get_logger().warn(f"dropped a malformed /target/truth message ({error})", throttle_duration_sec=5.0)
+
+
 class UavNode(Node):
     def __init__(self, namespace: str | None = None, subscribe_truth: bool = True):
         """``namespace`` ``/uavK`` when hosted in a fleet process; standalone, ``-r __ns:=/uavK`` sets it.
@@ -146,11 +152,11 @@ class UavNode(Node):
                                                                a.step_index, self.dt))
 
     def on_truth(self, data: bytes) -> None:
-        """A serialized /target/truth (bytes that are not an Odometry are dropped with a warning)."""
+        """A serialized /target/truth (``warn_malformed_truth`` for bytes that are not one)."""
         try:
             state, k = conversions.truth_from_cdr(data, self.dt)
         except CdrError as exc:
-            self.get_logger().warn(f"dropped a malformed /target/truth message ({exc})")
+            warn_malformed_truth(self, exc)
             return
         self.take_truth(state, k)
 
@@ -161,7 +167,8 @@ class UavNode(Node):
         self.try_fly()
 
     def on_command(self, data: bytes) -> None:
-        """A serialized heading command; one that is not a QuaternionStamped is ignored (and counted so)."""
+        """A serialized heading command; bytes that are not a QuaternionStamped are dropped and counted
+        (``malformed_commands``)."""
         try:
             heading, k = conversions.command_from_cdr(data, self.dt)
         except CdrError as exc:

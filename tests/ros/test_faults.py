@@ -276,10 +276,11 @@ def test_a_node_refuses_a_bad_params_file(ros_env, tmp_path):
 
 def test_malformed_bytes_on_a_uav_topic_are_dropped_counted_and_recorded(ros_env, tmp_path):
     """Bytes that are not a message (a raw publisher can send any): the base drops each measurement with
-    reason ``malformed``, the UAV each heading command, and the run goes on; the bag keeps them as they
-    came."""
+    reason ``malformed``, the UAV each heading command (counted) and truth (a warning), and the run goes
+    on; the bag keeps them as they came."""
     import rclpy
     from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+    from nav_msgs.msg import Odometry
 
     from uavtrack_msgs_py import endpoints, qos
 
@@ -290,9 +291,11 @@ def test_malformed_bytes_on_a_uav_topic_are_dropped_counted_and_recorded(ros_env
     try:
         measurements = endpoints.publisher(node, Vector3Stamped, "/uav1/measurement", qos.CONTROL)
         commands = endpoints.publisher(node, QuaternionStamped, "/uav2/cmd_heading", qos.CONTROL)
+        truths = endpoints.publisher(node, Odometry, "/target/truth", qos.CONTROL)
         for data in garbage:          # transient-local: the base, the UAV and the recorder get them when they match
             measurements.publish(data)
             commands.publish(data)
+            truths.publish(data)
         out = tmp_path / "run"
         proc = run_system(ros_env, out, "--steps", "30")
     finally:
@@ -303,4 +306,5 @@ def test_malformed_bytes_on_a_uav_topic_are_dropped_counted_and_recorded(ros_env
     assert s["complete"] and s["fault_counts"]["malformed_input"] == 2 * len(garbage), s["fault_counts"]
     assert "malformed" in (out / "logs" / "base_station.log").read_text()
     assert "dropped a malformed heading command" in (out / "logs" / "uav2.log").read_text()
+    assert "dropped a malformed /target/truth message" in (out / "logs" / "uav1.log").read_text()
     assert {f["node"] for f in s["faults"] if f["kind"] == "malformed_input"} == {"uav1", "uav2"}, s["faults"]
