@@ -23,7 +23,7 @@ from rclpy.task import Future
 
 from uavtrack_core.scenario import ScenarioError
 
-from . import topics
+from . import qos, topics
 
 #: seconds the nodes of a process that have finished wait, together, for their readers' acknowledgements
 FINISHED_ACK_TIMEOUT_S = 2.0
@@ -99,11 +99,10 @@ def wait_for_start_gate(environ=os.environ, timeout_s: float = START_AFTER_TIMEO
 
 #: what every node process creates endpoints of: the graph's messages, rcl's own topics and the parameter
 #: services (``package/kind/Name``)
-PRELOADED_TYPES = (*sorted(set(topics.TYPES.values())), "rosgraph_msgs/msg/Clock", "rcl_interfaces/msg/Log",
-                   "rcl_interfaces/msg/ParameterEvent", "rcl_interfaces/srv/DescribeParameters",
-                   "rcl_interfaces/srv/GetParameterTypes", "rcl_interfaces/srv/GetParameters",
-                   "rcl_interfaces/srv/ListParameters", "rcl_interfaces/srv/SetParameters",
-                   "rcl_interfaces/srv/SetParametersAtomically")
+PRELOADED_TYPES = (*sorted(set(topics.TYPES.values())), *(type_name for type_name, _ in qos.ROS_TOPICS.values()),
+                   "rcl_interfaces/srv/DescribeParameters", "rcl_interfaces/srv/GetParameterTypes",
+                   "rcl_interfaces/srv/GetParameters", "rcl_interfaces/srv/ListParameters",
+                   "rcl_interfaces/srv/SetParameters", "rcl_interfaces/srv/SetParametersAtomically")
 
 
 def preload_type_supports(names=PRELOADED_TYPES) -> None:

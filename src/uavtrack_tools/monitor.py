@@ -16,7 +16,6 @@ from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from rclpy.serialization import deserialize_message
 
 from uavtrack_core.simulation import Run
 from uavtrack_msgs_py import conversions, diagnostics, endpoints, qos, topics
@@ -30,16 +29,6 @@ def _reader_qos(writer_qos: QoSProfile) -> QoSProfile:
     return QoSProfile(history=writer_qos.history, depth=READER_DEPTH, reliability=writer_qos.reliability,
                       durability=writer_qos.durability)
 
-
-
-
-def decode(data: bytes, msg_type):
-    """``data`` as a ``msg_type`` message, or None if it is not one (a raw publisher can send any bytes:
-    the base counts them as ``malformed``; the bag keeps them as they came)."""
-    try:
-        return deserialize_message(data, msg_type)
-    except RuntimeError:   # rclpy raises RMWError with Fast CDR's message
-        return None
 
 class RunCollector:
     """Per-step arrays of one run, filled message by message; ``run()`` returns them as a Run."""
@@ -61,7 +50,7 @@ class RunCollector:
         self.latency_ms = np.full(t + 1, np.nan)
         self.last_filter_values: dict[str, str] = {}
         self.stale_seen: dict[int, int] = {}      # UAV index -> first step the base marked it stale
-        self._deferred: list[tuple[str, bytes, type]] = []   # (topic, CDR bytes, type) not yet decoded
+        self._deferred: list[tuple[str, bytes]] = []   # (topic, CDR bytes) not yet read
         self.estimates_received = 0
         self.last_estimate_step = -1
         self._contiguous = -1          # steps_completed, kept up to date by on_estimate
@@ -87,26 +76,21 @@ class RunCollector:
         if handler is not None:
             handler(message)
 
-    def defer(self, topic: str, data: bytes, msg_type) -> None:
-        """Take one serialized message of ``topic`` now and decode it only when the arrays are read
-        (``sync``): the run's loop needs the estimate and diagnostics live, the rest only at the end."""
-        self._deferred.append((topic, data, msg_type))
+    def defer(self, topic: str, data: bytes) -> None:
+        """Take one serialized message of ``topic`` (one of ``raw_handlers``') now and read it only when the
+        arrays are read (``sync``): the run's loop needs the estimate and diagnostics live, the rest only
+        at the end."""
+        self._deferred.append((topic, data))
 
     def sync(self) -> None:
-        """Decode every deferred message into the arrays (in arrival order); bytes that are not a message
+        """Read every deferred message into the arrays (in arrival order); bytes that are not a message
         are skipped (the base counted them as ``malformed``)."""
         deferred, self._deferred = self._deferred, []
-        for topic, data, msg_type in deferred:
-            raw = self.raw_handlers.get(topic)
-            if raw is not None:
-                try:
-                    raw(data)
-                except CdrError:
-                    pass
-                continue
-            message = decode(data, msg_type)
-            if message is not None:
-                self.feed(topic, message)
+        for topic, data in deferred:
+            try:
+                self.raw_handlers[topic](data)
+            except CdrError:
+                pass
 
     def last_odometry_step(self, i: int) -> int:
         """The newest step of UAV ``i``'s odometry received (-1: none)."""
@@ -216,7 +200,7 @@ class RunMonitor:
         self._report_handlers = [collector.on_report]
         for name, msg_type in types.items():
             if recorder is not None:   # decoded when read, not on arrival
-                recorder.listen(name, lambda data, name=name, msg_type=msg_type: collector.defer(name, data, msg_type))
+                recorder.listen(name, lambda data, name=name: collector.defer(name, data))
             else:
                 self.consume(name, msg_type, collector.handlers[name])
         # /diagnostics live, read once per array for every consumer (``consume_reports``)

@@ -275,12 +275,10 @@ def test_a_node_refuses_a_bad_params_file(ros_env, tmp_path):
 
 
 def test_malformed_bytes_on_a_uav_topic_are_dropped_counted_and_recorded(ros_env, tmp_path):
-    """Bytes that are not a message (a raw publisher can send any): the base drops each measurement with
-    reason ``malformed``, the UAV each heading command (counted) and truth (a warning), and the run goes
-    on; the bag keeps them as they came."""
+    """Bytes that are not a message (a raw publisher can send any): the base drops each with reason
+    ``malformed`` and the run goes on; the bag keeps them as they came."""
     import rclpy
-    from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
-    from nav_msgs.msg import Odometry
+    from geometry_msgs.msg import Vector3Stamped
 
     from uavtrack_msgs_py import endpoints, qos
 
@@ -289,13 +287,9 @@ def test_malformed_bytes_on_a_uav_topic_are_dropped_counted_and_recorded(ros_env
     rclpy.init(context=context)
     node = rclpy.create_node("garbage", context=context)
     try:
-        measurements = endpoints.publisher(node, Vector3Stamped, "/uav1/measurement", qos.CONTROL)
-        commands = endpoints.publisher(node, QuaternionStamped, "/uav2/cmd_heading", qos.CONTROL)
-        truths = endpoints.publisher(node, Odometry, "/target/truth", qos.CONTROL)
-        for data in garbage:          # transient-local: the base, the UAV and the recorder get them when they match
-            measurements.publish(data)
-            commands.publish(data)
-            truths.publish(data)
+        publisher = endpoints.publisher(node, Vector3Stamped, "/uav1/measurement", qos.CONTROL)
+        for data in garbage:          # transient-local: the base and the recorder get them when they match
+            publisher.publish(data)
         out = tmp_path / "run"
         proc = run_system(ros_env, out, "--steps", "30")
     finally:
@@ -303,8 +297,37 @@ def test_malformed_bytes_on_a_uav_topic_are_dropped_counted_and_recorded(ros_env
         rclpy.shutdown(context=context)
     assert proc.returncode == 0, proc.stderr
     s = summary_of(out)
-    assert s["complete"] and s["fault_counts"]["malformed_input"] == 2 * len(garbage), s["fault_counts"]
+    assert s["complete"] and s["fault_counts"]["malformed_input"] == len(garbage), s["fault_counts"]
     assert "malformed" in (out / "logs" / "base_station.log").read_text()
-    assert "dropped a malformed heading command" in (out / "logs" / "uav2.log").read_text()
-    assert "dropped a malformed /target/truth message" in (out / "logs" / "uav1.log").read_text()
-    assert {f["node"] for f in s["faults"] if f["kind"] == "malformed_input"} == {"uav1", "uav2"}, s["faults"]
+
+
+def test_a_uav_drops_and_counts_bytes_that_are_not_a_command_or_a_truth(ros_env):
+    """The UAV node's side (in this process, so no discovery race: a run of 30 steps can end before a
+    foreign publisher has matched every node): garbage on cmd_heading is counted in its flight status,
+    which the run's fault log turns into ``malformed_input``; garbage on /target/truth is dropped."""
+    import rclpy
+
+    from uavtrack_msgs_py import diagnostics
+    from uavtrack_tools.faultlog import FaultLog
+    from uavtrack_uav.node import UavNode
+
+    garbage = [b"\x00\x01\x00\x00\x01", b"\x07\x07not cdr", b"\x00\x01\x00\x00" + b"\xff" * 40]
+    rclpy.init(args=[])
+    try:
+        node = UavNode(namespace="/uav2")
+        try:
+            for data in garbage:
+                node.on_command(data)
+                node.on_truth(data)
+            counts = node.counts(False)
+            assert node.malformed_commands == len(garbage) and counts["malformed_commands"] == len(garbage)
+            assert node.commands == {} and node.truths == {} and node.agent.step_index == 0
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown()
+    faultlog = FaultLog(2, 1.0)
+    status = diagnostics.status(diagnostics.uav_status_name(1), diagnostics.WARN, "faults handled", {"step": 3, **counts})
+    faultlog.on_report(diagnostics.report_from_cdr(diagnostics.diagnostics_cdr(3, 1.0, [status])))
+    assert faultlog.counts["malformed_input"] == len(garbage)
+    assert {e["node"] for e in faultlog.entries if e["kind"] == "malformed_input"} == {"uav2"}
