@@ -8,9 +8,9 @@ name, ``package.module:Class``, or the name of an entry point in group ``uavtrac
 * ``osa`` / ``mem``: the paper's search. A projected first-order gradient method
   in the offsets ``delta = Psi - Psi_prev`` over the box ``[-C, C]^N``, started at
   ``delta = 0`` (the previous headings): each iteration steps along ``-grad J``
-  with step ``alpha_j = alpha_0 / 2^j`` (``alpha_0`` moves the steepest heading by
-  2C), projects onto the box, and takes the first ``j`` with Armijo decrease
-  ``J(new) <= J - 1e-4 grad.(delta - new)``. It stops when no step decreases J,
+  with step ``alpha_j = alpha_0 / 2^j`` (``alpha_0`` moves by 2C the steepest heading that can
+  move: one at a limit that ``-grad J`` pushes outwards is held by the projection), projects onto
+  the box, and takes the first ``j`` with Armijo decrease ``J(new) <= J - 1e-4 grad.(delta - new)``. It stops when no step decreases J,
   the step falls below ``gradient.tolerance``, or after ``gradient.max_iterations``.
 * ``osa-global`` / ``mem-global``: the best of a dense grid of
   ``global_search.grid_points`` offsets per UAV (a scrambled Sobol set of the largest power of two within
@@ -99,7 +99,7 @@ def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.nda
 
     with np.errstate(all="ignore"):
         for _ in range(settings.max_iterations):
-            steepest = _first_max(np.abs(grad))
+            steepest = _first_max(np.where(held_at_limit(delta, grad, c), 0.0, np.abs(grad)))
             keep = np.isfinite(steepest) & (steepest != 0.0)
             if np.count_nonzero(keep) < rows.size:
                 settle(keep)
@@ -133,6 +133,12 @@ def projected_gradient(problem: StepProblem, previous: np.ndarray, start: np.nda
                 break
         out_delta[rows], out_cost[rows], out_evaluations[rows] = delta, cost, evaluations
     return out_delta, out_cost, out_evaluations
+
+
+def held_at_limit(delta: np.ndarray, grad: np.ndarray, c: float) -> np.ndarray:
+    """The offsets at a turn limit whose descent direction ``-grad`` points out of the box ``[-C, C]``:
+    the projection holds them, so they must not set the step of the others."""
+    return ((delta >= c) & (grad < 0.0)) | ((delta <= -c) & (grad > 0.0))
 
 
 def _ordered_sum(terms: np.ndarray) -> np.ndarray:
