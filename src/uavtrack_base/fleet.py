@@ -15,8 +15,9 @@ import numpy as np
 from uavtrack_core.uav import fly, limit_heading
 
 
-#: reports kept per UAV, in steps behind its newest: a realtime base that falls behind its UAVs (seen:
-#: 5 steps, the base closing step 9 when the UAVs were at 14) still finds the state of the step it closes
+#: reports kept per UAV, at least this many steps behind its newest (at most twice as many reports): a
+#: realtime base that falls behind its UAVs (seen: 5 steps, the base closing step 9 when the UAVs were at
+#: 14) still finds the state of the step it closes
 HISTORY_STEPS = 100
 
 
@@ -35,8 +36,10 @@ class FleetView:
         self.reports[index][step] = (position, heading)
         if step > self.last_step[index]:
             self.last_step[index] = step
-        for old in [s for s in self.reports[index] if s < self.last_step[index] - HISTORY_STEPS]:
-            del self.reports[index][old]
+        reports = self.reports[index]
+        if len(reports) > 2 * HISTORY_STEPS:   # pruned once every HISTORY_STEPS reports, not scanned on each
+            for old in [s for s in reports if s < self.last_step[index] - HISTORY_STEPS]:
+                del reports[old]
 
     def mark_absent(self, index: int, position: np.ndarray, heading: float) -> None:
         """UAV ``index`` is lost before the run: its step-0 state is ``(position, heading)`` unless it

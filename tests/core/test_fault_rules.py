@@ -138,8 +138,12 @@ def test_a_base_that_lags_its_uavs_still_finds_their_states():
             fleet.report(i, k, np.array([float(k), float(i)]), 0.0)
     positions, _ = fleet.states_at(9)
     np.testing.assert_array_equal(positions, [[9.0, 0.0], [9.0, 1.0]])
-    newest = 14 + HISTORY_STEPS + 5
+    newest = 14 + 2 * HISTORY_STEPS + 5
     for k in range(15, newest + 1):
         fleet.report(0, k, np.array([float(k), 0.0]), 0.0)
-    position, _ = fleet.state_at(0, 3)      # pruned: the oldest kept, newest - HISTORY_STEPS
-    np.testing.assert_array_equal(position, [float(newest - HISTORY_STEPS), 0.0])
+    kept = sorted(fleet.reports[0])
+    # pruned: at least HISTORY_STEPS steps kept behind the newest, at most twice as many reports
+    assert kept[0] <= newest - HISTORY_STEPS and len(kept) <= 2 * HISTORY_STEPS
+    position, _ = fleet.state_at(0, 3)      # step 3 is gone: the oldest kept
+    np.testing.assert_array_equal(position, [float(kept[0]), 0.0])
+    assert kept[0] > 3
