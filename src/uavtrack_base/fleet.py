@@ -89,7 +89,11 @@ class FleetView:
     def live(self, step: int) -> list[int]:
         """UAVs the base waits for at ``step`` (lockstep): those that reported step - 1 or later.
         A UAV that missed a step, or is absent, is waited for no longer until it reports again."""
-        return [i for i in range(self.n) if self.last_step[i] >= step - 1 and i not in self.absent]
+        return [i for i in range(self.n) if self.is_live(i, step)]
+
+    def is_live(self, index: int, step: int) -> bool:
+        """Whether UAV ``index`` is in ``live(step)``."""
+        return self.last_step[index] >= step - 1 and index not in self.absent
 
     def staleness(self, index: int, step: int) -> int:
         """Steps since UAV ``index`` last reported (``step + 1`` if never)."""

@@ -92,6 +92,7 @@ class BaseStationNode(Node):
         self.respawning = {int(i) - 1 for i in respawning or []}
         self.done = Future()
         self.step = 0               # the step being collected (0: not started)
+        self.blocking = (0, 0)      # (step, UAV) that try_close found still awaited last
         # step -> (tau, f, wall ns of its arrival here), or None: arrived but dropped at the boundary
         self.measurements: list[dict[int, tuple[float, float, int] | None]] = [{} for _ in range(self.n)]
         self.deadline_timer = None
@@ -257,12 +258,26 @@ class BaseStationNode(Node):
 
     def try_close(self) -> None:
         """Close step k once the measurement (or its rejection) and odometry of every UAV it waits for are
-        in: the live ones in lockstep (none live: the step timeout closes it), all of them in realtime."""
+        in: the live ones in lockstep (none live: the step timeout closes it), all of them in realtime.
+
+        Called on every message, so it first looks on from the UAV that held the step up last time
+        (``blocking``): a UAV still awaited there ends the call at once, and the full check runs
+        when none is left from there on (arrivals are for good within a step; the set awaited can
+        grow, which the full check sees). 2N messages a step cost O(N), not O(N^2)."""
         k = self.step
         if k == 0:
             return
-        expected = self.waited_for(k) if self.scenario.mode == "lockstep" else range(self.n)
-        if expected and all(self.arrived(i, k) for i in expected):
+        lockstep = self.scenario.mode == "lockstep"
+        start = self.blocking[1] if self.blocking[0] == k else 0
+        for i in range(start, self.n):
+            if not self.arrived(i, k) and (not lockstep or self.awaits(i, k)):
+                self.blocking = (k, i)
+                return
+        expected = self.waited_for(k) if lockstep else range(self.n)
+        missing = next((i for i in expected if not self.arrived(i, k)), None)
+        if missing is not None:
+            self.blocking = (k, missing)
+        elif expected:
             self.close_step(k)
 
     def arrived(self, i: int, k: int) -> bool:
@@ -270,7 +285,11 @@ class BaseStationNode(Node):
 
     def waited_for(self, k: int) -> list[int]:
         """Lockstep: the live UAVs and the ones being respawned."""
-        return sorted(set(self.fleet.live(k)) | (self.respawning - self.fleet.absent))
+        return [i for i in range(self.n) if self.awaits(i, k)]
+
+    def awaits(self, i: int, k: int) -> bool:
+        """Whether lockstep step k waits for UAV i: live, or being respawned (and not absent)."""
+        return self.fleet.is_live(i, k) or (i in self.respawning and i not in self.fleet.absent)
 
     def on_watchdog(self) -> None:
         """Lockstep: close the step without the UAVs still missing once ``system.step_timeout`` has passed
