@@ -125,14 +125,18 @@ class BagPlayer:
         return False
 
     def wait_for_acknowledgements(self) -> list[str]:
-        """Wait at most ``wait_for_acked_s`` for every reliable subscriber to acknowledge all; the topics still
-        unacknowledged."""
+        """Wait at most ``wait_for_acked_s`` for every reliable subscriber to acknowledge all, the ticks of
+        ``/clock`` too (a loaded machine's recorder had not acknowledged the last 0.3 s of them when the
+        player exited, and they were lost); the topics still unacknowledged."""
         from rclpy.duration import Duration
 
         deadline = time.monotonic() + self.options.wait_for_acked_s
-        pending = list(self.reliable)
+        waiting = {name: self.publishers[name] for name in self.reliable}
+        if self.clock_publisher is not None:
+            waiting[self.clock_publisher.topic_name] = self.clock_publisher
+        pending = list(waiting)
         while pending and not self.session.stopping and time.monotonic() < deadline:
-            pending = [n for n in pending if not self.publishers[n].wait_for_all_acked(Duration(seconds=_SLICE_S))]
+            pending = [n for n in pending if not waiting[n].wait_for_all_acked(Duration(seconds=_SLICE_S))]
         return pending
 
     # -- playing -----------------------------------------------------------------------------
