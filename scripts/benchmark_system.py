@@ -159,6 +159,7 @@ def bare_run(n: int, k: int, steps: int) -> dict:
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         common = ["--uavs", str(n), "--steps", str(steps)]
         py, script = sys.executable, str(BARE_LOOP)
+        hung = []
         with TreeSampler() as sampler:
             procs = [subprocess.Popen([py, script, "sim", *common], env=env, stdout=subprocess.DEVNULL)]
             for group in uav_groups(n, k):
@@ -173,7 +174,12 @@ def bare_run(n: int, k: int, steps: int) -> dict:
                     raise SystemExit(f"bare loop N={n} K={k}: no end within {BARE_LOOP_TIMEOUT_S:g} s "
                                      f"(processes still alive: {[p.args[2] for p in procs if p.poll() is None]})")
                 for p in procs:
-                    p.wait(timeout=60)
+                    try:
+                        p.wait(timeout=60)
+                    except subprocess.TimeoutExpired:
+                        # the loop is done (the base has reported): a peer stuck in rclpy's destroy_node at
+                        # exit (seen: the sim in destroy_service) is killed below, and the figures are kept
+                        hung.append(p.args[2])
             finally:
                 for p in [*procs, base]:
                     if p.poll() is None:
@@ -185,7 +191,7 @@ def bare_run(n: int, k: int, steps: int) -> dict:
     return {"loop_steps_per_s": steps / loop_s,
             "cpu_s_per_step": {kind: {"total": v["cpu_s"] / steps, "per_process": v["cpu_s"] / steps / v["processes"],
                                       "processes": v["processes"]} for kind, v in sampler.cpu_by_kind().items()},
-            "peak_rss_all_processes_mb": sampler.peak_rss / 2**20}
+            "peak_rss_all_processes_mb": sampler.peak_rss / 2**20, "hung_at_exit": hung}
 
 
 def realtime_run(out: Path, quick: bool) -> dict:
@@ -210,7 +216,7 @@ def realtime_run(out: Path, quick: bool) -> dict:
 
 def median_figures(runs: list[dict]) -> dict:
     """Median of each numeric figure over the repetitions that have it (nested dicts alike; a process
-    kind the sampler missed in one repetition is the median of the others)."""
+    kind the sampler missed in one repetition is the median of the others); lists are joined."""
     out = {}
     keys = list(dict.fromkeys(key for r in runs for key in r))
     for key in keys:
@@ -219,6 +225,8 @@ def median_figures(runs: list[dict]) -> dict:
             continue
         if isinstance(present[0], dict):
             out[key] = median_figures(present)
+        elif isinstance(present[0], list):      # every repetition's entries (hung_at_exit)
+            out[key] = [item for items in present for item in items]
         elif isinstance(present[0], (int, float)) and not isinstance(present[0], bool):
             out[key] = statistics.median(present)
             if len(present) < len(runs):

@@ -125,8 +125,13 @@ def test_clock_is_published_from_bag_time_after_the_start_offset(run_bag, ros_en
     stamps = [deserialize_message(data, Clock).clock for data in raw_by_topic(tmp_path / "clock")[topics.CLOCK]]
     seconds = [s.sec + s.nanosec * 1e-9 for s in stamps]
     assert len(seconds) >= 10 and seconds == sorted(seconds), seconds
-    # ticks run from the offset to the bag's end (every 0.5 s of bag time; a late tick reads a little later)
-    assert offset <= seconds[0] < offset + 1.0 and STEPS - 1.0 <= seconds[-1] <= STEPS + 3.0, seconds
+    # ticks run from the offset to the last played message (every 0.5 s of bag time; a late tick reads a
+    # little later). That message is the last estimate, logged at the recorder's sim time when it took it:
+    # the lockstep loop outruns the recorder's polls, so it can be a few steps before the bag's end
+    start_s = read_metadata(run_bag)["starting_time"]["nanoseconds_since_epoch"] / 1e9
+    last_s = max(m.log_time_ns for m in iter_raw_messages(run_bag, topics=[topics.TARGET_ESTIMATE])) / 1e9 - start_s
+    assert last_s >= offset + 5.0, last_s      # enough of the bag is played for the check below
+    assert offset <= seconds[0] < offset + 1.0 and last_s - 1.0 <= seconds[-1] <= last_s + 3.0, (seconds, last_s)
 
 
 def test_sigint_mid_play_stops_cleanly(run_bag, ros_env, processes):
