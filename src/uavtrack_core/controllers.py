@@ -10,8 +10,9 @@ name, ``package.module:Class``, or the name of an entry point in group ``uavtrac
   ``delta = 0`` (the previous headings): each iteration steps along ``-grad J``
   with step ``alpha_j = alpha_0 / 2^j`` (``alpha_0`` moves by 2C the steepest heading that can
   move: one at a limit that ``-grad J`` pushes outwards is held by the projection), projects onto
-  the box, and takes the first ``j`` with Armijo decrease ``J(new) <= J - 1e-4 grad.(delta - new)``. It stops when no step decreases J,
-  the step falls below ``gradient.tolerance``, or after ``gradient.max_iterations``.
+  the box, and takes the first ``j`` with Armijo decrease ``J(new) <= J - 1e-4 grad.(delta - new)``.
+  It stops when no step decreases J, the step falls below ``gradient.tolerance``, or after
+  ``gradient.max_iterations``.
 * ``osa-global`` / ``mem-global``: the best of a dense grid of
   ``global_search.grid_points`` offsets per UAV (a scrambled Sobol set of the largest power of two within
   ``global_search.max_candidates`` points when the grid would be larger), then the

@@ -126,8 +126,8 @@ class BagPlayer:
 
     def wait_for_acknowledgements(self) -> list[str]:
         """Wait at most ``wait_for_acked_s`` for every reliable subscriber to acknowledge all, the ticks of
-        ``/clock`` too (a loaded machine's recorder had not acknowledged the last 0.3 s of them when the
-        player exited, and they were lost); the topics still unacknowledged."""
+        ``/clock`` (``--clock``) too: a publisher whose process exits may take unacknowledged samples
+        with it. Returns the topics still unacknowledged."""
         from rclpy.duration import Duration
 
         deadline = time.monotonic() + self.options.wait_for_acked_s
