@@ -44,6 +44,7 @@ import numpy as np
 
 from .angles import wrap_angle
 from .controller_api import ControlModel, ControlStep, Decision, HeadingController
+from .controllers import held_at_limit
 
 RECEDING_NAMES = ("osa-rh",)
 OBJECTIVES = ("sum", "terminal", "sum-full", "max-eig")
@@ -286,7 +287,7 @@ class RecedingHorizonController(HeadingController):
         ladder = 0.5 ** np.arange(self.max_backtracks + 1)
         active = np.ones(len(x), dtype=bool)
         for _ in range(self.iterations):
-            steepest = np.max(np.abs(grad), axis=(1, 2))
+            steepest = np.max(np.where(held_at_limit(x, grad, c), 0.0, np.abs(grad)), axis=(1, 2))
             active &= np.isfinite(steepest) & (steepest > 0.0)
             if not active.any():
                 break
