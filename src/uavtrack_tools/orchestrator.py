@@ -102,6 +102,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fault injection: the process of NODE (sim, base_station, uavK, fleetJ) SIGKILLs itself "
                         "when it is about to begin step STEP+1; repeatable (one per process)")
     add_live_option(p)
+    p.add_argument("--wait-for-node", action="append", default=[], metavar="NODE",
+                   help="hold the start until node NODE (another process's, such as a 'uavtrack live' started "
+                        "before the run; see 'uavtrack node list') has subscribed to every topic of the graph, "
+                        "so that it misses none of a short run's messages; repeatable")
     return p
 
 
@@ -465,12 +469,13 @@ class SystemRun:
                 raise RunFailed(f"no new estimate for {args.stall_timeout:g} s after step {done}")
 
     def live_not_subscribed(self) -> list[str]:
-        """--live --no-record: the topics the ``uavtrack live`` process has not subscribed to yet. The run
-        waits for it, as for this process's own subscriptions, so the live view misses no message
-        (a UAV's transient-local history is gone once its process has exited)."""
-        if not isinstance(self.live, Child):
-            return []
-        return self.monitor.not_subscribed_by(live_node_name(self.live.pid))
+        """The topics that a node the run waits for has not subscribed to yet, as ``NODE: TOPIC``: the
+        ``uavtrack live`` process of --live --no-record, and each --wait-for-node. The run waits for them, as
+        for this process's own subscriptions, so they miss no message (a node's transient-local history
+        is gone once its process has exited)."""
+        nodes = [live_node_name(self.live.pid)] if isinstance(self.live, Child) else []
+        nodes += [name.lstrip("/") for name in self.args.wait_for_node]
+        return [f"{node}: {topic}" for node in nodes for topic in self.monitor.not_subscribed_by(node)]
 
     def check_secure_transport(self) -> None:
         from .secure.verify import not_tcp_only
@@ -485,7 +490,7 @@ class SystemRun:
         return (f"the graph did not become complete within {self.args.startup_timeout:g} s "
                 f"(no publisher seen on: {', '.join(lacking) or 'none'}"
                 + (f"; not yet matched: {', '.join(unmatched)}" if unmatched else "")
-                + (f"; the live view has not subscribed to: {', '.join(live)}"
+                + (f"; not yet subscribed by the nodes the run waits for: {', '.join(live)}"
                    if not lacking and not unmatched and (live := self.live_not_subscribed()) else "")
                 + f"; the base waits for every UAV's initial odometry); see {self.run_dir / 'logs'}")
 

@@ -331,3 +331,17 @@ def test_a_uav_drops_and_counts_bytes_that_are_not_a_command_or_a_truth(ros_env)
     faultlog.on_report(diagnostics.report_from_cdr(diagnostics.diagnostics_cdr(3, 1.0, [status])))
     assert faultlog.counts["malformed_input"] == len(garbage)
     assert {e["node"] for e in faultlog.entries if e["kind"] == "malformed_input"} == {"uav2"}
+
+
+def test_a_node_waited_for_that_never_subscribes_fails_the_start_naming_it(ros_env, tmp_path):
+    """--wait-for-node holds the start until that node has subscribed to every topic; one that never
+    does fails the run at the start-up timeout, naming the node and a topic, and leaves no child."""
+    out = tmp_path / "run"
+    proc = run_system(ros_env, out, "--steps", "5", "--startup-timeout", "8", "--wait-for-node", "/no_such_viewer",
+                      timeout=90)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "not yet subscribed by the nodes the run waits for: no_such_viewer: /" in proc.stderr, proc.stderr
+    summary = summary_of(out)
+    assert not summary["complete"] and summary["steps_completed"] == 0 and summary["nodes"]
+    for name, child in summary["nodes"].items():
+        assert not pid_alive(child["pid"]), name

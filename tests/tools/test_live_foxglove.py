@@ -29,6 +29,7 @@ from conftest import UAVTRACK, publisher_args
 from uavtrack_msgs_py import topics
 from uavtrack_tools.bag import iter_messages
 from uavtrack_tools.bag.msgdefs import schema_text
+from uavtrack_tools.live.launch import live_node_name
 
 ROOT = Path(__file__).resolve().parents[2]
 VIEWER_DIR = ROOT / "tests" / "live" / "js"
@@ -158,8 +159,11 @@ def test_a_viewer_receives_every_message_of_a_lockstep_run_as_the_bag_holds_it(r
     assert info["name"] == "uavtrack" and "time" in info["capabilities"]
 
     out = tmp_path / "run"
+    # the run starts once the live server has subscribed to every topic: a 30-step run is over in a
+    # second, and on a loaded machine the server once discovered none of the base's topics in that time
     result = subprocess.run([sys.executable, str(RUN_SYSTEM), "--domain-id", ros_env["ROS_DOMAIN_ID"], "--out",
-                             str(out), "--steps", str(STEPS), "--uavs", str(UAVS), "--quiet", "--no-plots"],
+                             str(out), "--steps", str(STEPS), "--uavs", str(UAVS), "--quiet", "--no-plots",
+                             "--wait-for-node", live_node_name(live.popen.pid)],
                             env=ros_env, capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stdout + result.stderr
     bag = out / "bag"
