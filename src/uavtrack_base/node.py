@@ -260,24 +260,19 @@ class BaseStationNode(Node):
         """Close step k once the measurement (or its rejection) and odometry of every UAV it waits for are
         in: the live ones in lockstep (none live: the step timeout closes it), all of them in realtime.
 
-        Called on every message, so it first looks on from the UAV that held the step up last time
-        (``blocking``): a UAV still awaited there ends the call at once, and the full check runs
-        when none is left from there on (arrivals are for good within a step; the set awaited can
-        grow, which the full check sees). 2N messages a step cost O(N), not O(N^2)."""
+        Called on every message, so the scan starts at the UAV that held the step up last time
+        (``blocking``) and wraps around: a UAV still awaited ends it at once, and 2N messages a step
+        cost O(N), not O(N^2)."""
         k = self.step
         if k == 0:
             return
         lockstep = self.scenario.mode == "lockstep"
         start = self.blocking[1] if self.blocking[0] == k else 0
-        for i in range(start, self.n):
+        for i in (*range(start, self.n), *range(start)):
             if not self.arrived(i, k) and (not lockstep or self.awaits(i, k)):
                 self.blocking = (k, i)
                 return
-        expected = self.waited_for(k) if lockstep else range(self.n)
-        missing = next((i for i in expected if not self.arrived(i, k)), None)
-        if missing is not None:
-            self.blocking = (k, missing)
-        elif expected:
+        if not lockstep or any(self.awaits(i, k) for i in range(self.n)):
             self.close_step(k)
 
     def arrived(self, i: int, k: int) -> bool:

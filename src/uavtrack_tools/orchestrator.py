@@ -424,7 +424,7 @@ class SystemRun:
             if not graph_visible and not monitor.lacking_publishers():
                 graph_visible = True                     # every publisher is visible from here
                 self.mark("graph_visible_s")
-            if graph_visible and not gate_open and not monitor.unmatched() and not self.live_not_subscribed():
+            if graph_visible and not gate_open and not monitor.unmatched() and not self.awaited_nodes_not_subscribed():
                 if self.secure is not None:              # nothing may run beside TLS (raises RunFailed)
                     self.check_secure_transport()
                 monitor.open_gate()                      # every publisher has matched: let the base start
@@ -468,7 +468,7 @@ class SystemRun:
             if done >= 0 and now - last_progress > args.stall_timeout:
                 raise RunFailed(f"no new estimate for {args.stall_timeout:g} s after step {done}")
 
-    def live_not_subscribed(self) -> list[str]:
+    def awaited_nodes_not_subscribed(self) -> list[str]:
         """The topics that a node the run waits for has not subscribed to yet, as ``NODE: TOPIC``: the
         ``uavtrack live`` process of --live --no-record, and each --wait-for-node. The run waits for them, as
         for this process's own subscriptions, so they miss no message (a node's transient-local history
@@ -491,7 +491,7 @@ class SystemRun:
                 f"(no publisher seen on: {', '.join(lacking) or 'none'}"
                 + (f"; not yet matched: {', '.join(unmatched)}" if unmatched else "")
                 + (f"; not yet subscribed by the nodes the run waits for: {', '.join(live)}"
-                   if not lacking and not unmatched and (live := self.live_not_subscribed()) else "")
+                   if not lacking and not unmatched and (live := self.awaited_nodes_not_subscribed()) else "")
                 + f"; the base waits for every UAV's initial odometry); see {self.run_dir / 'logs'}")
 
     def finish(self) -> None:

@@ -31,11 +31,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from uavtrack_core.scenario import ScenarioError
-from uavtrack_msgs_py import conversions, endpoints, qos, topics
-from uavtrack_msgs_py.cdr import CdrError
+from uavtrack_msgs_py import endpoints, qos, topics
 from uavtrack_msgs_py.parameters import declare_checked
 from uavtrack_msgs_py.runtime import run_nodes
-from uavtrack_uav.node import UavNode, warn_malformed_truth
+from uavtrack_uav.node import UavNode, read_truth
 
 CONTAINER_NAME = "uav_fleet"
 
@@ -74,13 +73,10 @@ def share_truth(container: Node, nodes: list[UavNode]) -> None:
     dt = nodes[0].dt if nodes else 1.0
 
     def on_truth(data: bytes) -> None:
-        try:
-            state, k = conversions.truth_from_cdr(data, dt)
-        except CdrError as exc:
-            warn_malformed_truth(container, exc)
-            return
-        for node in nodes:
-            node.take_truth(state, k)
+        truth = read_truth(container, data, dt)
+        if truth is not None:
+            for node in nodes:
+                node.take_truth(*truth)
 
     endpoints.subscription(container, Odometry, topics.TARGET_TRUTH, on_truth, qos.CONTROL, raw=True)
 

@@ -57,10 +57,14 @@ from uavtrack_msgs_py.runtime import kill_if_past, run_node
 RESUME_PARAMETERS = ("resume_step", "resume_x", "resume_y", "resume_heading")
 
 
-def warn_malformed_truth(node: Node, error: Exception) -> None:
-    """Bytes on /target/truth that are not a truth (any raw publisher can send them): dropped, with a
-    warning at most every 5 s."""
-    node.get_logger().warn(f"dropped a malformed /target/truth message ({error})", throttle_duration_sec=5.0)
+def read_truth(node: Node, data: bytes, dt: float):
+    """``(state, step)`` of a serialized /target/truth, or None for bytes that are not one (any raw
+    publisher can send them): dropped, with a warning on ``node`` at most every 5 s."""
+    try:
+        return conversions.truth_from_cdr(data, dt)
+    except CdrError as exc:
+        node.get_logger().warn(f"dropped a malformed /target/truth message ({exc})", throttle_duration_sec=5.0)
+        return None
 
 
 class UavNode(Node):
@@ -152,13 +156,10 @@ class UavNode(Node):
                                                                a.step_index, self.dt))
 
     def on_truth(self, data: bytes) -> None:
-        """A serialized /target/truth (``warn_malformed_truth`` for bytes that are not one)."""
-        try:
-            state, k = conversions.truth_from_cdr(data, self.dt)
-        except CdrError as exc:
-            warn_malformed_truth(self, exc)
-            return
-        self.take_truth(state, k)
+        """A serialized /target/truth (``read_truth``)."""
+        truth = read_truth(self, data, self.dt)
+        if truth is not None:
+            self.take_truth(*truth)
 
     def take_truth(self, state, k: int) -> None:
         if k <= self.agent.step_index:
