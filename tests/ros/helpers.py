@@ -32,6 +32,12 @@ def start_run_system(env: dict, out: Path, *args: str, quiet: bool = True) -> su
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
+#: the orchestrator's first progress line: the first estimate is in, the run is going. Its count is the
+#: steps done when the orchestrator first looked, not always 0: a realtime run across hosts once showed
+#: "progress: 3/100 steps" first (its view came 0.3 s late)
+FIRST_PROGRESS = "progress: "
+
+
 def wait_for_line(proc: subprocess.Popen, text: str, timeout: float) -> list[str]:
     """Read ``proc``'s output until a line containing ``text`` (AssertionError on exit or timeout);
     the lines read. A reader thread keeps reading afterwards, so the pipe never fills."""

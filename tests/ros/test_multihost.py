@@ -22,7 +22,7 @@ from uavtrack_core.scenario import load_scenario
 from uavtrack_tools import ddsnet, linkfaults, netns
 from uavtrack_tools.domains import PROFILE_VARIABLES
 
-from .helpers import ROOT, bag_estimates, offline_estimates, pid_alive, summary, wait_for_line
+from .helpers import FIRST_PROGRESS, ROOT, bag_estimates, offline_estimates, pid_alive, summary, wait_for_line
 
 RUN_MULTIHOST = ROOT / "scripts" / "run_multihost.py"
 UAVTRACK = [sys.executable, "-m", "uavtrack_tools.cli"]
@@ -100,7 +100,7 @@ def test_realtime_across_hosts_counts_late_and_missing_and_shares_nothing_but_th
     proc = subprocess.Popen(argv(ros_env, out, "--mode", "realtime", "--rate", "10", "--steps", "100", quiet=False),
                             env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        wait_for_line(proc, "progress: 0/100 steps", timeout=120)
+        wait_for_line(proc, FIRST_PROGRESS, timeout=120)
         pids = host_pids(out)
         assert set(pids) == {"sim", "base_station", "uav1", "uav2"}
         namespaces = {os.readlink(f"/proc/{pid}/ns/net") for pid in pids.values()}
@@ -209,7 +209,7 @@ def test_sigint_stops_the_run_and_deletes_the_network(ros_env, tmp_path):
     proc = subprocess.Popen(argv(ros_env, out, "--mode", "realtime", "--rate", "5", "--steps", "500", quiet=False),
                             env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        wait_for_line(proc, "progress: 0/500 steps", timeout=120)
+        wait_for_line(proc, FIRST_PROGRESS, timeout=120)
         assert any(n.startswith(f"uavtrack-{proc.pid}-") for n in netns.namespaces())
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=30)

@@ -15,8 +15,8 @@ from uavtrack_msgs_py import topics
 from uavtrack_tools.bag import iter_messages
 from uavtrack_tools.domains import claim_domain_id, isolated_environment
 
-from .helpers import (ROOT, bag_estimates, offline_estimates, pid_alive, run_system, start_run_system,
-                      summary, wait_for_line)
+from .helpers import (FIRST_PROGRESS, ROOT, bag_estimates, offline_estimates, pid_alive, run_system,
+                      start_run_system, summary, wait_for_line)
 
 
 def assert_equals_offline(out, steps):
@@ -76,7 +76,7 @@ def test_sigint_stops_everything_within_5_s(ros_env, tmp_path):
     out = tmp_path / "run"
     proc = start_run_system(ros_env, out, "--mode", "realtime", "--rate", "5", "--steps", "500", quiet=False)
     try:
-        wait_for_line(proc, "progress: 0/500 steps", timeout=120)   # the first estimate is in: running
+        wait_for_line(proc, FIRST_PROGRESS, timeout=120)
         sent = time.monotonic()
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=10)
