@@ -19,6 +19,17 @@ from .uav import fly as uav_fly
 from .uav import heading_vector, limit_heading
 
 
+def clean_measurement(target_state, position, velocity) -> np.ndarray:
+    """Noise-free ``(tau, f)`` of one target at one receiver (``bistatic.measure``'s formulas, in scalars)."""
+    x, y, vx, vy = np.asarray(target_state, dtype=float).tolist()
+    px, py = np.asarray(position, dtype=float).tolist()
+    ux, uy = np.asarray(velocity, dtype=float).tolist()
+    r0 = math.sqrt(x * x + y * y)
+    dx, dy = x - px, y - py
+    ri = math.sqrt(dx * dx + dy * dy)
+    return np.array([r0 + ri, (vx * x + vy * y) / r0 + ((vx - ux) * dx + (vy - uy) * dy) / ri])
+
+
 class TargetTruth:
     """The perturbed constant-velocity target of a seed (stream TRUTH)."""
 
@@ -66,14 +77,7 @@ class UavAgent:
 
     def measure(self, target_state: np.ndarray) -> np.ndarray:
         """Noisy ``(tau, f)`` of the target from where the UAV is now (``bistatic.measure`` for one receiver)."""
-        x, y, vx, vy = np.asarray(target_state, dtype=float).tolist()
-        px, py = self.position.tolist()
-        ux, uy = self.velocity.tolist()
-        r0 = math.sqrt(x * x + y * y)
-        dx, dy = x - px, y - py
-        ri = math.sqrt(dx * dx + dy * dy)
-        clean = np.array([r0 + ri, (vx * x + vy * y) / r0 + ((vx - ux) * dx + (vy - uy) * dy) / ri])
-        return clean + self.noise_std * self.rng.standard_normal(2)
+        return clean_measurement(target_state, self.position, self.velocity) + self.noise_std * self.rng.standard_normal(2)
 
     def skip_measurements(self, steps: int) -> None:
         """Consume the noise draws of ``steps`` unmeasured steps, so later measurements keep their draws."""

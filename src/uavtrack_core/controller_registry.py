@@ -37,6 +37,11 @@ BUILTIN_CONTROLLERS: tuple[str, ...] = tuple(_BUILTIN_CLASSES)
 PAPER_CONTROLLERS: tuple[str, ...] = tuple(name for name, cls in _BUILTIN_CLASSES.items() if cls is Controller)
 
 
+#: The controllers of a run with many targets (``uavtrack_core.multitarget.team``): none; osa and mem summed over
+#: the tracks (tentative ones weighted); nearest, the baseline that gives each UAV to its nearest track.
+TEAM_CONTROLLERS: tuple[str, ...] = ("none", "osa", "mem", "nearest")
+
+
 class ControllerNameError(ValueError):
     """A controller name that does not resolve to a controller class."""
 

@@ -17,7 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from .controller_registry import BUILTIN_CONTROLLERS, ControllerNameError, resolve_controller
+from .controller_registry import BUILTIN_CONTROLLERS, TEAM_CONTROLLERS, ControllerNameError, resolve_controller
 from .files import write_atomic
 from .target import transition_matrix
 
@@ -40,14 +40,15 @@ class ParamSpec:
     """Type, range and meaning of one parameter; nodes turn it into a ParameterDescriptor."""
 
     name: str
-    kind: str  # "double" | "integer" | "string" | "double_array"
+    kind: str  # "double" | "integer" | "string" | "double_array" | "integer_array"
     description: str
     low: float | None = None
     high: float | None = None
     low_open: bool = False  # True: the bound itself is not allowed
     high_open: bool = False
     choices: tuple[str, ...] = ()
-    length: int | str | None = None  # for arrays: an int, or "uavs" (one entry per UAV)
+    length: int | str | None = None  # for arrays: an int, "uavs" (one per UAV), "targets" (one per target),
+                                     # "states" (4 per target: defines M), "shared_or_targets" (4, or 4 per target)
 
     def allowed(self) -> str:
         """Human-readable statement of the allowed values."""
@@ -60,8 +61,8 @@ class ParamSpec:
             low = "-inf" if self.low is None else f"{self.low:g}"
             high = "inf" if self.high is None else f"{self.high:g}"
             parts.append(f"in {lo}{low}, {high}{hi}")
-        if self.length == "uavs":
-            parts.append("one entry per UAV")
+        if self.length in _LENGTH_WORDS:
+            parts.append(_LENGTH_WORDS[self.length])
         elif isinstance(self.length, int):
             parts.append(f"{self.length} entries")
         return (self.kind + " " + ", ".join(parts)).strip()
@@ -76,14 +77,52 @@ class ParamSpec:
         return True
 
 
+_LENGTH_WORDS = {"uavs": "one entry per UAV", "targets": "one entry per target",
+                 "states": "4 entries (x, y, vx, vy) per target, at least one target",
+                 "shared_or_targets": "4 entries (shared by every target) or 4 per target"}
+ASSOCIATIONS = ("gnn", "jpda")
+INITIATIONS = ("prior", "echoes")
+
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("dt", "double", "step length [s]", 0.0, None, low_open=True),
     ParamSpec("steps", "integer", "steps per run", 1, None),
     ParamSpec("seed", "integer", "seed from which every random stream is spawned", 0, 2**63 - 1),
     ParamSpec("controller", "string", f"heading controller: {', '.join(BUILTIN_CONTROLLERS)}, "
               "package.module:Class, or an entry point name of group uavtrack.controllers"),
-    ParamSpec("target.initial_state", "double_array", "target x, y [m], vx, vy [m/s] at step 0", length=4),
-    ParamSpec("target.process_noise_diag", "double_array", "diagonal of Q (truth and filter)", 0.0, None, length=4),
+    ParamSpec("target.initial_state", "double_array", "each target's x, y [m], vx, vy [m/s] at step 0, "
+              "target after target", length="states"),
+    ParamSpec("target.process_noise_diag", "double_array", "diagonal of Q (truth and filter): one for every "
+              "target, or one per target", 0.0, None, length="shared_or_targets"),
+    ParamSpec("target.appear_step", "integer_array", "step at which each target appears (0: from the start)",
+              0, None, length="targets"),
+    ParamSpec("target.disappear_step", "integer_array", "step after which each target is gone (-1: never)",
+              -1, None, length="targets"),
+    ParamSpec("measurement.detection_probability", "double", "probability that a target's echo reaches a UAV "
+              "in a step", 0.0, 1.0, low_open=True),
+    ParamSpec("measurement.clutter_rate", "double", "mean false echoes per UAV per step (Poisson), uniform "
+              "over the clutter window", 0.0, 1e6),
+    ParamSpec("measurement.clutter_delay_window", "double_array", "delay window [low, high] of the false "
+              "echoes [m]", 0.0, None, length=2),
+    ParamSpec("measurement.clutter_doppler_window", "double_array", "Doppler window [low, high] of the false "
+              "echoes [m/s]", length=2),
+    ParamSpec("tracker.association", "string", "echo-to-track association: gnn (global nearest neighbour, "
+              "every UAV's echoes of a step jointly) or jpda (joint probabilistic, UAV after UAV)",
+              choices=ASSOCIATIONS),
+    ParamSpec("tracker.initiation", "string", "how tracks start: prior (each target's initial estimate is "
+              "given) or echoes (born from the echoes of several UAVs, confirmed M of N)", choices=INITIATIONS),
+    ParamSpec("tracker.gate_probability", "double", "chi-square (2 dof) gate of an echo for a track, per UAV",
+              0.0, 1.0, low_open=True, high_open=True),
+    ParamSpec("tracker.confirm_hits", "integer", "a tentative track is confirmed after this many steps with "
+              "echoes (M of N) ...", 1, 1000),
+    ParamSpec("tracker.confirm_window", "integer", "... within its last this many steps (N)", 1, 1000),
+    ParamSpec("tracker.delete_misses", "integer", "a track is deleted after this many steps in a row without "
+              "an echo", 1, 100000),
+    ParamSpec("tracker.birth_uavs", "integer", "echoes: UAVs whose echoes must agree to start a track "
+              "(at most N)", 2, 1000),
+    ParamSpec("tracker.tentative_weight", "double", "weight of a tentative track in the team controller's "
+              "objective (a confirmed track weighs 1)", 0.0, 1.0),
+    ParamSpec("metrics.ospa_cutoff", "double", "OSPA/GOSPA cut-off c [m]", 0.0, None, low_open=True),
+    ParamSpec("metrics.ospa_order", "double", "OSPA/GOSPA order p", 1.0, None),
     ParamSpec("filter.initial_covariance_diag", "double_array", "diagonal of P0", 0.0, None, low_open=True, length=4),
     ParamSpec("uav.speed", "double", "UAV speed V [m/s]", 0.0, None, low_open=True),
     ParamSpec("uav.turn_limit", "double", "turn limit C [rad per step]", 0.0, math.pi, low_open=True),
@@ -127,6 +166,46 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in PARAMETERS}
 
 
 @dataclass(frozen=True)
+class Targets:
+    """The targets, their echoes and the tracker's settings of a run (M targets; arrays float64, steps int)."""
+
+    initial_states: np.ndarray      # (M, 4)
+    process_noise_diag: np.ndarray  # (M, 4)
+    appear_step: np.ndarray         # (M,)
+    disappear_step: np.ndarray      # (M,), -1: never
+    detection_probability: float = 1.0
+    clutter_rate: float = 0.0
+    clutter_delay_window: np.ndarray = field(default_factory=lambda: np.array([0.0, 180000.0]))
+    clutter_doppler_window: np.ndarray = field(default_factory=lambda: np.array([-210.0, 210.0]))
+    association: str = "gnn"
+    initiation: str = "prior"
+    gate_probability: float = 0.9999
+    confirm_hits: int = 3
+    confirm_window: int = 5
+    delete_misses: int = 10
+    birth_uavs: int = 3
+    tentative_weight: float = 0.25
+    ospa_cutoff: float = 100.0
+    ospa_order: float = 2.0
+    multi: bool = False             # not the paper's one always-detected target without clutter (is_multi_target)
+
+    @property
+    def count(self) -> int:
+        return int(self.initial_states.shape[0])
+
+    @property
+    def clutter_density(self) -> float:
+        """False echoes per unit of delay x Doppler area, per UAV and step: ``clutter_rate / area``."""
+        (d0, d1), (f0, f1) = self.clutter_delay_window, self.clutter_doppler_window
+        return self.clutter_rate / ((d1 - d0) * (f1 - f0))
+
+    def alive(self, step: int) -> np.ndarray:
+        """Indices of the targets present at ``step``."""
+        gone = (self.disappear_step >= 0) & (step > self.disappear_step)
+        return np.flatnonzero((step >= self.appear_step) & ~gone)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Every number a run needs. Arrays are float64; positions are (N, 2)."""
 
@@ -165,11 +244,21 @@ class Scenario:
     receding_starts: int = 2
     receding_rates: int = 5
     faults: dict = field(default_factory=dict, compare=False)  # "outlier_probability", ... (faults.* without the prefix)
+    targets: Targets | None = field(default=None, compare=False)
     parameters: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def n_uavs(self) -> int:
         return int(self.uav_initial_positions.shape[0])
+
+    @property
+    def n_targets(self) -> int:
+        return 1 if self.targets is None else self.targets.count
+
+    @property
+    def multi_target(self) -> bool:
+        """True for a run with many targets, missed echoes, clutter or tracks born from echoes."""
+        return self.targets is not None and self.targets.multi
 
     @property
     def transition(self) -> np.ndarray:
@@ -233,7 +322,20 @@ def read_params_file(path: str | os.PathLike) -> dict[str, Any]:
     return flatten_parameters(section["ros__parameters"])
 
 
-def _coerce(spec: ParamSpec, value: Any, n_uavs: int | None) -> Any:
+def _expected_length(spec: ParamSpec, size: int, n_uavs: int | None, n_targets: int | None):
+    """The entry count ``spec`` requires of an array of ``size`` entries (None: any)."""
+    if spec.length == "uavs":
+        return n_uavs
+    if spec.length == "targets":
+        return n_targets
+    if spec.length == "states":
+        return size if size >= 4 and size % 4 == 0 else 4 * max(1, (size + 3) // 4)
+    if spec.length == "shared_or_targets":
+        return 4 if size == 4 or n_targets is None else 4 * n_targets
+    return spec.length
+
+
+def _coerce(spec: ParamSpec, value: Any, n_uavs: int | None, n_targets: int | None = None) -> Any:
     """Check one value against its spec; return it in canonical Python form."""
     where = f"parameter '{spec.name}'"
     if spec.kind == "string":
@@ -254,17 +356,19 @@ def _coerce(spec: ParamSpec, value: Any, n_uavs: int | None) -> Any:
         if not spec.check_number(float(value)):
             raise ScenarioError(f"{where} is {value}; allowed: {spec.allowed()}", spec.name)
         return float(value)
-    # double_array
+    # double_array, integer_array
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
         raise ScenarioError(f"{where} must be a list of numbers ({spec.allowed()}), got {value!r}", spec.name)
     items = list(value)
-    if any(isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) for v in items):
-        raise ScenarioError(f"{where} must hold numbers only, got {value!r}", spec.name)
-    arr = np.asarray(items, dtype=float)
-    expected = n_uavs if spec.length == "uavs" else spec.length
+    number = (int, np.integer) if spec.kind == "integer_array" else (int, float, np.integer, np.floating)
+    if any(isinstance(v, bool) or not isinstance(v, number) for v in items):
+        what = "integers" if spec.kind == "integer_array" else "numbers"
+        raise ScenarioError(f"{where} must hold {what} only, got {value!r}", spec.name)
+    arr = np.asarray(items, dtype=int if spec.kind == "integer_array" else float)
+    expected = _expected_length(spec, arr.size, n_uavs, n_targets)
     if expected is not None and arr.shape != (expected,):
         raise ScenarioError(f"{where} has {arr.size} entries; expected {expected} ({spec.allowed()})", spec.name)
-    bad = [float(v) for v in arr if not spec.check_number(float(v))]
+    bad = [v for v in arr.tolist() if not spec.check_number(float(v))]
     if bad:
         raise ScenarioError(f"{where} holds {bad[0]}; allowed: {spec.allowed()}", spec.name)
     return arr
@@ -276,6 +380,43 @@ def _check_controller(name: str) -> None:
         resolve_controller(name)
     except ControllerNameError as exc:
         raise ScenarioError(f"parameter 'controller': {exc}", "controller") from exc
+
+
+def _check_many_targets(v: dict, n_uavs: int) -> None:
+    """The cross-checks of the multi-target keys, and the controller's name against the kind of run."""
+    for key in ("measurement.clutter_delay_window", "measurement.clutter_doppler_window"):
+        if not v[key][0] < v[key][1]:
+            raise ScenarioError(f"parameter '{key}' is {v[key].tolist()}; allowed: [low, high] with low < high", key)
+    if v["tracker.confirm_hits"] > v["tracker.confirm_window"]:
+        raise ScenarioError(f"parameter 'tracker.confirm_hits' is {v['tracker.confirm_hits']}: more than "
+                            f"'tracker.confirm_window' ({v['tracker.confirm_window']})", "tracker.confirm_hits")
+    appear, disappear = v["target.appear_step"], v["target.disappear_step"]
+    for j, (a, d) in enumerate(zip(appear.tolist(), disappear.tolist())):
+        if d != -1 and d < a:
+            raise ScenarioError(f"parameter 'target.disappear_step' of target {j} is {d}, before its "
+                                f"appear_step {a}", "target.disappear_step")
+    if v["tracker.initiation"] == "echoes" and n_uavs < 2:
+        raise ScenarioError("parameter 'tracker.initiation' is 'echoes', which needs at least 2 UAVs",
+                            "tracker.initiation")
+    name = v["controller"]
+    if is_multi_target(v):
+        if name not in TEAM_CONTROLLERS:
+            raise ScenarioError(f"parameter 'controller' is {name!r}: a run with many targets, missed echoes "
+                                f"or clutter flies one of {', '.join(TEAM_CONTROLLERS)}", "controller")
+    elif name == "nearest":
+        raise ScenarioError("parameter 'controller' is 'nearest', a controller of many targets (it assigns "
+                            "each UAV to its nearest track); this scenario has one target", "controller")
+    else:
+        _check_controller(name)
+
+
+def is_multi_target(v: Mapping[str, Any]) -> bool:
+    """True unless the run is the paper's: one target from step 0 on, every echo detected, no clutter,
+    the track started from its prior."""
+    return bool(len(v["target.initial_state"]) != 4 or v["measurement.detection_probability"] < 1.0
+                or v["measurement.clutter_rate"] > 0.0 or v["tracker.initiation"] != "prior"
+                or np.any(np.asarray(v["target.appear_step"]) != 0)
+                or np.any(np.asarray(v["target.disappear_step"]) != -1))
 
 
 def scenario_from_parameters(params: Mapping[str, Any]) -> Scenario:
@@ -291,16 +432,18 @@ def scenario_from_parameters(params: Mapping[str, Any]) -> Scenario:
     n_uavs = len(xs) if hasattr(xs, "__len__") and not isinstance(xs, str) else None
     if n_uavs is not None and n_uavs < 1:
         raise ScenarioError("parameter 'uav.initial_x' must list at least 1 UAV (N >= 1)", "uav.initial_x")
-    v = {name: _coerce(spec, params[name], n_uavs) for name, spec in PARAMETER_SPECS.items()}
-    _check_controller(v["controller"])
+    states = params["target.initial_state"]
+    n_targets = len(states) // 4 if hasattr(states, "__len__") and not isinstance(states, str) else None
+    v = {name: _coerce(spec, params[name], n_uavs, n_targets) for name, spec in PARAMETER_SPECS.items()}
+    _check_many_targets(v, n_uavs)
     canonical = {k: (val.tolist() if isinstance(val, np.ndarray) else val) for k, val in v.items()}
     return Scenario(
         dt=v["dt"],
         steps=v["steps"],
         seed=v["seed"],
         controller=v["controller"],
-        target_initial_state=v["target.initial_state"],
-        process_noise_diag=v["target.process_noise_diag"],
+        target_initial_state=v["target.initial_state"][:4],
+        process_noise_diag=v["target.process_noise_diag"][:4],
         initial_covariance_diag=v["filter.initial_covariance_diag"],
         uav_speed=v["uav.speed"],
         turn_limit=v["uav.turn_limit"],
@@ -330,8 +473,25 @@ def scenario_from_parameters(params: Mapping[str, Any]) -> Scenario:
         receding_starts=v["receding.starts"],
         receding_rates=v["receding.rates"],
         faults={k[len("faults."):]: val for k, val in v.items() if k.startswith("faults.")},
+        targets=_targets_of(v),
         parameters=canonical,
     )
+
+
+def _targets_of(v: dict) -> "Targets":
+    states = v["target.initial_state"].reshape(-1, 4)
+    noise = v["target.process_noise_diag"].reshape(-1, 4)
+    return Targets(
+        initial_states=states, process_noise_diag=np.broadcast_to(noise, states.shape).copy(),
+        appear_step=v["target.appear_step"], disappear_step=v["target.disappear_step"],
+        detection_probability=v["measurement.detection_probability"], clutter_rate=v["measurement.clutter_rate"],
+        clutter_delay_window=v["measurement.clutter_delay_window"],
+        clutter_doppler_window=v["measurement.clutter_doppler_window"],
+        association=v["tracker.association"], initiation=v["tracker.initiation"],
+        gate_probability=v["tracker.gate_probability"], confirm_hits=v["tracker.confirm_hits"],
+        confirm_window=v["tracker.confirm_window"], delete_misses=v["tracker.delete_misses"],
+        birth_uavs=v["tracker.birth_uavs"], tentative_weight=v["tracker.tentative_weight"],
+        ospa_cutoff=v["metrics.ospa_cutoff"], ospa_order=v["metrics.ospa_order"], multi=is_multi_target(v))
 
 
 def load_scenario(path: str | os.PathLike | None = None, **overrides: Any) -> Scenario:
@@ -376,6 +536,40 @@ def with_formation(scenario: Scenario, n_uavs: int) -> Scenario:
         "uav.initial_y": positions[:, 1].tolist(),
         "uav.initial_heading": headings.tolist(),
     })
+
+
+def default_target_spread(first_state: np.ndarray, count: int) -> np.ndarray:
+    """States (count, 4) of ``count`` targets: the first is ``first_state``; target j starts on the first's
+    range circle about the base, its position and velocity rotated by ``2 pi j / count`` (counter-clockwise),
+    so that the targets of the paper's first (1.41 km out) are 2.4 km apart at M = 3."""
+    first = np.asarray(first_state, dtype=float)
+    out = np.empty((count, 4))
+    for j in range(count):
+        a = 2.0 * math.pi * j / count
+        c, s = math.cos(a), math.sin(a)
+        rotation = np.array([[c, -s], [s, c]])
+        out[j, :2], out[j, 2:] = rotation @ first[:2], rotation @ first[2:]
+    return out
+
+
+def with_targets(scenario: Scenario, count: int) -> Scenario:
+    """The scenario with ``count`` targets: the file's first ``count``, then ``default_target_spread``'s."""
+    if count < 1:
+        raise ScenarioError(f"the number of targets must be at least 1, got {count}", "targets")
+    t = scenario.targets
+    if count == t.count:
+        return scenario
+    states = default_target_spread(t.initial_states[0], count)
+    keep = min(count, t.count)
+    states[:keep] = t.initial_states[:keep]
+    noise = t.process_noise_diag if len(scenario.parameters["target.process_noise_diag"]) > 4 else None
+    noise = (np.vstack([noise[:keep], np.repeat(noise[:1], count - keep, axis=0)]).ravel().tolist()
+             if noise is not None else scenario.parameters["target.process_noise_diag"])
+    appear = np.concatenate([t.appear_step[:keep], np.zeros(count - keep, dtype=int)])
+    disappear = np.concatenate([t.disappear_step[:keep], np.full(count - keep, -1, dtype=int)])
+    return scenario.with_parameters(**{
+        "target.initial_state": states.ravel().tolist(), "target.process_noise_diag": noise,
+        "target.appear_step": appear.tolist(), "target.disappear_step": disappear.tolist()})
 
 
 def params_document(scenario: Scenario) -> dict:

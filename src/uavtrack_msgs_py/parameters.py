@@ -29,6 +29,7 @@ _TYPES = {
     "integer": ParameterType.PARAMETER_INTEGER,
     "string": ParameterType.PARAMETER_STRING,
     "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY,
+    "integer_array": ParameterType.PARAMETER_INTEGER_ARRAY,
 }
 
 

@@ -9,9 +9,11 @@
     steps: 900                # steps per run
     seed: 0                   # one seed spawns every random stream
     controller: osa           # none | osa | mem | osa-global | mem-global | osa-rh | package.module:Class | entry point (group uavtrack.controllers)
-    target:
+    target:                     # the paper's one target; M targets: 4 entries per target, target after target
       initial_state: [1000.0, -1000.0, -15.0, 15.0]   # x, y [m], vx, vy [m/s]
-      process_noise_diag: [10.0, 10.0, 3.0, 3.0]      # Q diagonal; truth uses the filter's own Q (choice)
+      process_noise_diag: [10.0, 10.0, 3.0, 3.0]      # Q diagonal, shared (or 4 per target); truth uses the filter's own Q (choice)
+      appear_step: [0]           # per target: the step it appears at ...
+      disappear_step: [-1]       # ... and the step after which it is gone (-1: never)
     filter:
       initial_covariance_diag: [100.0, 100.0, 25.0, 25.0]  # P0; estimate starts at x0 + N(0, P0) (choice)
       gate_probability: 0.9999   # NIS gate per UAV (tau, f) pair: rejected if NIS_i > chi2_2 quantile (18.42); 1 = off (choice)
@@ -28,6 +30,19 @@
       delay_variance: 80.0       # s_tau^2 [m^2] (bistatic range sum)
       doppler_variance: 10.0     # s_f^2 [m^2/s^2] (bistatic range rate)
       max_target_speed: 100.0    # validity: |f| <= 2 * 100 + V [m/s]; tau >= |p_i| always (choice)
+      detection_probability: 1.0 # per target echo and UAV; below 1 some echoes are missed
+      clutter_rate: 0.0          # mean false echoes per UAV per step (Poisson), uniform over the window below
+      clutter_delay_window: [0.0, 180000.0]     # [m]
+      clutter_doppler_window: [-210.0, 210.0]   # [m/s]
+    tracker:                     # many targets (used when M > 1, detection < 1, clutter > 0 or initiation echoes)
+      association: gnn           # gnn: every UAV's echoes of a step assigned jointly | jpda (see docs/many_targets.md)
+      initiation: prior          # prior: each target's initial estimate given | echoes: tracks born from echoes
+      gate_probability: 0.9999   # chi2 (2 dof) gate of an echo for a track
+      confirm_hits: 3            # a tentative track is confirmed after 3 steps with echoes ...
+      confirm_window: 5          # ... of its last 5 (M of N)
+      delete_misses: 10          # deleted after 10 steps in a row without an echo
+      birth_uavs: 3              # echoes: UAVs whose echoes must agree to start a track (at most N)
+      tentative_weight: 0.25     # a tentative track's weight in the team controller's objective
     gradient:                    # the paper's projected first-order search (choices)
       max_iterations: 20
       max_backtracks: 8
@@ -46,6 +61,8 @@
       rates: 5                   # constant turn rates per UAV in the candidate lattice
     metrics:
       divergence_threshold: 1000.0   # a run diverged if its final position error exceeds this [m]
+      ospa_cutoff: 100.0         # OSPA / GOSPA cut-off c [m] (choice)
+      ospa_order: 2.0            # OSPA / GOSPA order p
     system:                      # how the ROS graph runs (ignored by the offline simulation)
       mode: lockstep             # lockstep: sim time, a step closes when its loop has; realtime: wall-clock steps
       rate: 1.0                  # realtime speed-up: a step lasts dt / rate wall seconds

@@ -1,0 +1,82 @@
+"""The track table: each track's filter, its status and the rules that confirm and delete it.
+
+A track is *tentative* until it has had echoes in ``confirm_hits`` of its last ``confirm_window`` steps (M of N),
+then *confirmed*. A tentative track that has not been confirmed within ``confirm_window`` steps of its birth
+is dropped; a confirmed one is deleted after ``delete_misses`` steps in a row without an echo. Two tracks
+whose position estimates agree (``d^2 = dp^T (P_a + P_b)^-1 dp`` below the chi-square 2-dof 99% point) are
+one: the younger goes. Ids are never reused.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: chi2_2^-1(0.99): two tracks this close in position are duplicates
+DUPLICATE_GATE = 9.21
+
+
+@dataclass
+class Track:
+    id: int
+    state: np.ndarray
+    covariance: np.ndarray
+    confirmed: bool
+    born: int                                  # the step it was born at
+    hits: list = field(default_factory=list)   # per step since birth: had an echo
+    misses: int = 0                            # steps in a row without an echo
+
+
+class TrackTable:
+    """The tracks and the next id."""
+
+    def __init__(self, targets):
+        self.settings = targets
+        self.tracks: list[Track] = []
+        self.next_id = 0
+
+    def add(self, state, covariance, confirmed: bool, step: int) -> Track:
+        track = Track(self.next_id, np.asarray(state, dtype=float), np.asarray(covariance, dtype=float),
+                      confirmed, step)
+        self.next_id += 1
+        self.tracks.append(track)
+        return track
+
+    def record(self, track: Track, hit: bool) -> None:
+        """One step of a track's history: confirm it (M of N) or count a miss."""
+        track.hits.append(bool(hit))
+        track.misses = 0 if hit else track.misses + 1
+        if not track.confirmed and sum(track.hits[-self.settings.confirm_window:]) >= self.settings.confirm_hits:
+            track.confirmed = True
+
+    def prune(self) -> list[int]:
+        """Drop the tracks the rules delete and the younger of duplicates; their ids."""
+        s = self.settings
+        gone = {t.id for t in self.tracks
+                if (t.confirmed and t.misses >= s.delete_misses)
+                or (not t.confirmed and len(t.hits) >= s.confirm_window)}
+        alive = [t for t in self.tracks if t.id not in gone]
+        for i, a in enumerate(alive):
+            for b in alive[i + 1:]:
+                if a.id in gone or b.id in gone:
+                    continue
+                d = a.state[:2] - b.state[:2]
+                try:
+                    close = d @ np.linalg.solve(a.covariance[:2, :2] + b.covariance[:2, :2], d) < DUPLICATE_GATE
+                except np.linalg.LinAlgError:
+                    close = False
+                if close:
+                    gone.add(_younger(a, b).id)
+        self.tracks = [t for t in self.tracks if t.id not in gone]
+        return sorted(gone)
+
+    def weights(self, tentative_weight: float) -> np.ndarray:
+        return np.array([1.0 if t.confirmed else tentative_weight for t in self.tracks])
+
+
+def _younger(a: Track, b: Track) -> Track:
+    """The track to drop of two duplicates: the tentative one, else the younger (the later id on a tie)."""
+    if a.confirmed != b.confirmed:
+        return b if a.confirmed else a
+    return b if (b.born, b.id) > (a.born, a.id) else a
