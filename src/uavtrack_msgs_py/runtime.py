@@ -30,7 +30,7 @@ from rclpy.type_support import check_for_type_support
 
 from uavtrack_core.scenario import ScenarioError
 
-from . import qos, topics
+from . import hostcheck, qos, topics
 from .lifecycle import ManagedNode, bring_down, bring_up
 
 #: seconds the nodes of a process that have finished wait, together, for their readers' acknowledgements
@@ -200,6 +200,9 @@ def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor_kind: str 
         wait_for_start_gate()
     except KeyboardInterrupt:            # stopped before it began: nothing to clean up
         return 0
+    if refusal := hostcheck.certificate_refusal():     # another host's TLS certificate
+        print(f"error: {refusal}", file=sys.stderr)
+        return 2
     rclpy.init(args=args if args is not None else sys.argv)
     nodes: list = []
     executor = None

@@ -5,6 +5,7 @@ Fast DDS profile keeps uavtrack's timing."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -190,3 +191,75 @@ def test_the_port_firewall_lets_through_only_the_listed_udp_ports():
                 receiver.kill()
                 receiver.wait()
     assert out.strip() == str({17411: 10, 17412: 0, 17413: 10})
+
+
+LINK_CLIENT = r"""
+import socket, sys, time
+s = socket.create_connection((sys.argv[1], int(sys.argv[2]))); print("connected", flush=True)
+while True:
+    if sys.argv[3] != "silent":
+        s.send(b"x" * 64)
+    time.sleep(0.05)
+"""
+
+
+@needs_netns
+@pytest.mark.skipif(linkfaults.unavailable_reason() is not None, reason=str(linkfaults.unavailable_reason()))
+def test_the_dead_link_watch_sees_the_links_of_processes_on_other_hosts(tmp_path):
+    """secure.watch from outside every host (as the harness's orchestrator is outside its UAVs' hosts): of
+    three UAV processes connected across the bridge to a listener, the one whose link carries nothing is
+    SIGKILLed and recorded, naming the listener; the live one, and the one whose host is cut off (it goes on
+    sending, its data waiting unacknowledged: an outage, not a dead link), are left alone."""
+    import time
+    from types import SimpleNamespace
+
+    from uavtrack_tools.run.faultlog import FaultLog
+    from uavtrack_tools.run.processes import Child, stop_all
+    from uavtrack_tools.secure.profiles import Endpoint
+    from uavtrack_tools.secure.watch import DeadLinkWatch
+
+    port = 24999
+    server_code = ("import socket, time\ns = socket.socket(); s.bind(('0.0.0.0', %d)); s.listen()\n"
+                   "print('listening', flush=True)\nconns = [s.accept()[0] for _ in range(3)]\n"
+                   "while True:\n    for c in conns:\n        c.setblocking(False)\n"
+                   "        try: c.recv(65536)\n        except OSError: pass\n    time.sleep(0.05)\n") % port
+    with netns.VirtualNetwork() as net:
+        server_host = net.add_host("base")
+        for name in ("uav1", "uav2", "uav3"):
+            net.add_host(name)
+        server = subprocess.Popen([*server_host.exec_prefix(), sys.executable, "-c", server_code],
+                                  stdout=subprocess.PIPE, text=True)
+        children = [Child(name, [*net.hosts[name].exec_prefix(), sys.executable, "-c", LINK_CLIENT,
+                                 server_host.address, str(port), mode], tmp_path / f"{name}.log")
+                    for name, mode in (("uav1", "silent"), ("uav2", "live"), ("uav3", "cut"))]
+        plan = SimpleNamespace(endpoints=[Endpoint("base_station", server_host.address, port),
+                                          *(Endpoint(c.name, net.hosts[c.name].address, None) for c in children)])
+        faultlog, lines = FaultLog(3, 1.0), []
+        watch = DeadLinkWatch(plan, faultlog, lines.append, silent_s=1.0, period_s=0.0)
+        try:
+            assert server.stdout.readline().strip() == "listening"
+            for child in children:
+                child.start(dict(os.environ))
+            deadline = time.monotonic() + 20
+            while not all("connected" in c.log_path.read_text() for c in children if c.log_path.exists()) \
+                    or not all(c.log_path.exists() for c in children):
+                assert time.monotonic() < deadline
+                time.sleep(0.05)
+            linkfaults.cut(net, "uav3")
+            deadline = time.monotonic() + 20
+            while children[0].alive() and time.monotonic() < deadline:
+                watch.check(children, 3)
+                time.sleep(0.1)
+            cut_since = time.monotonic()
+            while time.monotonic() - cut_since < 1.5:      # the cut link silent longer than silent_s too
+                watch.check(children, 3)
+                time.sleep(0.1)
+            assert not children[0].alive() and children[1].alive() and children[2].alive()
+            assert faultlog.counts["dead_link"] == 1
+            entry = faultlog.entries[0]
+            assert entry["node"] == "uav1" and "link to base_station silent" in entry["action"], entry
+            assert os.readlink(f"/proc/{children[1].pid}/ns/net") != os.readlink("/proc/self/ns/net")
+        finally:
+            stop_all(children)
+            server.kill()
+            server.wait()

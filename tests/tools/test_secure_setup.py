@@ -136,9 +136,18 @@ def test_uavtrack_keystore_create_writes_what_a_host_needs(tmp_path):
     assert f"FASTRTPS_DEFAULT_PROFILES_FILE={(d / 'transport' / 'sim.xml').resolve()}" in env
     assert "<address>10.0.0.5</address>" in (d / "transport" / "fleet1.xml").read_text()
     assert "<listening_ports>" not in (d / "transport" / "fleet1.xml").read_text()
-    uav_address = subprocess.run([sys.executable, "-m", "uavtrack_tools.cli", "keystore", "create", str(tmp_path / "e"),
-                                  "--address", "uav1=10.0.0.9"], capture_output=True, text=True, timeout=60)
-    assert uav_address.returncode == 2 and "only the processes that listen" in uav_address.stderr
+    # a pinned process's certificate names its address; the tool, not pinned, is looked for at every host
+    from uavtrack_tools.net.secure_hosts import certificate_addresses
+    assert certificate_addresses(ks.cert_path(d / "keystore", "base_station")) == ["10.0.0.5"]
+    assert certificate_addresses(ks.cert_path(d / "keystore", "sim")) == []
+    fleet_peers = (d / "transport" / "fleet1.xml").read_text()
+    tool_port = next(line.split(":")[-1].split()[0] for line in result.stdout.splitlines() if " tool " in line)
+    for address in ("10.0.0.5", "127.0.0.1"):
+        assert f"<address>{address}</address><physical_port>{tool_port}</physical_port>" in fleet_peers
+    for bad, message in (("uav9=10.0.0.9", "no such process"), ("uav1=ten", "not an IPv4 address")):
+        refused = subprocess.run([sys.executable, "-m", "uavtrack_tools.cli", "keystore", "create", str(tmp_path / "e"),
+                                  "--address", bad], capture_output=True, text=True, timeout=60)
+        assert refused.returncode == 2 and message in refused.stderr and not (tmp_path / "e").exists()
     again = subprocess.run([sys.executable, "-m", "uavtrack_tools.cli", "keystore", "create", str(d)],
                            capture_output=True, text=True, timeout=60)
     assert again.returncode == 2 and "not empty" in again.stderr

@@ -3,6 +3,7 @@ secure graph started by hand (or by ``run_system --keystore DIR/keystore``)."""
 
 from __future__ import annotations
 
+import ipaddress
 import os
 import shlex
 from pathlib import Path
@@ -10,7 +11,7 @@ from pathlib import Path
 from uavtrack_tools.argtypes import name_address
 from uavtrack_tools.cli.common import add_verbs
 from uavtrack_tools.ros.layout import process_names
-from uavtrack_tools.secure.plan import LISTENERS, ORCHESTRATOR, TOOL, SecureSetupError, plan_secure_graph
+from uavtrack_tools.secure.plan import ORCHESTRATOR, TOOL, SecureSetupError, plan_secure_graph
 
 GROUP = "keystore"
 HELP = "the secure transport: create"
@@ -30,8 +31,10 @@ def register(group, common) -> None:
     create.add_argument("--uav-processes", type=int, default=None, metavar="K",
                         help="as run_system's: fleet processes fleet1..fleetK when K < N")
     create.add_argument("--address", type=name_address, action="append", default=[], metavar="NAME=ADDRESS",
-                        help="the IPv4 address where the others reach listener NAME (run_system, sim, base_station, tool; "
-                             "repeatable; default --default-address)")
+                        help="the IPv4 address of process NAME's host: a listener (run_system, sim, base_station, "
+                             "tool) is reached there, and NAME's certificate names it (another host refuses it); "
+                             "repeatable. Unpinned processes are at --default-address, but for tool once any "
+                             "process is pinned: it may then run on any host of the plan")
     create.add_argument("--default-address", default="127.0.0.1", metavar="ADDRESS")
     create.set_defaults(handler=_create)
 
@@ -45,14 +48,18 @@ def _create(args, parser) -> int:
     if directory.exists() and any(directory.iterdir()):
         parser.error(f"{directory} exists and is not empty")
     names = [ORCHESTRATOR, *process_names(args.uavs, args.uav_processes), TOOL]
-    listeners = [n for n in names if n in LISTENERS]
-    unknown = sorted(set(dict(args.address)) - set(listeners))
+    addresses = dict(args.address)
+    unknown = sorted(set(addresses) - set(names))
     if unknown:
-        parser.error(f"--address for {unknown}: only the processes that listen ({', '.join(listeners)}) have an "
-                     f"address the others need (the UAV processes connect to them)")
+        parser.error(f"--address for {unknown}: no such process in this graph ({', '.join(names)})")
+    for name, address in addresses.items():
+        try:
+            ipaddress.IPv4Address(address)
+        except ValueError:
+            parser.error(f"--address {name}={address}: not an IPv4 address")
     try:
-        plan = plan_secure_graph(directory, domain_id, names, check_ports=False,
-                                 addresses={n: dict(args.address).get(n, args.default_address) for n in names})
+        plan = plan_secure_graph(directory, domain_id, names, check_ports=False, addresses=addresses,
+                                 default_address=args.default_address)
         plan.write()
     except SecureSetupError as exc:
         parser.error(str(exc))
@@ -63,7 +70,7 @@ def _create(args, parser) -> int:
             "".join(f"export {k}={shlex.quote(v)}\n" for k, v in env.items()))
     print(f"keystore {plan.keystore.resolve()} (CA {plan.keystore.resolve() / 'ca.pem'}), domain {domain_id}")
     for endpoint in plan.endpoints:
-        where = (f"listens on {endpoint.address}:{endpoint.port}" if endpoint.port is not None
+        where = (f"listens on {endpoint.address or 'any host'}:{endpoint.port}" if endpoint.port is not None
                  else "connects to the listeners")
         print(f"  {endpoint.name:<14} {where:<30} source {(directory / 'env' / (endpoint.name + '.env')).resolve()}")
     return 0

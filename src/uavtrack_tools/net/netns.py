@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 CLONE_NEWNET = 0x40000000
 NETNS_DIR = "/run/netns"
+SUBNET = "10.77.0"
 _HOST_NAME = re.compile(r"^[a-z][a-z0-9_]{0,30}$")
 
 
@@ -96,12 +97,17 @@ class Host:
 class VirtualNetwork:
     """Hosts on a private bridge (see the module docstring). Use as a context manager."""
 
-    def __init__(self, stem: str = "uavtrack", subnet: str = "10.77.0", multicast: bool = True):
+    def __init__(self, stem: str = "uavtrack", subnet: str = SUBNET, multicast: bool = True):
         self.stem, self.prefix = stem, f"{stem}-{os.getpid()}"
         self.subnet, self.multicast = subnet, multicast
         self.hub = f"{self.prefix}-hub"
         self.hosts: dict[str, Host] = {}
         self._created: list[str] = []
+
+    @staticmethod
+    def address_at(subnet: str, index: int) -> str:
+        """The address of the host added ``index``-th (0: the first) on ``subnet``."""
+        return f"{subnet}.{index + 1}"
 
     def __enter__(self) -> "VirtualNetwork":
         self.create()
@@ -141,7 +147,7 @@ class VirtualNetwork:
         if index > 253:
             raise ValueError("at most 253 hosts on one /24 subnet")
         netns, port = f"{self.prefix}-{name}", f"h{index}"
-        host = Host(name, netns, f"{self.subnet}.{index}")
+        host = Host(name, netns, self.address_at(self.subnet, index - 1))
         try:
             self._netns_add(netns)
             ip("-n", self.hub, "link", "add", port, "type", "veth", "peer", "name", "eth0", "netns", netns)

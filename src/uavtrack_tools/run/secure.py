@@ -21,9 +21,11 @@ class SecureBranch:
         self.link_watch: DeadLinkWatch | None = None
 
     @classmethod
-    def plan_run(cls, run_dir: Path, domain_id: int, children: list[Child], keystore: Path | None) -> SecureBranch:
-        """The checked plan (SecureSetupError on a bad keystore or a taken port); nothing written yet."""
-        return cls(plan_for_run(run_dir, domain_id, [c.name for c in children], keystore))
+    def plan_run(cls, run_dir: Path, domain_id: int, children: list[Child], keystore: Path | None,
+                 addresses: dict[str, str] | None = None) -> SecureBranch:
+        """The checked plan (SecureSetupError on a bad keystore or a taken port); nothing written yet.
+        ``addresses``: process name -> its host's address, when each is on a host of its own."""
+        return cls(plan_for_run(run_dir, domain_id, [c.name for c in children], keystore, addresses))
 
     def write(self, children: list[Child], env: dict) -> None:
         """Keystore and profiles written; each child's variables and this process's (its recorder and

@@ -86,10 +86,11 @@ class SystemRun:
     """One run of the graph: ``prepare`` -> ``start`` -> ``supervise`` -> ``finish`` -> ``stop`` ->
     ``report``; ``execute`` runs them and maps the outcome to an exit code."""
 
-    def __init__(self, args, launcher=None):
+    def __init__(self, args, launcher=None, addresses: dict[str, str] | None = None):
         """``launcher``: child -> argv prefix that starts it (for example inside a network namespace:
-        ``net.multihost``); None starts each node directly."""
-        self.args, self.launcher = args, launcher
+        ``net.multihost``); None starts each node directly. ``addresses``: each process's host address
+        (``run_system`` for this one) when each is on a host of its own: the secure port plan's."""
+        self.args, self.launcher, self.addresses = args, launcher, addresses
         self.t_start = time.monotonic()
         # seconds since the command started (and when that was, Unix time, to line up with the nodes' logs)
         self.timings: dict[str, float] = {"started_s": 0.0, "started_unix_s": time.time()}
@@ -157,7 +158,7 @@ class SystemRun:
         secure = None
         if self.args.secure:
             from uavtrack_tools.run.secure import SecureBranch
-            secure = SecureBranch.plan_run(run_dir, claim.domain_id, children, self.args.keystore)
+            secure = SecureBranch.plan_run(run_dir, claim.domain_id, children, self.args.keystore, self.addresses)
         return RunPlan(scenario, run_dir, claim, children, armed, secure, run_dir / "params.yaml", {})
 
     def write_plan(self) -> None:

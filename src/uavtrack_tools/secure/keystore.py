@@ -8,7 +8,9 @@ Layout of a keystore directory::
 The CA's private key is never written: it signs the certificates and is dropped, so nobody can
 issue another certificate for this keystore (a new process needs a new keystore). Keys are
 ECDSA P-256, certificates valid for ``VALID_DAYS``; the certificate's common name is the
-process name (``sim``, ``base_station``, ``uav1``, ``fleet1``, ``run_system``...).
+process name (``sim``, ``base_station``, ``uav1``, ``fleet1``, ``run_system``...), and a process pinned
+to a host address has it as the certificate's IP subject alternative name (its host refuses another
+host's certificate before it starts: ``uavtrack_msgs_py.hostcheck``).
 
 ``check_keystore`` refuses, naming the file: a missing or unparsable file, a private key
 readable by anyone but its owner, a key that is not the certificate's, a certificate not
@@ -58,9 +60,11 @@ def _write_private(path: Path, data: bytes) -> None:
     os.chmod(path, KEY_MODE)
 
 
-def create_keystore(directory: Path, names, ca_name: str = "uavtrack CA") -> Path:
+def create_keystore(directory: Path, names, ca_name: str = "uavtrack CA", addresses: dict | None = None) -> Path:
     """A new CA and one key and certificate per name in ``directory`` (created, must not hold a
-    ``ca.pem`` yet). Returns the directory."""
+    ``ca.pem`` yet); ``addresses``: name -> the IPv4 address its certificate names. Returns the directory."""
+    import ipaddress
+
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes, serialization
     from cryptography.hazmat.primitives.asymmetric import ec
@@ -85,15 +89,19 @@ def create_keystore(directory: Path, names, ca_name: str = "uavtrack CA") -> Pat
                                             encipher_only=False, decipher_only=False), critical=True)
                .sign(ca_key, hashes.SHA256()))
     pem = serialization.Encoding.PEM
+    addresses = addresses or {}
     for name in names:
         key = ec.generate_private_key(ec.SECP256R1())
-        cert = (x509.CertificateBuilder().subject_name(_name(name)).issuer_name(ca_cert.subject)
-                .public_key(key.public_key()).serial_number(x509.random_serial_number())
-                .not_valid_before(start).not_valid_after(end)
-                .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
-                .add_extension(x509.ExtendedKeyUsage([x509.oid.ExtendedKeyUsageOID.SERVER_AUTH,
-                                                      x509.oid.ExtendedKeyUsageOID.CLIENT_AUTH]), critical=False)
-                .sign(ca_key, hashes.SHA256()))
+        builder = (x509.CertificateBuilder().subject_name(_name(name)).issuer_name(ca_cert.subject)
+                   .public_key(key.public_key()).serial_number(x509.random_serial_number())
+                   .not_valid_before(start).not_valid_after(end)
+                   .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+                   .add_extension(x509.ExtendedKeyUsage([x509.oid.ExtendedKeyUsageOID.SERVER_AUTH,
+                                                         x509.oid.ExtendedKeyUsageOID.CLIENT_AUTH]), critical=False))
+        if name in addresses:
+            builder = builder.add_extension(x509.SubjectAlternativeName(
+                [x509.IPAddress(ipaddress.IPv4Address(addresses[name]))]), critical=False)
+        cert = builder.sign(ca_key, hashes.SHA256())
         _write_private(key_path(directory, name), key.private_bytes(
             pem, serialization.PrivateFormat.PKCS8, serialization.NoEncryption()))
         cert_path(directory, name).write_bytes(cert.public_bytes(pem))

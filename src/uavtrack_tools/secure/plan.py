@@ -43,17 +43,36 @@ def port_of(domain_id: int, index: int) -> int:
 def endpoints(domain_id: int, names: list[str], addresses: dict[str, str] | None = None,
               default_address: str = "127.0.0.1") -> list[Endpoint]:
     """The listeners among ``names`` first (in ``LISTENERS`` order, each with its port), then the
-    connectors (port None) in the order given."""
+    connectors (port None) in the order given. A process named in ``addresses`` is pinned to its
+    address; the others are at ``default_address``, but for ``tool`` once any process is pinned: its
+    address is then None, any host of the plan (``peers_of`` looks for it at each)."""
     addresses = addresses or {}
+
+    def endpoint(name: str, port: int | None) -> Endpoint:
+        if name in addresses:
+            return Endpoint(name, addresses[name], port, pinned=True)
+        return Endpoint(name, None if name == TOOL and addresses else default_address, port)
+
     listeners = [n for n in LISTENERS if n in names]
-    eps = [Endpoint(n, addresses.get(n, default_address), port_of(domain_id, i)) for i, n in enumerate(listeners)]
-    return eps + [Endpoint(n, addresses.get(n, default_address), None) for n in names if n not in listeners]
+    eps = [endpoint(n, port_of(domain_id, i)) for i, n in enumerate(listeners)]
+    return eps + [endpoint(n, None) for n in names if n not in listeners]
 
 
 def peers_of(plan_endpoints: list[Endpoint], own: Endpoint) -> list[Endpoint]:
-    """Whom ``own`` connects to: the listeners before it (a listener), every listener (a connector)."""
+    """Whom ``own`` connects to: the listeners before it (a listener), every listener (a connector);
+    a listener on any host (address None) at every address of the plan."""
     listeners = [e for e in plan_endpoints if e.port is not None]
-    return listeners[:listeners.index(own)] if own.port is not None else listeners
+    chosen = listeners[:listeners.index(own)] if own.port is not None else listeners
+    hosts = list(dict.fromkeys(e.address for e in plan_endpoints if e.address is not None))
+    return [p for e in chosen for p in ([e] if e.address is not None else
+                                        [Endpoint(e.name, address, e.port) for address in hosts])]
+
+
+def sources_of(plan_endpoints: list[Endpoint], listener: Endpoint) -> list[str]:
+    """The addresses that connect to ``listener``'s port: those of the processes whose peers it is
+    (what a firewall in front of it lets in)."""
+    return sorted({e.address for e in plan_endpoints if e is not listener and e.address is not None
+                   and any(p.name == listener.name for p in peers_of(plan_endpoints, e))})
 
 
 def start_stages(plan_endpoints: list[Endpoint]) -> list[list[str]]:
@@ -76,6 +95,7 @@ def start_stages(plan_endpoints: list[Endpoint]) -> list[list[str]]:
 
 
 def check_port_free(endpoint: Endpoint) -> None:
+    """SecureSetupError unless this host can listen on the endpoint's address and port."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
@@ -111,13 +131,15 @@ class SecurePlan:
     def write(self) -> "SecurePlan":
         """Create the keystore (unless given), then each process's profile and the OpenSSL config."""
         if self.created_keystore:
-            ks.create_keystore(self.keystore, self.names)
+            ks.create_keystore(self.keystore, self.names,
+                               addresses={e.name: e.address for e in self.endpoints if e.pinned})
         self.directory.mkdir(parents=True, exist_ok=True)
         keystore = self.keystore.resolve()
         for own in self.endpoints:
             tls = tls_block(ks.key_path(keystore, own.name), ks.cert_path(keystore, own.name), keystore / ks.CA_FILE)
             path = self.profile_path(own.name)
-            path.write_text(profile_xml(own, peers_of(self.endpoints, own), tls))
+            interface = own.address if own.pinned and not own.address.startswith("127.") else None
+            path.write_text(profile_xml(own, peers_of(self.endpoints, own), tls, interface))
             self.written.append(path)
         (self.directory / OPENSSL_FILE).write_text(openssl_config_text())
         return self
@@ -128,14 +150,17 @@ class SecurePlan:
     def summary(self) -> dict:
         return {"transport": "TCPv4+TLS", "keystore": str(self.keystore), "profiles": str(self.directory),
                 "ports": {e.name: e.port for e in self.endpoints if e.port is not None},
+                "addresses": {e.name: e.address for e in self.endpoints},
                 "connect_only": [e.name for e in self.endpoints if e.port is None]}
 
 
 def plan_secure_graph(directory: Path, domain_id: int, names: list[str], keystore: Path | None = None,
-                      addresses: dict[str, str] | None = None, check_ports: bool = True) -> SecurePlan:
+                      addresses: dict[str, str] | None = None, check_ports: bool = True,
+                      default_address: str = "127.0.0.1") -> SecurePlan:
     """A checked plan (nothing written yet): ``keystore`` None makes a new one in ``directory/keystore``
-    at ``write``; a given one must hold a usable certificate for every name. SecureSetupError otherwise."""
-    eps = endpoints(domain_id, names, addresses)
+    at ``write``; a given one must hold a usable certificate for every name. ``addresses``: the
+    processes pinned to a host (``endpoints``). SecureSetupError otherwise."""
+    eps = endpoints(domain_id, names, addresses, default_address)
     if keystore is not None:
         try:
             ks.check_keystore(keystore, names)
@@ -143,13 +168,17 @@ def plan_secure_graph(directory: Path, domain_id: int, names: list[str], keystor
             raise SecureSetupError(f"--keystore: {exc}") from exc
     if check_ports:
         for e in eps:
-            if e.port is not None:
+            if e.port is not None and e.address is not None:
                 check_port_free(e)
     directory = Path(directory)
     return SecurePlan(keystore=Path(keystore) if keystore is not None else directory / "keystore",
                       directory=directory / "transport", endpoints=eps, created_keystore=keystore is None)
 
 
-def plan_for_run(run_dir: Path, domain_id: int, child_names: list[str], keystore: Path | None) -> SecurePlan:
-    """run_system's plan: its own participant first, then the children in start order."""
-    return plan_secure_graph(Path(run_dir) / "secure", domain_id, [ORCHESTRATOR, *child_names], keystore)
+def plan_for_run(run_dir: Path, domain_id: int, child_names: list[str], keystore: Path | None,
+                 addresses: dict[str, str] | None = None) -> SecurePlan:
+    """run_system's plan: its own participant first, then the children in start order. With
+    ``addresses`` (every process on a host of its own: ``net.multihost``) the ports are not checked
+    here: they are on the other hosts, each a new network namespace."""
+    return plan_secure_graph(Path(run_dir) / "secure", domain_id, [ORCHESTRATOR, *child_names], keystore,
+                             addresses, check_ports=not addresses)

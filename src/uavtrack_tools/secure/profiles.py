@@ -31,11 +31,13 @@ NAMESPACE = "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"
 @dataclass(frozen=True)
 class Endpoint:
     """One process of the plan: its name (its certificate's), host address and listening port (None:
-    it listens nowhere and only connects)."""
+    it listens nowhere and only connects). ``pinned``: the address was given for this process (its
+    certificate then names it, and a host other than that address refuses the certificate)."""
 
     name: str
     address: str
     port: int | None
+    pinned: bool = False
 
 
 def tcp_locator(endpoint: Endpoint) -> str:
@@ -63,7 +65,7 @@ def tls_block(key_file: Path | None, cert_file: Path | None, ca_file: Path | Non
     return "<tls>" + "".join(parts) + "</tls>"
 
 
-def profile_xml(own: Endpoint | None, peers: list[Endpoint], tls: str | None) -> str:
+def profile_xml(own: Endpoint | None, peers: list[Endpoint], tls: str | None, interface: str | None = None) -> str:
     """A participant profile (the default one) on TCPv4 only: listening on ``own.port`` (no listener
     when ``own`` or its port is None), connecting to ``peers``, over TLS when ``tls`` is a ``tls_block`` (plain
     TCP when None: only the tests' rogues use that). Heartbeat timing as uavtrack's default profile
@@ -73,6 +75,8 @@ def profile_xml(own: Endpoint | None, peers: list[Endpoint], tls: str | None) ->
     listen = f"<listening_ports><port>{own.port}</port></listening_ports>" if own and own.port is not None else ""
     # an empty <initialPeersList/> is an XML error, and on any XML error Fast DDS silently falls back to
     # its default transports (UDP and shared memory): the element is left out when there are no peers
+    whitelist = (f"\n      <interfaceWhiteList><address>{escape(interface)}</address></interfaceWhiteList>"
+                 if interface else "")
     peers_xml = (f"<initialPeersList>{''.join(tcp_locator(p) for p in peers)}</initialPeersList>"
                  if peers else "")
     return f"""<?xml version="1.0" encoding="UTF-8" ?>
@@ -82,7 +86,7 @@ def profile_xml(own: Endpoint | None, peers: list[Endpoint], tls: str | None) ->
     <transport_descriptor>
       <transport_id>{TRANSPORT_ID}</transport_id>
       <type>TCPv4</type>
-      {listen}
+      {listen}{whitelist}
       <enable_tcp_nodelay>true</enable_tcp_nodelay>
       {tls or ""}
     </transport_descriptor>
