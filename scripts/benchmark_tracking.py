@@ -2,19 +2,21 @@
 """Monte-Carlo comparison of the heading controllers on the paper scenario.
 
     benchmark_tracking.py --seeds N --steps T --json OUT [--workers W] [--chunk C] [--plots DIR] [--shadow-seeds S]
-                            [--quiet]
+                            [--study-dir DIR] [--quiet]
 
-The runs are ``montecarlo.simulate_together`` tasks of a group of controllers and C seeds each
-(the seeds of every controller of the group flown in lockstep, the filter, flight and controller
-search stacked), spread over W worker processes (default: every core). A group is the built-in
-controllers that share a search (osa with osa-global, mem with mem-global: one stacked gradient
-search for both), the built-in none joining the last; any other controller flies alone. The
+A thin caller of the study engine (``uavtrack_tools.study``, docs/study.md): the controllers over seeds
+0..N-1 are one study of one grid point, flown on a Dask LocalCluster of W worker processes (default:
+every core) in tasks of a group of controllers and C seeds each (``study.tasks``: the seeds of every
+controller of the group flown in lockstep, the filter, flight and controller search stacked). A group
+is the built-in controllers that share a search (osa with osa-global, mem with mem-global: one stacked
+gradient search for both), the built-in none joining the last; any other controller flies alone. The
 default C splits each group's seeds into enough chunks for W tasks at least (a larger stack costs
-less per seed, an idle worker costs more). Each seed's numbers equal ``simulate`` of that seed bit
-for bit, so they do not depend on W, C or the groups. While the tasks run, stderr shows the
-(controller, seed) runs done (``uavtrack_core.progress``: a bar on a terminal, else a line per 10%;
-``--quiet``: nothing). ``controller_steps_per_s`` is (controllers x
-seeds x steps) / wall time, to compare machines; ``cpu_s`` the tasks' CPU time, which a shared
+less per seed, an idle worker costs more; at most ``study.tasks.MAX_AUTO_CHUNK``). Each seed's numbers
+equal ``simulate`` of that seed bit for bit, so they do not depend on W, C or the groups. The study's
+directory is a temporary one unless ``--study-dir`` keeps it (``uavtrack study report DIR`` then
+reports on it). While the tasks run, stderr shows the study's progress (a bar on a terminal, else a
+line per 10%; ``--quiet``: nothing). ``controller_steps_per_s`` is (controllers x
+seeds x steps) / wall time (the cluster's start included), to compare machines; ``cpu_s`` the tasks' CPU time, which a shared
 machine's load does not inflate as much as the wall time, and ``cpu_s_per_group`` (with
 ``cpu_s_per_controller``: the figure of the group each controller flew in) its split. Per controller: ``rmse_mean`` (time average over k = 1..T of the RMSE over seeds),
 ``nees_mean``, ``pcrlb_mean`` (time average of ``sqrt(mean over seeds of tr([J_k^-1]_pos))``),
@@ -32,12 +34,9 @@ excess ``J_grad - J_glob`` in ``-log det S`` [nats] for mem.
 from __future__ import annotations
 
 import argparse
-import ctypes
-import math
 import os
 import sys
-import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -45,77 +44,16 @@ import numpy as np
 from uavtrack_core import metrics
 from uavtrack_core.controller_registry import PAPER_CONTROLLERS
 from uavtrack_core.files import write_json_atomic as _write_json
-from uavtrack_core.montecarlo import simulate_together
-from uavtrack_core.progress import Progress
 from uavtrack_core.scenario import load_scenario
+from uavtrack_tools.study import store
+from uavtrack_tools.study.engine import run_study
+from uavtrack_tools.study.errors import StudyError
+from uavtrack_tools.study.spec import spec_from_document
+from uavtrack_tools.study.summary import cell_runs
+from uavtrack_tools.study.tasks import task_groups
 
 CONTROLLERS = PAPER_CONTROLLERS
 SHADOWS = {"osa": "osa-global", "mem": "mem-global"}
-COST_ORDER = {"osa-rh": -1, "osa-global": 0, "mem-global": 1, "osa": 2, "mem": 3, "none": 4}
-
-_SCENARIO = None
-
-
-def _hold_freed_memory():
-    """Keep freed heap memory in the process (glibc's ``mallopt``; elsewhere nothing): by default a freed
-    block above 128 KB, or a free heap top above twice that, goes back to the kernel, and the search's
-    numpy temporaries of a few hundred KB then page-fault in again at every call (335 000 faults in
-    300 steps of none+osa+osa-global, a third of its CPU on a VM)."""
-    try:
-        libc = ctypes.CDLL(None)
-        libc.mallopt(-1, 1 << 30)     # M_TRIM_THRESHOLD: no trimming below 1 GB of free top
-        libc.mallopt(-3, 32 << 20)    # M_MMAP_THRESHOLD: heap, not mmap, up to 32 MB (glibc's maximum)
-    except (OSError, AttributeError):
-        pass
-
-
-def _init(scenario_path):
-    global _SCENARIO
-    _hold_freed_memory()
-    _SCENARIO = load_scenario(scenario_path)
-
-
-def _task(args):
-    """A group of controllers over a chunk of seeds: [(controller, seed, RunMetrics, (cost, shadow cost) or None)]."""
-    group, seeds, steps, shadows, shadow_seeds = args
-    started = time.process_time()
-    out = []
-    for controller, runs in zip(group, simulate_together(_SCENARIO, group, seeds, steps=steps, shadows=shadows,
-                                                         shadow_seeds=shadow_seeds)):
-        shadowed = controller in shadows
-        for i, run_metrics in enumerate(runs.run_metrics(_SCENARIO)):
-            pair = (runs.cost[i, 1:].copy(), runs.shadow_cost[i, 1:].copy()) if shadowed and seeds[i] in shadow_seeds else None
-            out.append((controller, seeds[i], run_metrics, pair))
-    return out, time.process_time() - started
-
-
-def task_groups(controllers) -> list:
-    """The controllers flown in one stack: the paper's (``controller_registry.PAPER_CONTROLLERS``) that
-    share an objective (their search is one, ``controllers.choose_blocks``), in the order given, with
-    none (no search) in the last of them (of the paper's, mem+mem-global is the cheaper: no B^-1 on
-    the grid); every other controller (osa-rh, a user's) alone."""
-    groups: dict = {}
-    for name in controllers:
-        builtin = name in PAPER_CONTROLLERS and name != "none"
-        groups.setdefault(name.split("-")[0] if builtin else ("alone", name), []).append(name)
-    out = list(groups.values())
-    if "none" in controllers:
-        searched = [g for g in out if g[0] in PAPER_CONTROLLERS and g != ["none"]]
-        if searched:
-            out.remove(["none"])
-            searched[-1].insert(0, "none")
-    return out
-
-
-def _finite(value):
-    """NaN/inf become null (strict JSON)."""
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def cost_gap(pairs, relative: bool) -> dict:
@@ -139,37 +77,32 @@ def cost_gap(pairs, relative: bool) -> dict:
     }
 
 
-def run_tasks(tasks, groups, scenario_path, workers: int, progress: Progress):
-    """Fly ``tasks`` (``_task``'s arguments), in ``workers`` processes if more than one, and count the
-    (controller, seed) runs done on ``progress`` as each task completes. Returns each controller's
-    RunMetrics, each shadowed controller's (cost, shadow cost) pairs in seed order, and the tasks' CPU
-    seconds per group. Completion order does not matter: the runs are sorted by seed where they are used."""
-    results = {c: [] for c in CONTROLLERS}
+def study_spec(args, controllers, shadow_seeds: int):
+    """The benchmark as a study: one grid point, ``controllers`` on seeds 0..N-1, the shadows on the first seeds."""
+    shadows = {c: SHADOWS[c] for c in controllers if c in SHADOWS} if shadow_seeds else {}
+    document = {"controllers": list(controllers), "seeds": args.seeds, "steps": args.steps,
+                "chunk": args.chunk or "auto", "shadows": shadows, "shadow_seeds": shadow_seeds}
+    if args.scenario is not None:
+        document["scenario"] = str(args.scenario.resolve())
+    return spec_from_document(document)
+
+
+def read_study(directory: Path, controllers, groups):
+    """From the study's results: each controller's RunMetrics in seed order, each shadowed controller's
+    (cost, shadow cost) pairs in seed order, and the tasks' CPU seconds per group."""
+    table = store.read_results(directory, 0)
+    results = {c: cell_runs(table, c) for c in controllers}
     shadow_pairs = {c: [] for c in SHADOWS}
+    if "cost" in table.column_names:
+        names = table.column("controller").to_pylist()
+        valid = table.column("cost").is_valid().to_pylist()
+        cost, shadow = store.curves(table, "cost"), store.curves(table, "shadow_cost")
+        for i, (name, ok) in enumerate(zip(names, valid)):       # rows in (controller, seed) order
+            if ok and name in shadow_pairs:
+                shadow_pairs[name].append((cost[i].copy(), shadow[i].copy()))
     cpu = {"+".join(g): 0.0 for g in groups}
-    group_of = {c: "+".join(g) for g in groups for c in g}
-    if workers == 1:
-        _init(scenario_path)
-        outputs = map(_task, tasks)
-        pool = None
-    else:
-        pool = ProcessPoolExecutor(max_workers=workers, initializer=_init, initargs=(scenario_path,))
-        outputs = (future.result() for future in as_completed([pool.submit(_task, task) for task in tasks]))
-    done = 0
-    progress.update(done)
-    try:
-        for chunk, seconds in outputs:
-            cpu[group_of[chunk[0][0]]] += seconds
-            for controller, seed, run_metrics, pair in chunk:
-                results[controller].append(run_metrics)
-                if pair is not None:
-                    shadow_pairs[controller].append((seed, pair))
-            done += len(chunk)
-            progress.update(done)
-    finally:
-        if pool is not None:
-            pool.shutdown()
-    shadow_pairs = {c: [pair for _, pair in sorted(pairs, key=lambda sp: sp[0])] for c, pairs in shadow_pairs.items()}
+    for task in store.task_metadata(directory):
+        cpu[task["controllers"]] += task["cpu_s"]
     return results, shadow_pairs, cpu
 
 
@@ -190,6 +123,8 @@ def main(argv=None) -> int:
                         help="seeds whose osa/mem runs also evaluate the global controller (cost gap)")
     parser.add_argument("--scenario", type=Path, default=None, help="params file (default: the paper scenario)")
     parser.add_argument("--plots", type=Path, default=None, help="write the Monte-Carlo RMSE plot here")
+    parser.add_argument("--study-dir", type=Path, default=None,
+                        help="keep the study directory here (default: a temporary one, removed)")
     parser.add_argument("--quiet", action="store_true",
                         help="no progress on stderr (a bar on a terminal, else a line per 10%% of the runs)")
     args = parser.parse_args(argv)
@@ -199,30 +134,22 @@ def main(argv=None) -> int:
     scenario = load_scenario(args.scenario)
     global CONTROLLERS
     CONTROLLERS = tuple(args.controllers)
-    shadow_seeds = min(args.shadow_seeds, args.seeds)
-    shadowed = tuple(range(shadow_seeds))
     groups = task_groups(CONTROLLERS)
-    if args.chunk is None:
-        args.chunk = math.ceil(args.seeds / math.ceil(args.workers / len(groups)))
-    tasks = []
-    for group in groups:
-        for first in range(0, args.seeds, args.chunk):
-            seeds = list(range(first, min(args.seeds, first + args.chunk)))
-            shadows = {c: SHADOWS[c] for c in group if c in SHADOWS} if any(s in shadowed for s in seeds) else {}
-            tasks.append((tuple(group), seeds, args.steps, shadows, shadowed if shadows else ()))
-    # longest first, for load balance
-    tasks.sort(key=lambda t: (not t[3], min(COST_ORDER.get(c, -1) for c in t[0]), -len(t[0]), t[1][0]))
-
-    started = time.perf_counter()
-    with Progress(sum(len(t[0]) * len(t[1]) for t in tasks), "runs", enabled=not args.quiet) as progress:
-        results, shadow_pairs, cpu = run_tasks(tasks, groups, args.scenario, args.workers, progress)
-    wall = time.perf_counter() - started
+    with tempfile.TemporaryDirectory(prefix="benchmark_tracking-") as scratch:
+        directory = args.study_dir or Path(scratch) / "study"
+        try:
+            study = run_study(study_spec(args, CONTROLLERS, min(args.shadow_seeds, args.seeds)), directory,
+                              workers=args.workers, progress=not args.quiet)
+        except StudyError as exc:
+            parser.error(str(exc))
+        results, shadow_pairs, cpu = read_study(directory, CONTROLLERS, groups)
+        args.chunk = store.read_study(directory)["chunk"]
+    wall = study["wall_s"]
     group_of = {c: "+".join(g) for g in groups for c in g}
 
     summaries = {}
     for controller in CONTROLLERS:
-        runs = sorted(results[controller], key=lambda m: m.seed)
-        summaries[controller] = metrics.summarize_runs(runs, scenario)
+        summaries[controller] = metrics.summarize_runs(results[controller], scenario)
     keys = ("rmse_mean", "nees_mean", "pcrlb_mean", "diverged_fraction", "final100_rmse",
             "step_ms_median", "step_ms_p99", "rmse_over_pcrlb", "final_error_median")
     document = {
@@ -240,8 +167,7 @@ def main(argv=None) -> int:
         "cpu_s_per_controller": {c: round(cpu[group_of[c]], 3) for c in CONTROLLERS},
         "controllers": {c: {k: summaries[c][k] for k in keys} for c in CONTROLLERS},
         # sqrt(mean over k = 1..T of ||e_k||^2) of each seed, seeds 0..N-1: for paired comparisons
-        "per_seed_rmse": {c: [float(np.sqrt(np.mean(m.squared_error[1:])))
-                              for m in sorted(results[c], key=lambda m: m.seed)] for c in CONTROLLERS},
+        "per_seed_rmse": {c: [float(np.sqrt(np.mean(m.squared_error[1:]))) for m in results[c]] for c in CONTROLLERS},
     }
     paper = set(PAPER_CONTROLLERS) <= set(CONTROLLERS)
     if paper:

@@ -1,9 +1,9 @@
 """The ``uavtrack`` command line, modelled on ros2cli: one module per verb family.
 
 Room: ``common`` (the shared options and the session handler) and one module per family
-(``topic``, ``node``, ``param``, ``lifecycle``, ``bag``, ``keystore``, ``live``), each with ``GROUP``, ``HELP`` and
+(``topic``, ``node``, ``param``, ``lifecycle``, ``bag``, ``keystore``, ``live``, ``study``), each with ``GROUP``, ``HELP`` and
 ``register(group_parser, common)``; the verbs' code lives in the rooms below (``introspection``,
-``bag``, ``secure``, ``live``, ``run``). The top layer: it may import any room of ``uavtrack_tools``.
+``bag``, ``secure``, ``live``, ``run``, ``study``). The top layer: it may import any room of ``uavtrack_tools``.
 
 Exit status: 0 success, 1 runtime failure (topic not found, timeout...), 2 usage or bad input
 (argparse's convention). Every command takes ``--domain-id N``; rclpy is imported only by the
@@ -16,11 +16,11 @@ import argparse
 import os
 import sys
 
-from uavtrack_tools.cli import bag, keystore, lifecycle, live, node, param, topic
+from uavtrack_tools.cli import bag, keystore, lifecycle, live, node, param, study, topic
 from uavtrack_tools.cli.common import common_options
 
 #: the verb families, in ``--help`` order
-FAMILIES = (topic, node, param, lifecycle, bag, keystore, live)
+FAMILIES = (topic, node, param, lifecycle, bag, keystore, live, study)
 
 
 def build_parser() -> argparse.ArgumentParser:

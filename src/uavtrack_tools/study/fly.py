@@ -1,0 +1,86 @@
+"""The pure per-task function a worker runs: ``fly_task(task)`` flies a chunk of seeds of a group of cells.
+
+ROS-free and file-free (the task carries its scenario's parameters; the result travels back to the client,
+which writes it), so any worker process of the project's environment can import and run it. Per row
+(controller, seed), from ``SeedRuns.run_metrics`` (steps 0..T, step 0 the initial estimate):
+
+* ``rmse = sqrt(mean_{k=1..T} ||e_k[:2]||^2)``, ``final_error = ||e_T[:2]||``, ``nees_mean = mean_{k=1..T} NEES_k``,
+  ``pcrlb_mean = mean_{k=1..T} sqrt(tr([J_k^-1]_pos))``, ``diverged`` (final error above the threshold);
+* the per-step arrays ``squared_error`` (``||e_k[:2]||^2``), ``nees``, ``pcrlb`` (``tr([J_k^-1]_pos)``), each
+  (T+1,), exactly as ``metrics.run_metrics`` of ``simulate`` of that seed, and ``step_ms`` (the base's compute
+  per step, a measurement: float32);
+* with shadows: ``cost`` and ``shadow_cost`` (T,) of the shadowed rows (None elsewhere).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import time
+
+import numpy as np
+
+from uavtrack_core.montecarlo import simulate_together
+from uavtrack_core.scenario import scenario_from_parameters
+
+_SCENARIOS: dict = {}
+_MEMORY_HELD = False
+
+
+def hold_freed_memory() -> None:
+    """Keep freed heap memory in the process (glibc's ``mallopt``; elsewhere nothing): by default a freed
+    block above 128 KB, or a free heap top above twice that, goes back to the kernel, and the search's
+    numpy temporaries of a few hundred KB then page-fault in again at every call (335 000 faults in
+    300 steps of none+osa+osa-global, a third of its CPU on a VM). Dask's workers start with a low
+    ``MALLOC_TRIM_THRESHOLD_``; this overrides it for the process."""
+    global _MEMORY_HELD
+    if _MEMORY_HELD:
+        return
+    _MEMORY_HELD = True
+    try:
+        libc = ctypes.CDLL(None)
+        libc.mallopt(-1, 1 << 30)     # M_TRIM_THRESHOLD: no trimming below 1 GB of free top
+        libc.mallopt(-3, 32 << 20)    # M_MMAP_THRESHOLD: heap, not mmap, up to 32 MB (glibc's maximum)
+    except (OSError, AttributeError):
+        pass
+
+
+def _scenario(parameters: dict):
+    """The scenario of a point, built once per process (the draws cache of ``montecarlo`` keys on it)."""
+    key = repr(sorted(parameters.items()))
+    found = _SCENARIOS.get(key)
+    if found is None:
+        if len(_SCENARIOS) > 64:
+            _SCENARIOS.clear()
+        found = _SCENARIOS[key] = scenario_from_parameters(parameters)
+    return found
+
+
+def fly_task(task) -> dict:
+    """Fly ``task`` (a ``tasks.Task``): ``{"key", "cpu_s", "wall_s", "columns"}``, the columns one entry per
+    (controller, seed) row, controller-major in the task's order."""
+    hold_freed_memory()
+    started, cpu = time.perf_counter(), time.process_time()
+    scenario = _scenario(task.parameters)
+    shadowed = set(task.shadow_seeds)
+    runs = simulate_together(scenario, list(task.controllers), list(task.seeds), steps=task.steps,
+                             shadows=task.shadows or None, shadow_seeds=task.shadow_seeds)
+    rows = {name: [] for name in ("controller", "seed", "rmse", "final_error", "nees_mean", "pcrlb_mean", "diverged",
+                                  "squared_error", "nees", "pcrlb", "step_ms", "cost", "shadow_cost")}
+    for name, seed_runs in zip(task.controllers, runs):
+        for i, m in enumerate(seed_runs.run_metrics(scenario)):
+            rows["controller"].append(name)
+            rows["seed"].append(m.seed)
+            rows["rmse"].append(float(np.sqrt(np.mean(m.squared_error[1:]))))
+            rows["final_error"].append(m.final_error)
+            rows["nees_mean"].append(float(np.nanmean(m.nees[1:])))
+            rows["pcrlb_mean"].append(float(np.mean(np.sqrt(m.pcrlb[1:]))))
+            rows["diverged"].append(m.diverged)
+            rows["squared_error"].append(m.squared_error)
+            rows["nees"].append(m.nees)
+            rows["pcrlb"].append(m.pcrlb)
+            rows["step_ms"].append((1e3 * m.step_seconds).astype(np.float32))
+            shadow = name in task.shadows and m.seed in shadowed
+            rows["cost"].append(seed_runs.cost[i, 1:].copy() if shadow else None)
+            rows["shadow_cost"].append(seed_runs.shadow_cost[i, 1:].copy() if shadow else None)
+    return {"key": task.key, "cpu_s": time.process_time() - cpu, "wall_s": time.perf_counter() - started,
+            "columns": rows}
