@@ -183,7 +183,7 @@ class Targets:
     confirm_hits: int = 3
     confirm_window: int = 5
     delete_misses: int = 10
-    birth_uavs: int = 3
+    birth_uavs: int = 4
     tentative_weight: float = 0.25
     ospa_cutoff: float = 100.0
     ospa_order: float = 2.0

@@ -41,7 +41,7 @@
       confirm_hits: 3            # a tentative track is confirmed after 3 steps with echoes ...
       confirm_window: 5          # ... of its last 5 (M of N)
       delete_misses: 10          # deleted after 10 steps in a row without an echo
-      birth_uavs: 3              # echoes: UAVs whose echoes must agree to start a track (at most N)
+      birth_uavs: 4              # echoes: UAVs whose echoes must agree to start a track (at most N; 3 lets dense clutter start 60 false tracks a run)
       tentative_weight: 0.25     # a tentative track's weight in the team controller's objective
     gradient:                    # the paper's projected first-order search (choices)
       max_iterations: 20

@@ -8,7 +8,8 @@ if ``0 < r <= min(tau_a, tau_b)``). The Dopplers are linear in the velocity: ``g
 linearised ``J^-1 R J^-T`` of the four equations. It is kept if the echoes of at least ``birth_uavs - 2``
 other UAVs fall in its chi-square gate; the kept candidates take their echoes greedily, lowest total NIS
 first (an echo starts one track at most), and each becomes a tentative track updated with its echoes.
-The anchor pair of UAVs changes from step to step (every pair in turn).
+The anchor pair of UAVs changes from step to step (every pair in turn); only the echo pairs whose delays
+differ by at most the pair's baseline are solved (the triangle inequality).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import itertools
 import numpy as np
 
 from .. import bistatic, ekf
-from .association import nis_and_logdet, predict_measurements
+from .association import predict_measurements
 
 #: tracks born per step at most (the best candidates)
 MAX_BIRTHS = 8
@@ -31,8 +32,7 @@ def pair_candidates(za: np.ndarray, zb: np.ndarray, pa, pb, ua, ub, max_speed: f
     g = np.array([pa, pb])
     if abs(np.linalg.det(g)) < 1e-6:
         return np.zeros((0, 4)), np.zeros((0, 2), dtype=int)
-    ia, ib = np.meshgrid(np.arange(len(za)), np.arange(len(zb)), indexing="ij")
-    ia, ib = ia.ravel(), ib.ravel()
+    ia, ib = _delay_pairs(za[:, 0], zb[:, 0], float(np.linalg.norm(pa - pb)))
     ta, tb = za[ia, 0], zb[ib, 0]
     inv = np.linalg.inv(g)
     const = np.stack([(pa @ pa - ta * ta) / 2.0, (pb @ pb - tb * tb) / 2.0], axis=-1) @ inv.T     # (P, 2)
@@ -53,6 +53,19 @@ def pair_candidates(za: np.ndarray, zb: np.ndarray, pa, pb, ua, ub, max_speed: f
             out.append(np.hstack([p, v])[fast])
             pairs.append(np.stack([ia[ok], ib[ok]], axis=-1)[fast])
     return np.vstack(out), np.vstack(pairs)
+
+
+def _delay_pairs(ta: np.ndarray, tb: np.ndarray, baseline: float) -> tuple[np.ndarray, np.ndarray]:
+    """The echo pairs whose delays can belong to one target: ``|tau_a - tau_b| = ||p - p_a| - |p - p_b||
+    <= |p_a - p_b|`` (the triangle inequality), found by a search in b's sorted delays."""
+    order = np.argsort(tb, kind="stable")
+    sorted_tb = tb[order]
+    lo = np.searchsorted(sorted_tb, ta - baseline, side="left")
+    hi = np.searchsorted(sorted_tb, ta + baseline, side="right")
+    counts = hi - lo
+    ia = np.repeat(np.arange(ta.size), counts)
+    starts = np.repeat(lo - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    return ia, order[starts + np.arange(ia.size)]
 
 
 def _velocities(p, pa, pb, ua, ub, fa, fb):
@@ -106,17 +119,39 @@ def births(echoes: list[np.ndarray], free: list[np.ndarray], rx_pos, rx_vel, var
         fk = np.flatnonzero(free[k])
         if fk.size == 0 or states.shape[0] == 0:
             continue
-        pred = predict_measurements(states, covs, rx_pos[k:k + 1], rx_vel[k:k + 1],
-                                    np.array([variances[k], variances[n + k]]))
-        nis, _ = nis_and_logdet(pred.h[:, 0], pred.innovation_covariance[:, 0], echoes[k][fk])
-        nis = np.where(np.isfinite(nis), nis, np.inf)
-        pick = np.argmin(nis, axis=1)
-        value = nis[np.arange(states.shape[0]), pick]
+        value, pick = _nearest_in_gate(states, covs, echoes[k][fk], rx_pos[k], rx_vel[k],
+                                       np.array([variances[k], variances[n + k]]), settings.gate)
         inside = value <= settings.gate
         support += inside
         score += np.where(inside, value, 0.0)
         best[inside, k] = fk[pick[inside]]
     return _take(states, covs, best, support >= need, score, echoes, rx_pos, rx_vel, variances)
+
+
+def _nearest_in_gate(states, covs, z, rx_pos, rx_vel, variances_pair, gate):
+    """Per candidate, the smallest NIS of UAV k's echoes ``z`` (E, 2) and which echo: only the echoes whose
+    delay lies within the gate's delay half-width ``sqrt(gate S_tau)`` are looked at (``z`` sorted by delay)."""
+    pred = predict_measurements(states, covs, rx_pos[None], rx_vel[None], variances_pair)
+    h, s = pred.h[:, 0], pred.innovation_covariance[:, 0]
+    order = np.argsort(z[:, 0], kind="stable")
+    taus = z[order, 0]
+    half = np.sqrt(gate * s[:, 0, 0])
+    lo = np.searchsorted(taus, h[:, 0] - half, side="left")
+    hi = np.searchsorted(taus, h[:, 0] + half, side="right")
+    best_value = np.full(states.shape[0], np.inf)
+    best_pick = np.zeros(states.shape[0], dtype=int)
+    s00, s01, s11 = s[:, 0, 0], s[:, 0, 1], s[:, 1, 1]
+    det = s00 * s11 - s01 * s01
+    for offset in range(int(np.max(hi - lo, initial=0))):
+        at = lo + offset
+        ok = at < hi
+        j = order[np.minimum(at, len(order) - 1)]
+        y0, y1 = z[j, 0] - h[:, 0], z[j, 1] - h[:, 1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            nis = (s11 * y0 * y0 - 2.0 * s01 * y0 * y1 + s00 * y1 * y1) / det
+        better = ok & np.isfinite(nis) & (nis < best_value)
+        best_value[better], best_pick[better] = nis[better], j[better]
+    return best_value, best_pick
 
 
 def _take(states, covs, best, keep, score, echoes, rx_pos, rx_vel, variances):
