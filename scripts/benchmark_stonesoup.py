@@ -40,7 +40,7 @@ targets tracked (``ospa.label_metrics``: the worst target's fraction of its eval
 its own track; targets matched at the last step), false tracks and swaps, and the time per step:
 uavtrack's ``MultiRun.update_seconds`` (association, updates and track management; its prediction is in
 the plan) against Stone Soup's predict + associate + update + delete of a step (wall clock; the machine
-may be shared).
+may be shared: the 1-minute load average before and after is in the JSON).
 """
 
 from __future__ import annotations
@@ -49,6 +49,7 @@ import argparse
 import datetime
 import json
 import math
+import os
 import statistics
 import sys
 import time
@@ -359,13 +360,15 @@ def main() -> int:
     base, setup = scenario_under_test()
     check_models(base)
     results = {"scenario": setup, "seeds": args.seeds, "steps": args.steps, "transition": args.transition,
-               "stonesoup_version": metadata.version("stonesoup"), "associations": {}}
+               "stonesoup_version": metadata.version("stonesoup"), "load_average_before": os.getloadavg()[0],
+               "associations": {}}
     for association in args.association:
         rows = []
         for seed in range(args.seeds):
             print(f"{association}: seed {seed}", file=sys.stderr, flush=True)
             rows.append(one_seed(base, association, args.transition, seed, args.steps))
         results["associations"][association] = {"median": medians(rows), "per_seed": rows}
+    results["load_average_after"] = os.getloadavg()[0]
     from benchmark_stamp import stamped  # scripts/ is on sys.path (the script's own directory)
     results = stamped(results)
     print(json.dumps({k: v for k, v in results.items() if k != "stamp"}, indent=2))
