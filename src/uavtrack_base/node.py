@@ -33,6 +33,14 @@ for its UAVs' odometry of that step (their transient-local history), then sends 
 Lockstep loses no step (the sim waits for the estimate); realtime skips the steps of the outage (the
 filter predicts across them; their commands are missed).
 
+Many targets (``Scenario.multi_target``): the filter is ``MultiTargetTracker`` (plan: predict the
+tracks and choose the team's headings; update: every UAV's echoes of the step, ``/uavN/echoes``); a
+step is closed as above, its echoes checked at the boundary as a whole (frame, stamp, a non-finite
+echo drops the UAV's list); a UAV that did not report contributes no echoes (dead-reckoned receiver).
+The base publishes ``/targets/tracks`` in place of the estimate (it closes the step), a covariance
+ellipse and an id per track on /visualization, and the ``base_station: filter`` status with the
+track counts and its plan and update times (``plan_ms``, ``update_ms``, ``step_ms``). No checkpoint.
+
 A managed node (``uavtrack_msgs_py.lifecycle``): configure reads the scenario and creates the filter,
 the controller and the endpoints; activate starts the run (or resumes it). While inactive it sends
 no commands: in lockstep it closes no step (the run waits for it, as for a UAV); in realtime it goes
@@ -53,6 +61,7 @@ from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType,
 from rclpy.clock import Clock, ClockType
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import MarkerArray
 
 from uavtrack_base import validation
@@ -61,8 +70,9 @@ from uavtrack_base.fleet import FleetView
 from uavtrack_base.health import NisWindow
 from uavtrack_core import ekf
 from uavtrack_core.agents import Tracker
+from uavtrack_core.multitarget.tracker import MultiTargetTracker
 from uavtrack_core.scenario import ScenarioError
-from uavtrack_msgs_py import conversions, diagnostics, endpoints, markers, qos, topics
+from uavtrack_msgs_py import clouds, conversions, diagnostics, endpoints, markers, qos, topics
 from uavtrack_msgs_py.cdr import CdrError
 from uavtrack_msgs_py.lifecycle import MANAGED_PARAMETERS, ManagedNode
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
@@ -89,7 +99,14 @@ class BaseStationNode(ManagedNode):
                 integer_range=[IntegerRange(from_value=0, to_value=100, step=1)]))
         self.dt, self.n = sc.dt, sc.n_uavs
         self.checkpoint_path, self.resume = self.declare_checkpoint()
-        self.tracker = Tracker(sc, sc.controller, sc.seed)
+        self.multi = sc.multi_target
+        if self.multi and self.checkpoint_path is not None:
+            raise ScenarioError("parameter 'checkpoint_file': the base of many targets keeps no checkpoint "
+                                "(leave it empty)", "checkpoint_file")
+        self.tracker = MultiTargetTracker(sc, sc.controller, sc.seed) if self.multi else \
+            Tracker(sc, sc.controller, sc.seed)
+        self.last_tracks = self.tracker.snapshot() if self.multi else None
+        self.update_seconds = 0.0
         self.fleet = FleetView(self.n, sc.uav_speed, sc.dt, sc.turn_limit)
         absent = declare_checked(self, "absent_uavs", Parameter.Type.INTEGER_ARRAY, ParameterDescriptor(
             name="absent_uavs", type=ParameterType.PARAMETER_INTEGER_ARRAY,
@@ -120,7 +137,8 @@ class BaseStationNode(ManagedNode):
         self.noise_std = (float(np.sqrt(sc.delay_variance)), float(np.sqrt(sc.doppler_variance)))
         self.clock_step = 0
 
-        self.estimate_pub = endpoints.publisher(self, Odometry, topics.TARGET_ESTIMATE, qos.CONTROL)
+        self.estimate_pub = endpoints.publisher(self, PointCloud2 if self.multi else Odometry,
+                                                topics.step_topic(self.multi), qos.CONTROL)
         self.diag_pub = endpoints.publisher(self, DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
         self.viz_pub = endpoints.publisher(self, MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
         self.cmd_pubs = [endpoints.publisher(self, QuaternionStamped, topics.uav_topic(i, topics.UAV_CMD_HEADING),
@@ -129,8 +147,12 @@ class BaseStationNode(ManagedNode):
         for i in range(self.n):
             endpoints.subscription(self, Odometry, topics.uav_topic(i, topics.UAV_ODOM),
                                    lambda data, i=i: self.on_odometry(i, data), qos.CONTROL, raw=True)
-            endpoints.subscription(self, Vector3Stamped, topics.uav_topic(i, topics.UAV_MEASUREMENT),
-                                   lambda data, i=i: self.on_measurement(i, data), qos.CONTROL, raw=True)
+            if self.multi:
+                endpoints.subscription(self, PointCloud2, topics.uav_topic(i, topics.UAV_ECHOES),
+                                       lambda data, i=i: self.on_echoes(i, data), qos.CONTROL, raw=True)
+            else:
+                endpoints.subscription(self, Vector3Stamped, topics.uav_topic(i, topics.UAV_MEASUREMENT),
+                                       lambda data, i=i: self.on_measurement(i, data), qos.CONTROL, raw=True)
         if sc.mode == "realtime":
             endpoints.subscription(self, ClockMsg, topics.CLOCK, self.on_clock, qos.CLOCK)
         self.start_timer = self.watchdog = None
@@ -278,6 +300,29 @@ class BaseStationNode(ManagedNode):
         if k == self.step:
             self.try_close()
 
+    def on_echoes(self, i: int, data: bytes) -> None:
+        """Many targets: UAV i's echoes of a step, kept as ``(values (E, 2), arrival ns)`` or dropped whole
+        (``validation.check_arrival`` on the list's frame and stamp; any non-finite echo)."""
+        arrived_ns = time.time_ns()
+        try:
+            values, k, frame = clouds.echoes_from_cdr(data, self.dt)
+        except CdrError as exc:
+            self.reject(i, self.step, "malformed", f"echoes ({exc})")
+            return
+        finite = bool(np.all(np.isfinite(values)))
+        reason = validation.check_arrival(0.0 if finite else np.nan, 0.0, frame, k, topics.uav_frame(i),
+                                          max(self.step, 1), self.scenario.future_steps)
+        if reason is not None:
+            self.reject(i, k, reason, "echoes", frame)
+            if reason in ("nonfinite", "frame") and self.step <= k <= self.step + self.scenario.future_steps:
+                self.measurements[i][k] = None     # it came: lockstep need not wait for it
+                if k == self.step:
+                    self.try_close()
+            return
+        self.measurements[i][k] = (values, arrived_ns)
+        if k == self.step:
+            self.try_close()
+
     def reject(self, i: int, k: int, reason: str, what: str, frame: str = "") -> None:
         """Drop a message at the boundary: count it by reason, log it (the first 10 of a reason, then every 100th)."""
         self.rejected[reason] += 1
@@ -411,6 +456,48 @@ class BaseStationNode(ManagedNode):
     def close_step(self, k: int) -> None:
         kill_if_past(self, k)
         self.cancel_deadline()
+        if self.multi:
+            result, used, newest_arrival_ns = self.update_targets(k)
+        else:
+            result, used, newest_arrival_ns = self.update_target(k)
+        self.save_checkpoint(k)         # before anything of step k goes out: a restart resumes after it
+        # the estimate first (it releases the sim), then the commands, then the reports off the critical path
+        self.publish_estimate(k)
+        last = k >= self.scenario.steps
+        if not last:
+            self.command_next(k)
+        self.publish_reports(k, result, used, newest_arrival_ns)
+        self.rejected_step = []
+        if last:
+            self.finish()
+        elif self.scenario.mode == "lockstep":
+            self.try_close()   # data of step k+1 may already be in, and dead UAVs are not waited for
+
+    def update_targets(self, k: int):
+        """Many targets: the tracker's update of step k with the echoes of the UAVs that reported it;
+        (StepTracks, the UAVs used, the newest echoes' arrival)."""
+        positions, headings = self.fleet.states_at(k)
+        echoes, used, newest_arrival_ns = [], [], 0
+        for i in range(self.n):
+            kept = self.measurements[i].get(k) if self.fleet.reported(i, k) else None
+            echoes.append(np.zeros((0, 2)) if kept is None else kept[0])
+            if kept is not None:
+                used.append(i)
+                newest_arrival_ns = max(newest_arrival_ns, kept[1])
+            self.measurements[i] = {s: m for s, m in self.measurements[i].items() if s > k}
+        self.counts["missing"] += self.n - len(used)
+        repairs = self.tracker.covariance_repairs
+        started = time.perf_counter()
+        self.last_tracks = self.tracker.update(echoes, positions, headings)
+        self.update_seconds = time.perf_counter() - started
+        if self.tracker.covariance_repairs > repairs:
+            self.get_logger().warn(f"step {k}: a track's covariance was not positive definite; repaired "
+                                   f"[{self.tracker.covariance_repairs} so far]")
+        return self.last_tracks, used, newest_arrival_ns
+
+    def update_target(self, k: int):
+        """The EKF update of step k with the UAVs' measurements: (its result, the UAVs used, the newest
+        measurement's arrival)."""
         arrived = [i for i in range(self.n) if self.measurements[i].get(k) is not None and self.fleet.reported(i, k)]
         z = np.full(2 * self.n, np.nan)
         positions = np.zeros((self.n, 2))
@@ -450,18 +537,7 @@ class BaseStationNode(ManagedNode):
                 self.get_logger().error(f"step {k}: filter DIVERGING: {detail}")
             else:
                 self.get_logger().info(f"step {k}: filter consistent again: {detail}")
-        self.save_checkpoint(k)         # before anything of step k goes out: a restart resumes after it
-        # the estimate first (it releases the sim), then the commands, then the reports off the critical path
-        self.publish_estimate(k)
-        last = k >= self.scenario.steps
-        if not last:
-            self.command_next(k)
-        self.publish_reports(k, result, [int(i) for i in result.used], newest_arrival_ns)
-        self.rejected_step = []
-        if last:
-            self.finish()
-        elif self.scenario.mode == "lockstep":
-            self.try_close()   # data of step k+1 may already be in, and dead UAVs are not waited for
+        return result, [int(i) for i in result.used], newest_arrival_ns
 
     def command_next(self, k: int) -> None:
         """Predict to step k+1, choose its headings and send them."""
@@ -471,9 +547,9 @@ class BaseStationNode(ManagedNode):
                 or self.fleet.staleness(i, k) >= diagnostics.STALE_STEPS]
         active = [i for i in range(self.n) if i not in lost] if lost else None
         controller = self.tracker.controller
-        faults = controller.faults
+        faults = getattr(controller, "faults", 0)        # the team controller of many targets counts none
         decision = self.tracker.plan(positions, headings, active)
-        if controller.faults > faults and (controller.faults <= 10 or controller.faults % 100 == 0):
+        if getattr(controller, "faults", 0) > faults and (controller.faults <= 10 or controller.faults % 100 == 0):
             self.get_logger().warn(f"step {k + 1}: {controller.last_fault}; every UAV holds its heading "
                                    f"[{controller.faults} controller faults so far]")
         self.fleet.sent(k + 1, decision.headings)
@@ -487,10 +563,17 @@ class BaseStationNode(ManagedNode):
 
     def publish_estimate(self, k: int) -> None:
         tr = self.tracker
+        if self.multi:
+            t = self.last_tracks
+            self.estimate_pub.publish(clouds.tracks_cdr(t.ids, t.states, t.covariances, t.confirmed, k, self.dt))
+            return
         self.estimate_pub.publish(conversions.estimate_cdr(tr.state, tr.covariance, k, self.dt))
 
     def publish_reports(self, k: int, result, used, newest_arrival_ns: int = 0) -> None:
         """/diagnostics and /visualization of step k (after its commands have gone out)."""
+        if self.multi:
+            self.publish_targets_reports(k, result, used, newest_arrival_ns)
+            return
         tr = self.tracker
         values = {
             "step": k,
@@ -521,7 +604,42 @@ class BaseStationNode(ManagedNode):
         message = f"step {k}: {len(used)}/{self.n} UAVs" if result is not None else "initial"
         if self.diverging:
             level, message = diagnostics.ERROR, message + ", diverging"
-        statuses = [diagnostics.status(diagnostics.FILTER_STATUS, level, message, values)]
+        statuses = [diagnostics.status(diagnostics.FILTER_STATUS, level, message, values), *self.link_statuses(k)]
+        self.diag_pub.publish(diagnostics.diagnostics_cdr(k, self.dt, statuses))
+        positions, headings = self.fleet.states_at(k)
+        self.viz_pub.publish(markers.base_markers_cdr(tr.state, tr.covariance, positions, headings, k, self.dt))
+
+    def publish_targets_reports(self, k: int, tracks, used, newest_arrival_ns: int) -> None:
+        """Many targets: the filter status (track counts, plan and update times) and the tracks' markers."""
+        tr, t = self.tracker, self.last_tracks
+        closed = tracks is not None
+        values = {
+            "step": k, "tracks": len(t.ids), "confirmed_tracks": int(np.count_nonzero(t.confirmed)),
+            "born_this_step": ",".join(str(b) for b in t.born), "deleted_this_step": ",".join(str(d) for d in t.deleted),
+            "used_uavs": ",".join(str(i + 1) for i in used),
+            "missing_this_step": (self.n - len(used)) if closed else 0,
+            "missing_total": self.counts["missing"], "late_total": self.counts["late"],
+            "timeouts_total": self.counts["timeouts"],
+            "rejected_this_step": ",".join(self.rejected_step) if closed else "",
+            **{f"rejected_{reason}_total": count for reason, count in self.rejected.items()},
+            "covariance_repairs_total": tr.covariance_repairs,
+            "measurement_to_command_ms": (self.commands_sent_ns - newest_arrival_ns) / 1e6
+            if newest_arrival_ns and self.commands_sent_ns > newest_arrival_ns else 0.0,
+            "plan_ms": tr.plan_seconds * 1e3,
+            "update_ms": self.update_seconds * 1e3 if closed else 0.0,
+            "step_ms": (tr.plan_seconds + self.update_seconds) * 1e3 if closed else 0.0,
+        }
+        level = diagnostics.OK if (not closed or len(used) == self.n) else diagnostics.WARN
+        message = (f"step {k}: {len(used)}/{self.n} UAVs, {values['confirmed_tracks']} confirmed tracks" if closed
+                   else "initial")
+        statuses = [diagnostics.status(diagnostics.FILTER_STATUS, level, message, values), *self.link_statuses(k)]
+        self.diag_pub.publish(diagnostics.diagnostics_cdr(k, self.dt, statuses))
+        positions, headings = self.fleet.states_at(k)
+        self.viz_pub.publish(markers.tracks_markers_cdr(t, positions, headings, k, self.dt))
+
+    def link_statuses(self, k: int) -> list:
+        """Each UAV link's status at step k (STALE after ``diagnostics.STALE_STEPS`` steps without a report)."""
+        statuses = []
         for i in range(self.n):
             stale = self.fleet.staleness(i, k)
             if (stale >= diagnostics.STALE_STEPS) != self.stale[i]:
@@ -536,16 +654,15 @@ class BaseStationNode(ManagedNode):
                 diagnostics.STALE if stale >= diagnostics.STALE_STEPS else diagnostics.OK,
                 "stale" if stale >= diagnostics.STALE_STEPS else "ok",
                 {"last_step": self.fleet.last_step[i], "staleness_steps": stale}))
-        self.diag_pub.publish(diagnostics.diagnostics_cdr(k, self.dt, statuses))
-        positions, headings = self.fleet.states_at(k)
-        self.viz_pub.publish(markers.base_markers_cdr(tr.state, tr.covariance, positions, headings, k, self.dt))
+        return statuses
 
     def finish(self) -> None:
         if not self.done.done():
             rejected = ", ".join(f"{n} {reason}" for reason, n in self.rejected.items())
             self.get_logger().info(f"base station finished: {self.step} steps, "
                                    f"{self.counts['missing']} missing, {self.counts['late']} late, "
-                                   f"{self.counts['timeouts']} step timeouts, {self.tracker.gated_total} gated, "
+                                   f"{self.counts['timeouts']} step timeouts, "
+                                   f"{getattr(self.tracker, 'gated_total', 0)} gated, "
                                    f"dropped: {rejected}, {self.tracker.covariance_repairs} covariance repairs")
         self.finish_node()
 

@@ -11,10 +11,14 @@ TARGET_TRUTH = "/target/truth"        # nav_msgs/Odometry, sim -> UAVs (the worl
 TARGET_ESTIMATE = "/target/estimate"  # nav_msgs/Odometry with covariance blocks, base -> all; closes a lockstep step
 DIAGNOSTICS = "/diagnostics"          # diagnostic_msgs/DiagnosticArray, base -> all (NIS, trace P, latency, staleness, full P)
 VISUALIZATION = "/visualization"      # visualization_msgs/MarkerArray, sim (target) and base (estimate, UAVs)
+# many targets (``Scenario.multi_target``) in place of /target/truth, /target/estimate, uavN/measurement:
+TARGETS_TRUTH = "/targets/truth"      # sensor_msgs/PointCloud2 (x, y, z, vx, vy, id), sim -> UAVs
+TARGETS_TRACKS = "/targets/tracks"    # sensor_msgs/PointCloud2 (state, id, confirmed, P), base -> all; closes a step
 
 UAV_ODOM = "odom"                     # nav_msgs/Odometry, UAV -> base (relative to the UAV's namespace)
 UAV_MEASUREMENT = "measurement"       # geometry_msgs/Vector3Stamped: x = tau [m], y = f [m/s], z = 0
 UAV_CMD_HEADING = "cmd_heading"       # geometry_msgs/QuaternionStamped: commanded yaw, stamp = the step it is for
+UAV_ECHOES = "echoes"                 # sensor_msgs/PointCloud2 (tau, doppler): the step's echoes, no identity
 
 MAP_FRAME = "map"
 TARGET_FRAME = "target"
@@ -28,7 +32,14 @@ TYPES = {
     UAV_ODOM: "nav_msgs/msg/Odometry",
     UAV_MEASUREMENT: "geometry_msgs/msg/Vector3Stamped",
     UAV_CMD_HEADING: "geometry_msgs/msg/QuaternionStamped",
+    TARGETS_TRUTH: "sensor_msgs/msg/PointCloud2",
+    TARGETS_TRACKS: "sensor_msgs/msg/PointCloud2",
+    UAV_ECHOES: "sensor_msgs/msg/PointCloud2",
 }
+
+#: the topics of one graph only: the single target's, the many targets' (``clouds``)
+SINGLE_TARGET_ONLY = (TARGET_TRUTH, TARGET_ESTIMATE, UAV_MEASUREMENT)
+MULTI_TARGET_ONLY = (TARGETS_TRUTH, TARGETS_TRACKS, UAV_ECHOES)
 
 
 def uav_namespace(index: int) -> str:
@@ -63,10 +74,27 @@ def transition_event(node_name: str) -> str:
     return f"{node_name}/transition_event"
 
 
-def all_topics(n_uavs: int) -> dict[str, str]:
-    """Every topic of an N-UAV graph with its type."""
-    topics = {name: kind for name, kind in TYPES.items() if name.startswith("/")}
+def truth_topic(multi_target: bool) -> str:
+    """The sim's truth: ``/targets/truth`` in a many-targets graph, else ``/target/truth``."""
+    return TARGETS_TRUTH if multi_target else TARGET_TRUTH
+
+
+def step_topic(multi_target: bool) -> str:
+    """The base's message that closes a step (the sim advances on it, the orchestrator counts it):
+    ``/targets/tracks`` in a many-targets graph, else ``/target/estimate``."""
+    return TARGETS_TRACKS if multi_target else TARGET_ESTIMATE
+
+
+def measurement_topic(multi_target: bool) -> str:
+    """A UAV's measurement topic (relative): ``echoes`` in a many-targets graph, else ``measurement``."""
+    return UAV_ECHOES if multi_target else UAV_MEASUREMENT
+
+
+def all_topics(n_uavs: int, multi_target: bool = False) -> dict[str, str]:
+    """Every topic of an N-UAV graph with its type (``multi_target``: the many-targets graph's)."""
+    skip = SINGLE_TARGET_ONLY if multi_target else MULTI_TARGET_ONLY
+    topics = {name: kind for name, kind in TYPES.items() if name.startswith("/") and name not in skip}
     for i in range(n_uavs):
-        for rel in (UAV_ODOM, UAV_MEASUREMENT, UAV_CMD_HEADING):
+        for rel in (UAV_ODOM, measurement_topic(multi_target), UAV_CMD_HEADING):
             topics[uav_topic(i, rel)] = TYPES[rel]
     return topics

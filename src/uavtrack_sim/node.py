@@ -1,5 +1,9 @@
 """The ``sim`` node: the target's truth, the illuminator and the simulated clock.
 
+Many targets (``Scenario.multi_target``): every present target's truth (``TargetsTruth``) on
+``/targets/truth`` and a sphere per target on /visualization; the base's ``/targets/tracks`` closes a
+step in place of its estimate (``topics.step_topic``).
+
 Lockstep: publishes step 0, then advances to step k+1 as soon as the base's
 estimate of step k arrives (the step's loop has closed). Realtime: once the base
 has published its initial estimate, advances every ``dt / rate`` wall seconds
@@ -15,17 +19,21 @@ from __future__ import annotations
 
 import sys
 
+import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import MarkerArray
 
 from uavtrack_core.agents import TargetTruth
-from uavtrack_msgs_py import conversions, endpoints, markers, qos, topics
+from uavtrack_core.multitarget.scene import TargetsTruth
+from uavtrack_msgs_py import clouds, conversions, endpoints, markers, qos, topics
+from uavtrack_msgs_py.cdr import CdrError, CdrReader
 from uavtrack_msgs_py.lifecycle import MANAGED_PARAMETERS, ManagedNode
 from uavtrack_msgs_py.parameters import declare_scenario_parameters
 from uavtrack_msgs_py.runtime import kill_if_past, run_node
-from uavtrack_msgs_py.stamps import stamp_step
+from uavtrack_msgs_py.stamps import nanoseconds_step, stamp_step
 
 
 class SimNode(ManagedNode):
@@ -36,13 +44,19 @@ class SimNode(ManagedNode):
         self.scenario = declare_scenario_parameters(self, extra_known=MANAGED_PARAMETERS)
         sc = self.scenario
         self.dt = sc.dt
-        self.truth = TargetTruth(sc, sc.seed)
+        self.multi = sc.multi_target
+        self.truth = TargetsTruth(sc, sc.seed) if self.multi else TargetTruth(sc, sc.seed)
+        self.shown_targets = np.zeros(0, dtype=int)        # many targets: the ids drawn last
         self.published_first = False
         self.held_estimate: int | None = None     # the step of an estimate that came while inactive
         self.clock_pub = endpoints.publisher(self, ClockMsg, topics.CLOCK, qos.CLOCK)
-        self.truth_pub = endpoints.publisher(self, Odometry, topics.TARGET_TRUTH, qos.CONTROL)
+        self.truth_pub = endpoints.publisher(self, PointCloud2 if self.multi else Odometry,
+                                             topics.truth_topic(self.multi), qos.CONTROL)
         self.viz_pub = endpoints.publisher(self, MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
-        endpoints.subscription(self, Odometry, topics.TARGET_ESTIMATE, self.on_estimate, qos.CONTROL)
+        if self.multi:      # only the stamp is needed: the raw bytes' header
+            endpoints.subscription(self, PointCloud2, topics.TARGETS_TRACKS, self.on_tracks, qos.CONTROL, raw=True)
+        else:
+            endpoints.subscription(self, Odometry, topics.TARGET_ESTIMATE, self.on_estimate, qos.CONTROL)
         self.started = False
         self.timer = None
         self.get_logger().info(
@@ -61,6 +75,14 @@ class SimNode(ManagedNode):
     def publish_step(self) -> None:
         k = self.truth.step_index
         self.clock_pub.publish(conversions.clock_cdr(k, self.dt))
+        if self.multi:
+            ids = self.truth.alive
+            states = self.truth.states[ids]
+            self.truth_pub.publish(clouds.targets_truth_cdr(ids, states, k, self.dt))
+            gone = np.setdiff1d(self.shown_targets, ids).tolist()
+            self.viz_pub.publish(markers.targets_markers_cdr(ids, states, gone, k, self.dt))
+            self.shown_targets = ids
+            return
         self.truth_pub.publish(conversions.truth_cdr(self.truth.state, k, self.dt))
         self.viz_pub.publish(markers.target_markers_cdr(self.truth.state, k, self.dt))
 
@@ -71,8 +93,19 @@ class SimNode(ManagedNode):
         self.truth.step()
         self.publish_step()
 
+    def on_tracks(self, data: bytes) -> None:
+        """Many targets: the base's serialized /targets/tracks of step k closes it (its header's stamp)."""
+        try:
+            stamp, _frame = CdrReader(data).header()
+        except CdrError as exc:
+            self.get_logger().warn(f"dropped a malformed /targets/tracks message ({exc})", throttle_duration_sec=5.0)
+            return
+        self.on_step_closed(nanoseconds_step(stamp, self.dt))
+
     def on_estimate(self, msg: Odometry) -> None:
-        k = stamp_step(msg.header.stamp, self.dt)
+        self.on_step_closed(stamp_step(msg.header.stamp, self.dt))
+
+    def on_step_closed(self, k: int) -> None:
         if not self.active:          # the clock is held: act on the newest estimate once active again
             self.held_estimate = k if self.held_estimate is None else max(self.held_estimate, k)
             return

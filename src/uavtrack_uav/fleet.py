@@ -18,7 +18,9 @@ subscription instead of one each (``share_clock``): the same time in every node,
 with one callback per tick instead of one per UAV. Likewise the container holds the one
 ``/target/truth`` subscription and hands each truth to every hosted UAV (``share_truth``): one
 message taken and deserialized per step instead of one per UAV (py-spy, 32-UAV fleet: 11% of the
-process in the UAVs' truth callbacks, half of it building the same Odometry 32 times).
+process in the UAVs' truth callbacks, half of it building the same Odometry 32 times). The container
+knows no scenario: it subscribes to both truth topics (``/targets/truth`` of a many-targets graph), of
+which the sim publishes one.
 """
 
 from __future__ import annotations
@@ -29,12 +31,13 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import PointCloud2
 
 from uavtrack_core.scenario import ScenarioError
 from uavtrack_msgs_py import endpoints, qos, topics
 from uavtrack_msgs_py.parameters import declare_checked
 from uavtrack_msgs_py.runtime import run_nodes
-from uavtrack_uav.node import UavNode, read_truth
+from uavtrack_uav.node import UavNode, read_targets, read_truth
 
 CONTAINER_NAME = "uav_fleet"
 
@@ -68,19 +71,22 @@ def share_clock(container: Node, node: Node) -> bool:
 
 
 def share_truth(container: Node, nodes: list[UavNode]) -> None:
-    """One raw ``/target/truth`` subscription on ``container``: each truth read once and handed to every
-    configured one of ``nodes`` (``take_truth``, in order)."""
+    """One raw subscription per truth topic on ``container``: each truth read once and handed to every
+    configured one of ``nodes`` (``take_truth``, in order) whose graph it belongs to."""
 
-    def on_truth(data: bytes) -> None:
-        configured = [node for node in nodes if getattr(node, "configured", True)]
+    def on_truth(data: bytes, multi: bool) -> None:
+        configured = [node for node in nodes if getattr(node, "configured", True) and node.multi == multi]
         if not configured:
             return
-        truth = read_truth(container, data, configured[0].dt)
+        truth = (read_targets if multi else read_truth)(container, data, configured[0].dt)
         if truth is not None:
             for node in configured:
                 node.take_truth(*truth)
 
-    endpoints.subscription(container, Odometry, topics.TARGET_TRUTH, on_truth, qos.CONTROL, raw=True)
+    endpoints.subscription(container, Odometry, topics.TARGET_TRUTH, lambda d: on_truth(d, False), qos.CONTROL,
+                           raw=True)
+    endpoints.subscription(container, PointCloud2, topics.TARGETS_TRUTH, lambda d: on_truth(d, True), qos.CONTROL,
+                           raw=True)
 
 
 def fleet_nodes():

@@ -27,6 +27,11 @@ as when commands are late, ``uav.failsafe_steps`` included) and counts them
 same way and the step is flown as with a late command. The counters are logged at exit and published,
 when they change, as status ``uavN: flight`` on /diagnostics.
 
+Many targets (``Scenario.multi_target``): the truth is every present target's (``/targets/truth``) and
+the UAV publishes its ``EchoSensor``'s echoes of the step (``/uavN/echoes``, an empty cloud when it
+detected nothing) in place of its measurement; measurement faults are not injected then (their stream
+is consumed, so their counts stay 0). A respawned UAV replays its echo streams over steps 1..R.
+
 A managed node (``uavtrack_msgs_py.lifecycle``): configure reads the scenario and creates its
 endpoints; activate publishes its odometry (the initial state, or where it resumes); while inactive
 it publishes nothing and obeys no command: it flies each step as its truth arrives, on its
@@ -45,11 +50,13 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
 
 from uavtrack_core.agents import UavAgent
+from uavtrack_core.multitarget.echoes import EchoSensor
 from uavtrack_core.scenario import ScenarioError
 from uavtrack_core.uav import heading_vector
-from uavtrack_msgs_py import conversions, diagnostics, endpoints, qos, topics
+from uavtrack_msgs_py import clouds, conversions, diagnostics, endpoints, qos, topics
 from uavtrack_msgs_py.cdr import CdrError
 from uavtrack_msgs_py.lifecycle import MANAGED_PARAMETERS, ManagedNode
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
@@ -68,6 +75,16 @@ def read_truth(node: Node, data: bytes, dt: float):
     except CdrError as exc:
         node.get_logger().warn(f"dropped a malformed /target/truth message ({exc})", throttle_duration_sec=5.0)
         return None
+
+
+def read_targets(node: Node, data: bytes, dt: float):
+    """``((ids, states), step)`` of a serialized /targets/truth, or None (dropped as ``read_truth``'s)."""
+    try:
+        ids, states, k = clouds.targets_truth_from_cdr(data, dt)
+    except CdrError as exc:
+        node.get_logger().warn(f"dropped a malformed /targets/truth message ({exc})", throttle_duration_sec=5.0)
+        return None
+    return (ids, states), k
 
 
 class UavNode(ManagedNode):
@@ -93,6 +110,8 @@ class UavNode(ManagedNode):
         self.dt = sc.dt
         self.agent = UavAgent(sc, self.index, sc.seed)
         self.faults = FaultInjector(sc.faults, self.agent.noise_std, sc.seed, self.index)
+        self.multi = sc.multi_target
+        self.sensor = EchoSensor(sc, self.index, sc.seed) if self.multi else None
         resume = self.declare_resume()
         self.resumed_after = 0            # steps flown by a previous process of this UAV (their commands are history)
         if resume is not None:
@@ -103,6 +122,8 @@ class UavNode(ManagedNode):
             a.velocity = a.speed * heading_vector(heading)
             a.rng.standard_normal(2 * step)       # the noise draws of steps 1..R
             self.faults.skip(step)
+            for s in range(1, step + 1):
+                self.skip_echoes(s)
         self.truths: dict[int, object] = {}
         self.commands: dict[int, float | None] = {}
         self.latest_command: tuple[int, float] | None = None
@@ -122,10 +143,12 @@ class UavNode(ManagedNode):
 
         self.diag_pub = endpoints.publisher(self, DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
         self.odom_pub = endpoints.publisher(self, Odometry, topics.UAV_ODOM, qos.CONTROL)
-        self.meas_pub = endpoints.publisher(self, Vector3Stamped, topics.UAV_MEASUREMENT, qos.CONTROL)
+        self.meas_pub = endpoints.publisher(self, PointCloud2 if self.multi else Vector3Stamped,
+                                            topics.measurement_topic(self.multi), qos.CONTROL)
         # raw: the fields are read from the serialized messages (conversions.*_from_cdr), no message objects
         if self.subscribe_truth:
-            endpoints.subscription(self, Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL, raw=True)
+            endpoints.subscription(self, PointCloud2 if self.multi else Odometry, topics.truth_topic(self.multi),
+                                   self.on_truth, qos.CONTROL, raw=True)
         endpoints.subscription(self, QuaternionStamped, topics.UAV_CMD_HEADING, self.on_command, qos.CONTROL,
                                raw=True)
         self.reported_counts = self.counts(False)   # a flight status goes out only when a counter changes
@@ -168,9 +191,16 @@ class UavNode(ManagedNode):
         self.odom_pub.publish(conversions.uav_odometry_cdr(self.index, a.position, a.heading, a.speed,
                                                                a.step_index, self.dt))
 
+    def skip_echoes(self, k: int) -> None:
+        """Many targets: draw step k's echoes and drop them (a step flown without its truth, or before a
+        respawn): the echo streams then stand where a UAV that measured would have left them."""
+        if self.sensor is not None:
+            ids = self.scenario.targets.alive(k)
+            self.sensor.measure(np.array([1.0, 2.0]), np.zeros(2), ids, np.tile([3.0, 4.0, 0.0, 0.0], (len(ids), 1)))
+
     def on_truth(self, data: bytes) -> None:
-        """A serialized /target/truth (``read_truth``)."""
-        truth = read_truth(self, data, self.dt)
+        """A serialized /target/truth (``read_truth``) or /targets/truth (``read_targets``)."""
+        truth = (read_targets if self.multi else read_truth)(self, data, self.dt)
         if truth is not None:
             self.take_truth(*truth)
 
@@ -273,9 +303,15 @@ class UavNode(ManagedNode):
         if truth is None:
             self.agent.skip_measurements(1)
             self.faults.skip(1)
+            self.skip_echoes(k)
             self.unmeasured_steps += 1
             self.last_unmeasured = k
             self.publish_odometry()
+        elif self.multi:
+            echoes = self.sensor.measure(self.agent.position, self.agent.velocity, *truth)
+            self.faults.skip(1)
+            self.publish_odometry()
+            self.meas_pub.publish(clouds.echoes_cdr(self.index, echoes.values, k, self.dt))
         else:
             tau, doppler = self.agent.measure(truth)
             tau, doppler, fault = self.faults.apply(tau, doppler)

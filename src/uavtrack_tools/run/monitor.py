@@ -6,6 +6,10 @@ covariance, NIS, latency), every UAV's odometry, measurement and command, and
 fills per-step arrays shaped like ``uavtrack_core.simulation.Run``. The same
 collector rebuilds a run from a bag (``feed(topic, message)``), so a bag's
 analysis and the live summary compute the same numbers.
+
+Many targets (``Scenario.multi_target``): the truth is ``/targets/truth`` and the base's
+``/targets/tracks`` closes a step; the collector keeps both per step (``targets_truth``, ``tracks``) with
+the base's plan and update times from /diagnostics (``step_ms``, ``update_ms``), for ``multi_run``.
 """
 
 from __future__ import annotations
@@ -16,9 +20,10 @@ from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from sensor_msgs.msg import PointCloud2
 
 from uavtrack_core.simulation import Run
-from uavtrack_msgs_py import conversions, diagnostics, endpoints, qos, topics
+from uavtrack_msgs_py import clouds, conversions, diagnostics, endpoints, qos, topics
 from uavtrack_msgs_py.cdr import CdrError
 
 READER_DEPTH = 1000
@@ -48,6 +53,12 @@ class RunCollector:
         self.nis = np.full(t + 1, np.nan)
         self.plan_ms = np.full(t + 1, np.nan)
         self.latency_ms = np.full(t + 1, np.nan)
+        self.closed = np.zeros(t + 1, dtype=bool)     # the base's step-closing message arrived
+        self.multi = scenario.multi_target
+        self.targets_truth: dict[int, tuple[np.ndarray, np.ndarray]] = {}   # many targets: step -> (ids, states)
+        self.tracks: dict[int, clouds.Tracks] = {}
+        self.step_ms = np.full(t + 1, np.nan)
+        self.update_ms = np.full(t + 1, np.nan)
         self.last_filter_values: dict[str, str] = {}
         self.stale_seen: dict[int, int] = {}      # UAV index -> first step the base marked it stale
         self._deferred: list[tuple[str, bytes]] = []   # (topic, CDR bytes) not yet read
@@ -59,6 +70,12 @@ class RunCollector:
         # the deferred topics' bytes, read field by field (``cdr.CdrReader``): rclpy's deserialisation of
         # 900 steps' worth took 1-2 s of the summary after a 2-UAV run
         self.raw_handlers = {topics.TARGET_TRUTH: lambda d: self._store_truth(*conversions.truth_from_cdr(d, self.dt))}
+        if self.multi:
+            self.raw_handlers[topics.TARGETS_TRUTH] = \
+                lambda d: self._store_targets(*clouds.targets_truth_from_cdr(d, self.dt))
+            self.raw_handlers[topics.TARGETS_TRACKS] = lambda d: self._store_tracks(clouds.tracks_from_cdr(d, self.dt))
+            for name in (topics.TARGETS_TRUTH, topics.TARGETS_TRACKS):
+                self.handlers[name] = lambda m, name=name: self.raw_handlers[name](clouds.cloud_bytes(m))
         for i in range(n):
             self.handlers[topics.uav_topic(i, topics.UAV_ODOM)] = lambda m, i=i: self.on_odometry(i, m)
             self.handlers[topics.uav_topic(i, topics.UAV_MEASUREMENT)] = lambda m, i=i: self.on_measurement(i, m)
@@ -112,10 +129,30 @@ class RunCollector:
         state, _blocks, k = conversions.estimate_from_message(msg, self.dt)
         if self._valid(k):
             self.estimate[k] = state
-            self.estimates_received += 1
-            self.last_estimate_step = max(self.last_estimate_step, k)
-            while self._contiguous < self.scenario.steps and not np.isnan(self.estimate[self._contiguous + 1, 0]):
-                self._contiguous += 1
+            self._step_closed(k)
+
+    def on_tracks_data(self, data: bytes):
+        """Many targets: a serialized /targets/tracks (it closes its step); malformed bytes are skipped."""
+        try:
+            self._store_tracks(clouds.tracks_from_cdr(data, self.dt))
+        except CdrError:
+            pass
+
+    def _store_tracks(self, tracks: clouds.Tracks):
+        if self._valid(tracks.step):
+            self.tracks[tracks.step] = tracks
+            self._step_closed(tracks.step)
+
+    def _store_targets(self, ids, states, k):
+        if self._valid(k):
+            self.targets_truth[k] = (ids, states)
+
+    def _step_closed(self, k: int):
+        self.closed[k] = True
+        self.estimates_received += 1
+        self.last_estimate_step = max(self.last_estimate_step, k)
+        while self._contiguous < self.scenario.steps and self.closed[self._contiguous + 1]:
+            self._contiguous += 1
 
     def on_diagnostics(self, msg):
         self.on_report(diagnostics.report_from_message(msg))
@@ -126,8 +163,12 @@ class RunCollector:
         values = report.values.get(diagnostics.FILTER_STATUS)
         if values is None or not self._valid(k):
             return
-        self.covariance[k] = diagnostics.covariance_from_text(values["state_covariance"])
-        self.nis[k] = float(values["nis"]) if k > 0 else np.nan
+        if self.multi:
+            self.step_ms[k] = float(values.get("step_ms", "nan")) if k > 0 else np.nan
+            self.update_ms[k] = float(values.get("update_ms", "nan")) if k > 0 else np.nan
+        else:
+            self.covariance[k] = diagnostics.covariance_from_text(values["state_covariance"])
+            self.nis[k] = float(values["nis"]) if k > 0 else np.nan
         self.plan_ms[k] = float(values.get("plan_ms", "nan"))
         self.latency_ms[k] = float(values.get("measurement_to_command_ms", "nan"))
         if k >= int(self.last_filter_values.get("step", -1)):
@@ -168,7 +209,7 @@ class RunCollector:
     def steps_without_estimate(self, steps: int | None = None) -> list[int]:
         """The steps 0..``steps`` (default: the steps completed) with no estimate: a realtime base's outage."""
         t = self.steps_completed if steps is None else steps
-        return [int(k) for k in np.flatnonzero(np.isnan(self.estimate[:t + 1, 0]))]
+        return [int(k) for k in np.flatnonzero(~self.closed[:t + 1])]
 
     def run(self, steps: int | None = None) -> Run:
         """The run up to ``steps`` (default: the steps completed), as the core's Run."""
@@ -198,10 +239,12 @@ class RunMonitor:
         self.absent: set[int] = set()                   # UAV indices lost during start-up: not expected
         self.subscriptions: dict[str, object] = {}      # topic -> own subscription (not recording)
         self._handlers: dict[str, list] = {}
-        types = {topics.TARGET_TRUTH: Odometry}
+        multi = collector.multi
+        types = {topics.truth_topic(multi): PointCloud2 if multi else Odometry}
         for i in range(collector.scenario.n_uavs):
             types[topics.uav_topic(i, topics.UAV_ODOM)] = Odometry
-            types[topics.uav_topic(i, topics.UAV_MEASUREMENT)] = Vector3Stamped
+            if not multi:        # the echoes are in the bag; the figures need the tracks only
+                types[topics.uav_topic(i, topics.UAV_MEASUREMENT)] = Vector3Stamped
             types[topics.uav_topic(i, topics.UAV_CMD_HEADING)] = QuaternionStamped
         self._report_handlers = [collector.on_report]
         for name, msg_type in types.items():
@@ -263,10 +306,11 @@ class RunMonitor:
     def expected_publishers(self) -> dict[str, int]:
         """Topic -> publishers the complete graph has (the sim and the base both draw markers); an
         absent UAV's own topics are not expected (its commands are: the base sends them)."""
-        expected = {name: 1 for name in topics.all_topics(self.collector.scenario.n_uavs)}
+        sc = self.collector.scenario
+        expected = {name: 1 for name in topics.all_topics(sc.n_uavs, sc.multi_target)}
         expected[topics.VISUALIZATION] = 2
         for i in self.absent:
-            for relative in (topics.UAV_ODOM, topics.UAV_MEASUREMENT):
+            for relative in (topics.UAV_ODOM, topics.measurement_topic(sc.multi_target)):
                 expected.pop(topics.uav_topic(i, relative), None)
         return expected
 
@@ -285,6 +329,33 @@ class RunMonitor:
         """Subscribe to the estimate. The base waits for this subscriber (and the recorder's) before
         step 0; open it once ``unmatched()`` is empty, so the run starts only when every publisher
         of the graph has matched this process's subscriptions."""
-        if self.estimate_subscription is None:
+        if self.estimate_subscription is None and self.collector.multi:
+            self.estimate_subscription = endpoints.subscription(
+                self.node, PointCloud2, topics.TARGETS_TRACKS, self.collector.on_tracks_data, _reader_qos(qos.CONTROL),
+                raw=True)
+        elif self.estimate_subscription is None:
             self.estimate_subscription = endpoints.subscription(
                 self.node, Odometry, topics.TARGET_ESTIMATE, self.collector.on_estimate, _reader_qos(qos.CONTROL))
+
+
+def multi_run(collector: RunCollector, steps: int, bank_states):
+    """The many-targets run of steps 0..``steps`` as the core's ``MultiRun`` (truth, tracks, the base's
+    times); ``bank_states``: the known-association bank's per step (the base cannot run it: it does not
+    know which echo is whose), from the offline run of the same seed. A step without tracks (a realtime
+    outage) has none."""
+    from uavtrack_core.multitarget.simulation import MultiRun
+    from uavtrack_core.multitarget.tracker import StepTracks
+
+    collector.sync()
+    empty = StepTracks(np.zeros(0, dtype=int), np.zeros((0, 4)), np.zeros((0, 4, 4)), np.zeros(0, dtype=bool))
+    run = MultiRun(collector.controller, collector.seed, collector.dt)
+    for k in range(steps + 1):
+        ids, states = collector.targets_truth.get(k, (np.zeros(0, dtype=int), np.zeros((0, 4))))
+        t = collector.tracks.get(k)
+        run.truth_ids.append(ids)
+        run.truth_states.append(states)
+        run.tracks.append(empty if t is None else StepTracks(t.ids, t.states, t.covariances, t.confirmed))
+        run.bank_states.append(bank_states[k])
+        run.step_seconds.append(collector.step_ms[k] / 1e3)
+        run.update_seconds.append(collector.update_ms[k] / 1e3)
+    return run

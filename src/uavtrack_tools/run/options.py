@@ -14,7 +14,7 @@ import math
 from pathlib import Path
 
 from uavtrack_core.controller_registry import BUILTIN_CONTROLLERS
-from uavtrack_core.scenario import MODES, ScenarioError, load_scenario, with_formation
+from uavtrack_core.scenario import MODES, ScenarioError, load_scenario, with_formation, with_targets
 from uavtrack_tools.bag.storage import StorageError, add_storage_arguments, storage_from_arguments
 from uavtrack_tools.run.live import add_live_option
 from uavtrack_tools.run.supervision import parse_kill
@@ -39,6 +39,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--uavs", type=int, default=None,
                    help="number of UAVs; other than the scenario's count, they start in the default formation: "
                         "evenly spaced on a 300 m circle about the base, heading counter-clockwise (N=2 is the paper's pair)")
+    p.add_argument("--targets", type=int, default=None, metavar="M",
+                   help="number of targets; other than the scenario's count, the extra ones start in the core's "
+                        "default spread (with_targets); more than one makes it a many-targets graph")
+    p.add_argument("--detection-probability", type=float, default=None, metavar="P",
+                   help="measurement.detection_probability, in (0, 1] (default: the scenario's, 1)")
+    p.add_argument("--clutter-rate", type=float, default=None, metavar="L",
+                   help="measurement.clutter_rate: mean false echoes per UAV per step, >= 0 (default: the "
+                        "scenario's, 0)")
     p.add_argument("--mode", choices=MODES, default=None,
                    help="lockstep: simulated time, each step as soon as its loop has closed, deterministic; "
                         "realtime: wall-clock steps of dt/rate, nobody waits (default: the scenario's, lockstep)")
@@ -91,7 +99,9 @@ def configure(args):
     """The validated scenario of the command line (raises ScenarioError)."""
     overrides = {}
     for key, value in (("controller", args.controller), ("seed", args.seed), ("steps", args.steps),
-                       ("system.mode", args.mode), ("system.rate", args.rate)):
+                       ("system.mode", args.mode), ("system.rate", args.rate),
+                       ("measurement.detection_probability", args.detection_probability),
+                       ("measurement.clutter_rate", args.clutter_rate)):
         if value is not None:
             overrides[key] = value
     scenario = load_scenario(args.config, **overrides)
@@ -100,6 +110,13 @@ def configure(args):
             raise ScenarioError(f"--uavs must be at least 1 (N >= 1), got {args.uavs}", "uavs")
         if args.uavs != scenario.n_uavs:
             scenario = with_formation(scenario, args.uavs)
+    if args.targets is not None:
+        if args.targets < 1:
+            raise ScenarioError(f"--targets must be at least 1 (M >= 1), got {args.targets}", "targets")
+        scenario = with_targets(scenario, args.targets)
+    if scenario.multi_target and args.respawn:
+        raise ScenarioError("--respawn is not supported with many targets (the base keeps no checkpoint of its "
+                            "tracks)", "respawn")
     if args.uav_processes is not None and not 1 <= args.uav_processes <= scenario.n_uavs:
         raise ScenarioError(f"--uav-processes must be in [1, N = {scenario.n_uavs}], got {args.uav_processes}",
                             "uav-processes")

@@ -47,6 +47,9 @@ def run_figures(scenario, collector) -> dict:
                "nees_mean": None, "pcrlb_mean": None}
     if steps_completed < 1:
         return figures
+    if scenario.multi_target:
+        figures.update(multi_figures(scenario, collector, steps_completed))
+        return figures
     run = collector.run(steps_completed)
     core = run_summary(run, scenario)
     gaps = collector.steps_without_estimate(steps_completed)
@@ -66,6 +69,24 @@ def run_figures(scenario, collector) -> dict:
     if latency.size:
         figures["measurement_to_command_ms_p50"] = float(np.percentile(latency, 50))
         figures["measurement_to_command_ms_p99"] = float(np.percentile(latency, 99))
+    figures["stale_uavs"] = {f"uav{i + 1}": k for i, k in sorted(collector.stale_seen.items())}
+    return figures
+
+
+def multi_figures(scenario, collector, steps: int) -> dict:
+    """Many targets: ``multitarget.simulation.summary`` of the recorded truth and tracks. Its
+    known-association bank is the offline run's of the same seed (``simulate_multi``): a lockstep run's
+    echoes are the offline run's, so is the bank; a realtime run's may differ where echoes were missed.
+    Also the base's counters and its plan + update time per step (``step_ms_median``)."""
+    from uavtrack_core.multitarget.simulation import simulate_multi, summary
+    from uavtrack_tools.run.monitor import multi_run
+
+    offline = simulate_multi(scenario, steps=steps)
+    figures = {k: v for k, v in summary(multi_run(collector, steps, offline.bank_states), scenario).items()
+               if k not in ("controller", "seed", "steps")}
+    values = collector.last_filter_values
+    figures["missing_measurements"] = int(values.get("missing_total", 0))
+    figures["late_measurements"] = int(values.get("late_total", 0))
     figures["stale_uavs"] = {f"uav{i + 1}": k for i, k in sorted(collector.stale_seen.items())}
     return figures
 
