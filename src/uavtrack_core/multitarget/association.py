@@ -5,8 +5,12 @@ Costs (negative log-likelihood ratios against clutter): echo ``z`` of UAV i assi
 clutter density; track t missed at UAV i costs ``-log(1 - Pd)``. Only echoes inside the chi-square gate
 (``NIS <= gate``, per UAV at the prediction) are candidates.
 
-* ``gnn``: the global nearest neighbour over every UAV's echoes of the step *jointly*. The per-UAV
-  assignments (``linear_sum_assignment`` on the gated costs) start a coordinate descent: UAV after UAV,
+* ``gnn``: the global nearest neighbour over every UAV's echoes of the step *jointly*. Each UAV's
+  cheapest assignment (``linear_sum_assignment`` on the gated costs) is where it starts; when some echo
+  could go to two tracks (or a track take two echoes), the combinations of each UAV's three cheapest
+  assignments are scored by every track's joint cost (its echoes' stacked innovation against the full
+  ``S = H P- H^T + R``, correlated through the prediction), the best kept, and a coordinate descent follows:
+  UAV after UAV,
   its assignment is solved again against each track conditioned on the echoes the other UAVs give it
   (the linearised update at the prediction, in information form), until a sweep changes nothing. The joint
   cost of a track's echoes is the sum of these conditional costs (chain rule), so every step lowers it, and
@@ -19,6 +23,7 @@ clutter density; track t missed at UAV i costs ``-log(1 - Pd)``. Only echoes ins
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -140,8 +145,74 @@ def gnn(states, covariances, echoes: list[np.ndarray], rx_pos, rx_vel, settings:
         gated.append(np.isfinite(c))
         assigned[:, i] = assign(c, miss)
     if _ambiguous(gated):
+        best = _best_combination(cost, miss, states, covariances, echoes, pred, settings)
+        if best is not None:
+            assigned[:] = best
         _coordinate_descent(assigned, states, covariances, echoes, pred, gated, settings, miss)
     return assigned, gated
+
+
+def _options(cost: np.ndarray, miss: float, keep: int) -> list[tuple[float, tuple]]:
+    """The ``keep`` cheapest assignments of one UAV's echoes (each track an echo of its gate or a miss,
+    each echo to one track at most), as (cost, echo per track); None if there are too many to list."""
+    count = cost.shape[0]
+    choices = [np.flatnonzero(np.isfinite(cost[t])).tolist() for t in range(count)]
+    if math.prod(len(c) + 1 for c in choices) > EVENT_LIMIT:
+        return None
+    found = []
+
+    def walk(t, used, total, pick):
+        if t == count:
+            found.append((total, tuple(pick)))
+            return
+        walk(t + 1, used, total + miss, pick + [-1])
+        for j in choices[t]:
+            if j not in used:
+                walk(t + 1, used | {j}, total + float(cost[t, j]), pick + [j])
+
+    walk(0, frozenset(), 0.0, [])
+    return sorted(found)[:keep]
+
+
+def _track_cost(t: int, picks: tuple, states, covariances, echoes, pred, settings, miss) -> float:
+    """A track's joint cost of the echoes ``picks`` (one per UAV, -1 for none): ``NIS/2 + log det(2 pi S)/2``
+    of the stacked innovations with the full ``S = H P- H^T + R`` (the UAVs' innovations are correlated
+    through the prediction), plus the per-echo ``-log Pd + log lambda`` and the misses."""
+    uavs = [i for i, j in enumerate(picks) if j >= 0]
+    total = miss * (len(picks) - len(uavs))
+    if not uavs:
+        return total
+    n = len(picks)
+    y = np.concatenate([echoes[i][picks[i]] - pred.h[t, i] for i in uavs])
+    jac = np.concatenate([pred.jacobian[t, i] for i in uavs])
+    r = np.concatenate([[settings.variances[i], settings.variances[n + i]] for i in uavs])
+    s = jac @ covariances[t] @ jac.T + np.diag(r)
+    sign, logdet = np.linalg.slogdet(2.0 * math.pi * s)
+    return total + 0.5 * float(y @ np.linalg.solve(s, y)) + 0.5 * logdet + len(uavs) * (
+        settings.log_density - settings.log_pd)
+
+
+def _best_combination(cost, miss, states, covariances, echoes, pred, settings, keep: int = 3):
+    """The cheapest joint hypothesis (T, N) among the combinations of each UAV's ``keep`` cheapest
+    assignments, by the tracks' joint costs; None if some UAV has too many assignments to list."""
+    options = [_options(c, miss, keep) if c.shape[1] else [(0.0, (-1,) * c.shape[0])] for c in cost]
+    if any(o is None for o in options):
+        return None
+    if math.prod(len(o) for o in options) > EVENT_LIMIT:
+        return None
+    cache: dict = {}
+    best, best_total = None, math.inf
+    for combination in itertools.product(*options):
+        picks = np.array([pick for _, pick in combination]).T             # (T, N)
+        total = 0.0
+        for t in range(picks.shape[0]):
+            key = (t, tuple(picks[t].tolist()))
+            if key not in cache:
+                cache[key] = _track_cost(t, key[1], states, covariances, echoes, pred, settings, miss)
+            total += cache[key]
+        if total < best_total:
+            best, best_total = picks, total
+    return best
 
 
 def _coordinate_descent(assigned, states, covariances, echoes, pred, gated, settings, miss) -> None:
