@@ -241,6 +241,38 @@ def system(doc: dict) -> Figures:
                            "first estimate (s)", "base CPU s/step", "peak RSS (MB)"], rows, headline, labels=2)
 
 
+def stonesoup(doc: dict) -> Figures:
+    """benchmark_stonesoup: per association, a row per seed and the medians: uavtrack against Stone Soup on the
+    same echoes."""
+    rows, parts = [], []
+    for association, entry in doc.get("associations", {}).items():
+        for label, r in [*((str(r.get("seed")), r) for r in entry.get("per_seed", [])), ("median", entry.get("median"))]:
+            mine, theirs = r.get("uavtrack", {}), r.get("stonesoup", {})
+            rows.append([association, label, mine.get("gospa_mean"), theirs.get("gospa_mean"),
+                         r.get("stonesoup_over_uavtrack_gospa"), r.get("gospa_known_association_mean"),
+                         mine.get("targets_tracked_fraction"), theirs.get("targets_tracked_fraction"),
+                         f"{fmt(mine.get('track_swaps'))} / {fmt(theirs.get('track_swaps'))}",
+                         mine.get("step_ms_median"), theirs.get("step_ms_median"),
+                         r.get("stonesoup_over_uavtrack_step_time")])
+        m = entry.get("median", {})
+        parts.append(f"{association}: Stone Soup GOSPA {fmt(m.get('stonesoup_over_uavtrack_gospa'))} × uavtrack's, "
+                     f"time per step {fmt(m.get('stonesoup_over_uavtrack_step_time'))} ×")
+    s = doc.get("scenario", {})
+    delay, doppler = s.get("clutter_delay_window") or [None, None], s.get("clutter_doppler_window") or [None, None]
+    setup = (f"M = {s.get('targets')}, N = {s.get('uavs')}, Pd {fmt(s.get('detection_probability'))}, "
+             f"{fmt(s.get('clutter_rate'))} false echoes per UAV per step over delay {fmt(delay[0])}–{fmt(delay[1])} m "
+             f"× Doppler {fmt(doppler[0])}–{fmt(doppler[1])} m/s, {s.get('initiation')} initiation, controller "
+             f"{s.get('controller')}; {doc.get('seeds')} seeds × {doc.get('steps')} steps; Stone Soup "
+             f"{doc.get('stonesoup_version')}, transition `{doc.get('transition')}`; uavtrack's time is its "
+             f"association, updates and track management, Stone Soup's its predict, associate and update, per step "
+             f"(each the median over the steps); load average {fmt(doc.get('load_average_before'))} before, "
+             f"{fmt(doc.get('load_average_after'))} after")
+    return Figures(setup, ["association", "seed", "uavtrack GOSPA (m)", "Stone Soup GOSPA (m)",
+                           "Stone Soup / uavtrack GOSPA", "known-association GOSPA (m)", "uavtrack worst tracked",
+                           "Stone Soup worst tracked", "swaps (uavtrack / Stone Soup)", "uavtrack ms/step",
+                           "Stone Soup ms/step", "Stone Soup / uavtrack time"], rows, "; ".join(parts), labels=2)
+
+
 BENCHMARKS = (
     Benchmark("benchmark_tracking", "Monte-Carlo tracking: the controllers on the paper scenario",
               "The offline Monte-Carlo comparison of the heading controllers: each controller flies the same seeds; "
@@ -285,6 +317,12 @@ BENCHMARKS = (
               "traffic and process layout with no tracking work) per team size and layout: loop rate, its ratio "
               "to the bare loop, command to first estimate, the base's CPU per step and the peak RSS of every "
               "process together.", system),
+    Benchmark("benchmark_stonesoup", "A peer on the same echoes: Stone Soup against uavtrack's many-target tracker",
+              "uavtrack's many-target run (`simulate_multi`) and Stone Soup's EKF tracker (a bistatic delay/Doppler "
+              "measurement model per UAV, GNN or JPDA, the UAVs' detections processed UAV after UAV, tracks from "
+              "the same priors) on the very same echoes, replayed from the run's streams: GOSPA of both, the "
+              "known-association bank's (the best on these echoes), the worst target's tracked fraction, swaps "
+              "and the time per step. Stone Soup tracks open loop: the UAVs fly for uavtrack's tracks.", stonesoup),
 )
 BY_NAME = {b.name: b for b in BENCHMARKS}
 
