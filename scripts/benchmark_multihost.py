@@ -8,6 +8,10 @@ Configurations, interleaved in each repetition (each run on a domain id of its o
 * ``hosts_lossy``: the same with 5% of uav1's incoming packets dropped (iptables; skipped without it).
 * ``hosts_realtime``, ``hosts_realtime_lossy``: realtime (``--rate``) across hosts, without and with the
   5% loss: the missing and late measurement counts and the errors.
+* ``secure_one_host``: ``run_system.py --secure`` (TLS over TCP on one host);
+  ``secure_hosts``, ``secure_hosts_lossy``: ``run_multihost.py --secure``, without and with the 5% loss;
+  ``secure_hosts_cut``: realtime over TLS across hosts with uav1's host cut off for 20 steps at step 60:
+  how many steps (and seconds) after the link came back the base used uav1 again.
 
 Lockstep figures: loop steps/s (first to last estimate, from summary.json's timings) and command to
 first estimate; the ratios hosts / one_host and hosts_lossy / hosts are taken within each repetition,
@@ -51,6 +55,11 @@ def run(script: str, out: Path, args: list[str]) -> dict:
     drops = s.get("network", {}).get("drops", {})
     if drops:
         figures["packets"] = drops
+    cuts = s.get("network", {}).get("cuts", [])
+    rejoined = [f["step"] for f in s.get("faults", []) if f["kind"] == "uav_rejoined"]
+    if cuts and len(cuts[0]["events"]) == 2 and rejoined:
+        steps = rejoined[0] - cuts[0]["events"][1]["after_step"]
+        figures.update(rejoin_after_restore_steps=steps, rejoin_after_restore_s=steps * s["dt"] / s["rate"])
     return figures
 
 
@@ -58,7 +67,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--steps", type=int, default=300, help="lockstep steps per run")
-    p.add_argument("--realtime-steps", type=int, default=200)
+    p.add_argument("--realtime-steps", type=int, default=150, help="realtime steps per run (at least 100: "
+                   "the secure cut is at step 60 for 20 steps)")
     p.add_argument("--rate", type=float, default=10.0, help="realtime speed-up")
     p.add_argument("--uavs", type=int, default=2)
     p.add_argument("--json", type=Path, default=None, help="also write the figures here")
@@ -76,6 +86,11 @@ def main(argv=None) -> int:
     configs["hosts_realtime"] = ("run_multihost.py", rt)
     if lossy:
         configs["hosts_realtime_lossy"] = ("run_multihost.py", [*rt, "--drop", "uav1:0.05"])
+    configs["secure_one_host"] = ("run_system.py", [*lock, "--secure"])
+    configs["secure_hosts"] = ("run_multihost.py", [*lock, "--secure"])
+    if lossy:
+        configs["secure_hosts_lossy"] = ("run_multihost.py", [*lock, "--secure", "--drop", "uav1:0.05"])
+        configs["secure_hosts_cut"] = ("run_multihost.py", [*rt, "--secure", "--cut", "uav1@60+20"])
     runs = {name: [] for name in configs}
     with tempfile.TemporaryDirectory(prefix="uavtrack-bench-multihost-") as tmp:
         for r in range(args.repeat):
@@ -96,10 +111,16 @@ def main(argv=None) -> int:
               "median_loop_steps_per_s": {name: median(name, "loop_steps_per_s") for name in configs},
               "median_command_to_first_estimate_s": {name: median(name, "command_to_first_estimate_s")
                                                      for name in configs},
-              "hosts_over_one_host_rate": ratio("hosts", "one_host")}
+              "hosts_over_one_host_rate": ratio("hosts", "one_host"),
+              "secure_hosts_over_hosts_rate": ratio("secure_hosts", "hosts"),
+              "secure_hosts_over_secure_one_host_rate": ratio("secure_hosts", "secure_one_host")}
     if lossy:
         result["lossy_over_lossless_rate"] = ratio("hosts_lossy", "hosts")
         result["lossy_slowdown"] = 1.0 / result["lossy_over_lossless_rate"]
+        result["secure_lossy_over_lossless_rate"] = ratio("secure_hosts_lossy", "secure_hosts")
+        result["secure_lossy_slowdown"] = 1.0 / result["secure_lossy_over_lossless_rate"]
+        result["secure_hosts_cut_median"] = {key: median("secure_hosts_cut", key) for key in (
+            "rejoin_after_restore_steps", "rejoin_after_restore_s", "missing_measurements", "position_rmse")}
     else:
         result["lossy_skipped"] = linkfaults.unavailable_reason()
     for name in ("hosts_realtime", "hosts_realtime_lossy"):

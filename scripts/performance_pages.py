@@ -187,19 +187,25 @@ def live(doc: dict) -> Figures:
 def multihost(doc: dict) -> Figures:
     """benchmark_multihost: one row per configuration; the ratios where the script took them."""
     ratios = {"hosts": (doc.get("hosts_over_one_host_rate"), "one_host"),
-              "hosts_lossy": (doc.get("lossy_over_lossless_rate"), "hosts")}
+              "hosts_lossy": (doc.get("lossy_over_lossless_rate"), "hosts"),
+              "secure_hosts": (doc.get("secure_hosts_over_hosts_rate"), "hosts"),
+              "secure_hosts_lossy": (doc.get("secure_lossy_over_lossless_rate"), "secure_hosts")}
     rows = []
     for name, rate in doc.get("median_loop_steps_per_s", {}).items():
         ratio, of = ratios.get(name, (None, None))
         realtime = doc.get(f"{name}_median", {})
         rows.append([name, rate, dig(doc, "median_command_to_first_estimate_s", name),
                      f"{fmt(ratio)} × {of}" if ratio is not None else DASH, realtime.get("missing_measurements"),
-                     realtime.get("late_measurements"), realtime.get("position_rmse")])
+                     realtime.get("late_measurements"), realtime.get("position_rmse"),
+                     realtime.get("rejoin_after_restore_s")])
     headline = f"hosts / one host loop rate {fmt(doc.get('hosts_over_one_host_rate'))}"
+    if doc.get("secure_hosts_over_hosts_rate") is not None:
+        headline += (f"; secure across hosts / plain across hosts {fmt(doc['secure_hosts_over_hosts_rate'])}, "
+                     f"/ secure on one host {fmt(doc.get('secure_hosts_over_secure_one_host_rate'))}")
     return Figures(f"N = {doc.get('uavs')}, {doc.get('steps')} lockstep and {doc.get('realtime_steps')} realtime "
                    f"steps (rate {fmt(doc.get('rate'))}), {doc.get('repeat')} rounds",
                    ["configuration", "loop steps/s", "first estimate (s)", "loop-rate ratio", "missing measurements",
-                    "late measurements", "position RMSE (m)"], rows, headline)
+                    "late measurements", "position RMSE (m)", "uav1 used again after the cut (s)"], rows, headline)
 
 
 def lifecycle(doc: dict) -> Figures:
@@ -305,8 +311,10 @@ BENCHMARKS = (
               "to the run without a live server.", live),
     Benchmark("benchmark_multihost", "The graph across hosts against one host",
               "`run_system` on one host against `run_multihost` (every process in its own network namespace, UDP, "
-              "multicast discovery), without and with 5% packet loss, in lockstep and realtime: loop rate, command "
-              "to first estimate, and the realtime runs' missing and late measurements.", multihost),
+              "multicast discovery), without and with 5% packet loss, in lockstep and realtime, and the same over "
+              "TLS (`--secure`, on one host and across hosts): loop rate, command to first estimate, the realtime "
+              "runs' missing and late measurements, and how soon a UAV host cut off for 20 steps is used again "
+              "once its link is back.", multihost),
     Benchmark("benchmark_lifecycle", "Managed nodes: start-up, shutdown and a killed base's recovery",
               "`run_system` (N = 2, lockstep) brought up and down as a lifecycle manager: command to first "
               "estimate, when every node was configured and activated, the shutdown through the transitions, "

@@ -85,12 +85,12 @@ def test_rogue_hosts_get_nothing_in_or_out_of_a_secure_run_across_hosts(ros_env,
 def test_a_firewalled_lossy_secure_run_completes_and_shuts_out_a_certificate_of_its_own_ca(ros_env, tmp_path):
     """--firewall with --secure opens only each listener's TCP port, to the plan's addresses of its peers;
     with 5% of uav1's packets dropped too, lockstep completes every step and equals offline (TCP
-    retransmits). A rogue host with a certificate of the run's own CA under a name the plan does not
+    retransmits), on a bridge that carries no multicast. A rogue host with a certificate of the run's own CA under a name the plan does not
     place (TLS checks only the CA: without the firewall it is a member) gets nothing in or out."""
     out = tmp_path / "run"
     s = secure_run(ros_env, out, "--steps", "60", "--seed", "2", "--firewall", "--drop", "uav1:0.05",
-                   "--rogue", "tls_unlisted")
-    assert s["complete"] and s["steps_completed"] == 60
+                   "--discovery", "static-peers", "--rogue", "tls_unlisted")
+    assert s["complete"] and s["steps_completed"] == 60 and s["network"]["multicast"] is False
     drops = s["network"]["drops"]["uav1"]
     assert drops["dropped"] > 0 and drops["received"] > drops["dropped"]
     ports, addresses = s["transport"]["ports"], s["transport"]["addresses"]
