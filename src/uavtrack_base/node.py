@@ -488,7 +488,7 @@ class BaseStationNode(ManagedNode):
         self.counts["missing"] += self.n - len(used)
         repairs = self.tracker.covariance_repairs
         started = time.perf_counter()
-        self.last_tracks = self.tracker.update(echoes, positions, headings)
+        self.last_tracks = self.tracker.update(echoes, positions, headings, used)
         self.update_seconds = time.perf_counter() - started
         if self.tracker.covariance_repairs > repairs:
             self.get_logger().warn(f"step {k}: a track's covariance was not positive definite; repaired "

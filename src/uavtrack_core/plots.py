@@ -118,3 +118,70 @@ def plot_monte_carlo(summaries: dict, out_dir, dt: float = 1.0, name: str = "mon
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="best", fontsize=7, ncol=2)
     return [_save(fig, Path(out_dir) / name)]
+
+
+def plot_multi_trajectories(run, path, uav_positions=None) -> Path:
+    """Many targets: each target's true path, each confirmed track's estimated path (by id), the UAVs'
+    paths (``run.uav_positions`` unless given, (T+1, N, 2)), the base at the origin; metres."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 6))
+    truths: dict = {}
+    tracks: dict = {}
+    for k, (ids, states, t) in enumerate(zip(run.truth_ids, run.truth_states, run.tracks)):
+        for j, s in zip(np.asarray(ids).tolist(), states):
+            truths.setdefault(j, []).append(s[:2])
+        for j, s, confirmed in zip(t.ids.tolist(), t.states, t.confirmed.tolist()):
+            if confirmed:
+                tracks.setdefault(j, []).append((k, s[0], s[1]))
+    for j, xy in sorted(truths.items()):
+        xy = np.array(xy)
+        ax.plot(xy[:, 0], xy[:, 1], "k-", lw=1.5, label="targets (truth)" if j == min(truths) else None)
+        ax.plot(*xy[0], "ks", ms=5)
+        ax.annotate(f"target {j}", xy[0], fontsize=7)
+    for j, points in sorted(tracks.items()):
+        p = np.array(points)
+        ax.plot(p[:, 1], p[:, 2], "--", lw=1.0, label=f"track {j}")
+    positions = np.asarray(run.uav_positions if uav_positions is None else uav_positions, dtype=float)
+    for i in range(positions.shape[1] if positions.ndim == 3 else 0):
+        ax.plot(positions[:, i, 0], positions[:, i, 1], lw=0.8, alpha=0.7, label=f"UAV {i + 1}")
+    ax.plot(0.0, 0.0, "b^", ms=9, label="base (illuminator)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m] (east)")
+    ax.set_ylabel("y [m] (north)")
+    ax.set_title(f"{run.controller}, seed {run.seed}, {run.steps} steps, {len(truths)} targets")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=7, ncol=2)
+    return _save(fig, path)
+
+
+def plot_gospa(series: dict, path, dt: float = 1.0, title: str = "GOSPA") -> Path:
+    """GOSPA per step of each label (``series[label]``: (runs, T) or (T,)): the mean over runs, with the
+    known-association bank's if a label ends in ``(known association)``."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 5))
+    for label, values in series.items():
+        values = np.atleast_2d(np.asarray(values, dtype=float))
+        t = dt * np.arange(1, values.shape[1] + 1)
+        ax.semilogy(t, np.maximum(values.mean(axis=0), 1e-3), lw=1.0,
+                    ls=":" if label.endswith("(known association)") else "-", label=f"{label} ({values.shape[0]} runs)")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("GOSPA [m]")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="best", fontsize=7)
+    return _save(fig, path)
+
+
+def plot_multi_run(run, out_dir, prefix: str | None = None, uav_positions=None, cutoff: float = 100.0,
+                   order: float = 2.0) -> list[Path]:
+    """Trajectory and GOSPA (cut-off, order: the scenario's ``metrics.ospa_*``) plots of one run of many
+    targets into ``out_dir``; the PNG paths."""
+    from .multitarget.ospa import gospa_series
+
+    out_dir = Path(out_dir)
+    prefix = prefix or f"{run.controller}_seed{run.seed}"
+    gospa = gospa_series([s[:, :2] for s in run.truth_states[1:]], [run.confirmed_xy(k) for k in
+                                                                    range(1, run.steps + 1)], cutoff, order)
+    return [plot_multi_trajectories(run, out_dir / f"{prefix}_trajectory.png", uav_positions),
+            plot_gospa({run.controller: gospa}, out_dir / f"{prefix}_gospa.png", run.dt,
+                       f"GOSPA (c = {cutoff:g} m, p = {order:g}), {run.controller}, seed {run.seed}")]

@@ -528,14 +528,16 @@ def default_formation(n_uavs: int) -> tuple[np.ndarray, np.ndarray]:
     return positions, headings
 
 
+def formation_parameters(n_uavs: int) -> dict[str, list]:
+    """The ``uav.initial_*`` parameters of ``default_formation(n_uavs)``."""
+    positions, headings = default_formation(n_uavs)
+    return {"uav.initial_x": positions[:, 0].tolist(), "uav.initial_y": positions[:, 1].tolist(),
+            "uav.initial_heading": headings.tolist()}
+
+
 def with_formation(scenario: Scenario, n_uavs: int) -> Scenario:
     """The scenario flown by ``n_uavs`` UAVs in the default formation."""
-    positions, headings = default_formation(n_uavs)
-    return scenario.with_parameters(**{
-        "uav.initial_x": positions[:, 0].tolist(),
-        "uav.initial_y": positions[:, 1].tolist(),
-        "uav.initial_heading": headings.tolist(),
-    })
+    return scenario.with_parameters(**formation_parameters(n_uavs))
 
 
 def default_target_spread(first_state: np.ndarray, count: int) -> np.ndarray:
@@ -552,24 +554,54 @@ def default_target_spread(first_state: np.ndarray, count: int) -> np.ndarray:
     return out
 
 
-def with_targets(scenario: Scenario, count: int) -> Scenario:
-    """The scenario with ``count`` targets: the file's first ``count``, then ``default_target_spread``'s."""
+def target_parameters(scenario: Scenario, count: int) -> dict[str, list]:
+    """The ``target.*`` parameters of ``count`` targets: the scenario's first ``count``, then
+    ``default_target_spread``'s (the shared process noise, or the first target's; present throughout)."""
     if count < 1:
-        raise ScenarioError(f"the number of targets must be at least 1, got {count}", "targets")
+        raise ScenarioError(f"the number of targets must be at least 1 (M >= 1), got {count}", "targets")
     t = scenario.targets
-    if count == t.count:
-        return scenario
-    states = default_target_spread(t.initial_states[0], count)
     keep = min(count, t.count)
+    states = default_target_spread(t.initial_states[0], count)
     states[:keep] = t.initial_states[:keep]
-    noise = t.process_noise_diag if len(scenario.parameters["target.process_noise_diag"]) > 4 else None
-    noise = (np.vstack([noise[:keep], np.repeat(noise[:1], count - keep, axis=0)]).ravel().tolist()
-             if noise is not None else scenario.parameters["target.process_noise_diag"])
-    appear = np.concatenate([t.appear_step[:keep], np.zeros(count - keep, dtype=int)])
-    disappear = np.concatenate([t.disappear_step[:keep], np.full(count - keep, -1, dtype=int)])
-    return scenario.with_parameters(**{
-        "target.initial_state": states.ravel().tolist(), "target.process_noise_diag": noise,
-        "target.appear_step": appear.tolist(), "target.disappear_step": disappear.tolist()})
+    noise = scenario.parameters["target.process_noise_diag"]
+    if len(noise) > 4:
+        noise = np.vstack([t.process_noise_diag[:keep], np.repeat(t.process_noise_diag[:1], count - keep, axis=0)])
+        noise = noise.ravel().tolist()
+    return {"target.initial_state": states.ravel().tolist(), "target.process_noise_diag": noise,
+            "target.appear_step": np.concatenate([t.appear_step[:keep], np.zeros(count - keep, dtype=int)]).tolist(),
+            "target.disappear_step": np.concatenate([t.disappear_step[:keep],
+                                                     np.full(count - keep, -1, dtype=int)]).tolist()}
+
+
+def with_targets(scenario: Scenario, count: int) -> Scenario:
+    """The scenario with ``count`` targets (``target_parameters``)."""
+    if count == scenario.n_targets:
+        return scenario
+    return scenario.with_parameters(**target_parameters(scenario, count))
+
+
+def with_overrides(scenario: Scenario, uavs: int | None = None, targets: int | None = None,
+                   detection_probability: float | None = None, clutter_rate: float | None = None,
+                   controller: str | None = None) -> Scenario:
+    """The command line's overrides of a run (``--uavs``, ``--targets``, ``--detection-probability``,
+    ``--clutter-rate``, ``--controller``), validated together (a many-targets controller needs the targets
+    given with it); a bad value is a ScenarioError naming it."""
+    given: dict[str, Any] = {}
+    if uavs is not None:
+        if uavs < 1:
+            raise ScenarioError(f"--uavs must be at least 1 (N >= 1), got {uavs}", "uavs")
+        if uavs != scenario.n_uavs:
+            given.update(formation_parameters(uavs))
+    if targets is not None:
+        if targets < 1:
+            raise ScenarioError(f"--targets must be at least 1 (M >= 1), got {targets}", "targets")
+        if targets != scenario.n_targets:
+            given.update(target_parameters(scenario, targets))
+    for key, value in (("measurement.detection_probability", detection_probability),
+                       ("measurement.clutter_rate", clutter_rate), ("controller", controller)):
+        if value is not None:
+            given[key] = value
+    return scenario.with_parameters(**given) if given else scenario
 
 
 def params_document(scenario: Scenario) -> dict:

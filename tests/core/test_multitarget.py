@@ -134,12 +134,10 @@ def test_joint_association_is_never_worse_than_each_uav_alone():
         alone = np.stack([association.assign(association.costs(
             *association.nis_and_logdet(pred.h[:, i], pred.innovation_covariance[:, i], echoes[i]),
             settings.gate, settings.log_pd, settings.log_density), miss) for i in range(2)], 1)
-
-        def total(hypothesis):
-            return sum(association._track_cost(t, tuple(hypothesis[t].tolist()), predicted, covs, echoes, pred,
-                                                settings, miss) for t in range(2))
-        assert total(joint) <= total(alone) + 1e-9
-        lower += total(joint) < total(alone) - 1e-9
+        costs = [sum(association._track_cost(t, tuple(hypothesis[t].tolist()), predicted, covs, echoes, pred,
+                                             settings, miss) for t in range(2)) for hypothesis in (joint, alone)]
+        assert costs[0] <= costs[1] + 1e-9
+        lower += costs[0] < costs[1] - 1e-9
     assert lower >= 5
 
 
@@ -176,3 +174,32 @@ def test_a_target_that_disappears_loses_its_track():
     assert run.truth_ids[41].tolist() == [0, 2]
     assert set(run.tracks[39].ids.tolist()) == {0, 1, 2}
     assert set(run.tracks[60].ids.tolist()) == {0, 2}
+
+
+def test_overrides_are_validated_together():
+    from uavtrack_core.scenario import with_overrides
+    sc = with_overrides(load_scenario(), uavs=4, targets=3, controller="nearest")
+    assert (sc.n_uavs, sc.n_targets, sc.controller) == (4, 3, "nearest")
+    with pytest.raises(ScenarioError) as caught:
+        with_overrides(load_scenario(), targets=0)
+    assert caught.value.key == "targets" and "--targets" in str(caught.value)
+
+
+def test_the_offline_command_line(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+    script = Path(__file__).resolve().parents[2] / "scripts" / "simulate.py"
+    out = tmp_path / "figures.json"
+    ok = subprocess.run([sys.executable, str(script), "--targets", "2", "--uavs", "3", "--clutter-rate", "1",
+                         "--detection-probability", "0.95", "--steps", "40", "--json", str(out)],
+                        capture_output=True, text=True, timeout=120)
+    assert ok.returncode == 0, ok.stderr
+    figures = json.loads(out.read_text())
+    assert figures["targets"] == 2 and {"gospa_mean", "ospa_mean", "targets_tracked_fraction", "false_tracks",
+                                          "track_swaps", "gospa_over_known_association"} <= set(figures)
+    bad = subprocess.run([sys.executable, str(script), "--detection-probability", "1.5", "--json",
+                          str(tmp_path / "bad.json")], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "measurement.detection_probability" in bad.stderr
+    assert not (tmp_path / "bad.json").exists()

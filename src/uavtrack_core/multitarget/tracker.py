@@ -101,8 +101,10 @@ class MultiTargetTracker:
         self.plan_seconds = time.perf_counter() - started
         return self.last_decision
 
-    def update(self, echoes, positions, headings) -> StepTracks:
-        """Step k+1's update with each UAV's echoes (list of (E_i, 2)) and the receivers' states then."""
+    def update(self, echoes, positions, headings, reported=None) -> StepTracks:
+        """Step k+1's update with each UAV's echoes (list of (E_i, 2)) and the receivers' states then.
+        ``reported``: the UAVs that reported the step (default: all); a step no UAV reported is neither a
+        hit nor a miss of any track."""
         if not self.predicted:
             raise RuntimeError("update() before plan(): the step has no prediction")
         positions = np.asarray(positions, dtype=float)
@@ -122,7 +124,8 @@ class MultiTargetTracker:
             cov, repaired = gating.guard_covariance(cov)
             self.covariance_repairs += int(repaired)
             track.state, track.covariance = state, cov
-            self.table.record(track, hit)
+            if reported is None or len(reported) > 0:
+                self.table.record(track, hit)
         self.step_index += 1
         born = self._births(echoes, gated, positions, velocities)
         deleted = self.table.prune()

@@ -14,7 +14,7 @@ import math
 from pathlib import Path
 
 from uavtrack_core.controller_registry import BUILTIN_CONTROLLERS
-from uavtrack_core.scenario import MODES, ScenarioError, load_scenario, with_formation, with_targets
+from uavtrack_core.scenario import MODES, ScenarioError, load_scenario, with_overrides
 from uavtrack_tools.bag.storage import StorageError, add_storage_arguments, storage_from_arguments
 from uavtrack_tools.run.live import add_live_option
 from uavtrack_tools.run.supervision import parse_kill
@@ -98,22 +98,12 @@ def build_parser() -> argparse.ArgumentParser:
 def configure(args):
     """The validated scenario of the command line (raises ScenarioError)."""
     overrides = {}
-    for key, value in (("controller", args.controller), ("seed", args.seed), ("steps", args.steps),
-                       ("system.mode", args.mode), ("system.rate", args.rate),
-                       ("measurement.detection_probability", args.detection_probability),
-                       ("measurement.clutter_rate", args.clutter_rate)):
+    for key, value in (("seed", args.seed), ("steps", args.steps), ("system.mode", args.mode),
+                       ("system.rate", args.rate)):
         if value is not None:
             overrides[key] = value
-    scenario = load_scenario(args.config, **overrides)
-    if args.uavs is not None:
-        if args.uavs < 1:
-            raise ScenarioError(f"--uavs must be at least 1 (N >= 1), got {args.uavs}", "uavs")
-        if args.uavs != scenario.n_uavs:
-            scenario = with_formation(scenario, args.uavs)
-    if args.targets is not None:
-        if args.targets < 1:
-            raise ScenarioError(f"--targets must be at least 1 (M >= 1), got {args.targets}", "targets")
-        scenario = with_targets(scenario, args.targets)
+    scenario = with_overrides(load_scenario(args.config, **overrides), args.uavs, args.targets,
+                              args.detection_probability, args.clutter_rate, args.controller)
     if scenario.multi_target and args.respawn:
         raise ScenarioError("--respawn is not supported with many targets (the base keeps no checkpoint of its "
                             "tracks)", "respawn")

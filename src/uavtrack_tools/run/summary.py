@@ -147,6 +147,20 @@ def _fmt(value, unit="", digits=2) -> str:
     return f"{value}{unit}"
 
 
+def _target_rows(summary: dict) -> list[tuple[str, str]]:
+    """The estimate's rows of the table: one target's errors, or many targets' GOSPA and labels."""
+    if "gospa_mean" in summary:
+        return [("targets", str(summary.get("targets", "-"))),
+                ("GOSPA / OSPA (time-avg)", f"{_fmt(summary['gospa_mean'], ' m')} / {_fmt(summary['ospa_mean'], ' m')}"),
+                ("GOSPA / known association", _fmt(summary["gospa_over_known_association"], "", 3)),
+                ("worst target tracked", _fmt(summary["targets_tracked_fraction"], "", 3)),
+                ("swaps / false tracks", f"{summary['track_swaps']} / {summary['false_tracks']}")]
+    return [("position RMSE", _fmt(summary["position_rmse"], " m")),
+            ("final position error", _fmt(summary["final_position_error"], " m")),
+            ("mean NEES (4 dof)", _fmt(summary["nees_mean"])),
+            ("PCRLB (time-avg)", _fmt(summary["pcrlb_mean"], " m"))]
+
+
 def print_summary(summary: dict, run_dir: Path) -> None:
     """The table at the end of a run."""
     rows = [
@@ -154,10 +168,7 @@ def print_summary(summary: dict, run_dir: Path) -> None:
         ("controller / seed / UAVs", f"{summary['controller']} / {summary['seed']} / {summary['uavs']}"),
         ("mode", summary["mode"] + (f" x{summary['rate']:g}" if summary["mode"] == "realtime" else "")),
         ("steps completed", f"{summary['steps_completed']} of {summary['steps']}"),
-        ("position RMSE", _fmt(summary["position_rmse"], " m")),
-        ("final position error", _fmt(summary["final_position_error"], " m")),
-        ("mean NEES (4 dof)", _fmt(summary["nees_mean"])),
-        ("PCRLB (time-avg)", _fmt(summary["pcrlb_mean"], " m")),
+        *(_target_rows(summary)),
         ("wall time", _fmt(summary["wall_s"], " s")),
         ("real-time factor", _fmt(summary["real_time_factor"], "x", 1)),
     ]

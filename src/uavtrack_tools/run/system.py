@@ -82,6 +82,22 @@ class RunWatch:
 FINISH_TRANSITION_TIMEOUT_S = 5.0
 
 
+def plot_of(scenario, collector, run_dir) -> list:
+    """The run's plots: the single target's trajectory and error, or many targets' tracks and GOSPA."""
+    import numpy as np
+
+    from uavtrack_core import plots
+
+    if not scenario.multi_target:
+        return plots.plot_run(collector.run(), run_dir)
+    from uavtrack_tools.run.monitor import multi_run
+
+    steps = collector.steps_completed
+    run = multi_run(collector, steps, [np.zeros((0, 4))] * (steps + 1))
+    return plots.plot_multi_run(run, run_dir, uav_positions=collector.run().uav_positions[:steps + 1],
+                                cutoff=scenario.targets.ospa_cutoff, order=scenario.targets.ospa_order)
+
+
 class SystemRun:
     """One run of the graph: ``prepare`` -> ``start`` -> ``supervise`` -> ``finish`` -> ``stop`` ->
     ``report``; ``execute`` runs them and maps the outcome to an exit code."""
@@ -369,9 +385,8 @@ class SystemRun:
                 summary["base_outages"] = watch.supervisor.outage_summary(watch.collector)
         if watch is not None and watch.collector.steps_completed >= 1 and not self.args.no_plots:
             try:
-                from uavtrack_core.plots import plot_run
-                summary["plots"] = [str(p.relative_to(plan.run_dir)) for p in plot_run(watch.collector.run(),
-                                                                                       plan.run_dir)]
+                summary["plots"] = [str(p.relative_to(plan.run_dir)) for p in plot_of(plan.scenario, watch.collector,
+                                                                                      plan.run_dir)]
             except Exception as exc:
                 print(f"run_system: warning: plotting failed: {exc}", file=sys.stderr)
         self.mark("plots_done_s")

@@ -1,0 +1,60 @@
+#!/usr/bin/env python3
+"""The offline simulation from the command line (no ROS): one seed, the run's figures as JSON.
+
+    simulate.py [--config FILE] [--controller NAME] [--seed S] [--steps T] [--uavs N]
+                [--targets M] [--detection-probability P] [--clutter-rate L] [--json OUT]
+
+The scenario and its overrides are run_system's (``scenario.with_overrides``). The paper's single target
+runs ``simulation.simulate`` and prints ``metrics.run_summary``; many targets, missed echoes or clutter run
+``multitarget.simulation.simulate_multi`` and print its ``summary`` (GOSPA, OSPA, tracked fraction, swaps,
+false tracks, the ratio to the known-association bank). A bad value exits 2 naming it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from uavtrack_core.files import write_json_atomic  # noqa: E402
+from uavtrack_core.metrics import run_summary  # noqa: E402
+from uavtrack_core.multitarget.simulation import simulate_multi, summary  # noqa: E402
+from uavtrack_core.scenario import ScenarioError, load_scenario, with_overrides  # noqa: E402
+from uavtrack_core.simulation import simulate  # noqa: E402
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--config", type=Path, default=None, help="scenario params file (default: the paper's)")
+    p.add_argument("--controller", default=None)
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--steps", type=int, default=None)
+    p.add_argument("--uavs", type=int, default=None, help="team size (the default formation)")
+    p.add_argument("--targets", type=int, default=None, help="number of targets (the file's, then the default spread)")
+    p.add_argument("--detection-probability", type=float, default=None)
+    p.add_argument("--clutter-rate", type=float, default=None, help="mean false echoes per UAV per step")
+    p.add_argument("--json", type=Path, default=None, help="also write the figures here (atomically)")
+    args = p.parse_args(argv)
+    try:
+        given = {k: v for k, v in (("seed", args.seed), ("steps", args.steps)) if v is not None}
+        scenario = with_overrides(load_scenario(args.config, **given), args.uavs, args.targets,
+                                  args.detection_probability, args.clutter_rate, args.controller)
+    except ScenarioError as exc:
+        print(f"simulate.py: error: {exc}", file=sys.stderr)
+        return 2
+    if scenario.multi_target:
+        figures = summary(simulate_multi(scenario), scenario)
+    else:
+        figures = run_summary(simulate(scenario), scenario)
+    print(json.dumps(figures, indent=2, default=float))
+    if args.json:
+        write_json_atomic(args.json, figures)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
