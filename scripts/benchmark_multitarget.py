@@ -2,7 +2,8 @@
 """Many targets: the tracker against the issue's cases, and the team controller against its baselines.
 
     benchmark_multitarget.py [--seeds 20] [--steps 600] [--cases all] [--associations gnn,jpda]
-                             [--controllers osa,nearest,none] [--workers W] [--json OUT] [--plots DIR]
+                             [--controllers osa,nearest,none] [--workers W] [--graph-steps 300]
+                             [--json OUT] [--plots DIR]
 
 Every run is ``multitarget.simulation.simulate_multi`` (M = 3 targets, N = 4 UAVs in the default formation,
 detection probability 0.9 unless a case says otherwise) and its ``summary``. Cases:
@@ -17,8 +18,10 @@ detection probability 0.9 unless a case says otherwise) and its ``summary``. Cas
 Per case and association: per seed the worst target's tracked fraction, swaps, false tracks, GOSPA and its
 ratio to the known-association bank's, and the base's association+update time per step; aggregated: runs
 with a lost target (worst fraction < 0.99), runs with a swap, mean false tracks, the GOSPA ratio of the means,
-the median update time. The controller study (case ``separated``, GNN): GOSPA and the position RMSE of the
-bank per controller, on the same seeds.
+the median update time. The controller study (case ``separated``, GNN): the same figures per controller, on
+the same seeds (``--plots``: GOSPA against time per controller, and per case). The graph: one lockstep
+``run_system`` of the ``separated`` case (``--graph-steps``, 0 to skip), the base's plan + update median per
+step from its summary.json.
 """
 
 from __future__ import annotations
@@ -27,7 +30,9 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -38,6 +43,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 from uavtrack_core.files import write_json_atomic  # noqa: E402
+from uavtrack_core.multitarget import ospa  # noqa: E402
 from uavtrack_core.multitarget.simulation import simulate_multi, summary  # noqa: E402
 from uavtrack_core.scenario import load_scenario, with_formation, with_targets  # noqa: E402
 
@@ -72,13 +78,15 @@ def one(task):
     figures = summary(run, sc)
     figures.update(case=case, association=association, cpu_s=time.process_time() - started,
                    confirmed_within=_confirmation_delays(run))
+    figures["gospa"] = ospa.gospa_series([x[:, :2] for x in run.truth_states[1:]],
+                                         [run.confirmed_xy(k) for k in range(1, run.steps + 1)],
+                                         sc.targets.ospa_cutoff, sc.targets.ospa_order).tolist()
     return figures
 
 
 def _confirmation_delays(run) -> float:
     """The slowest target's steps from its first step to the first step it was matched by a confirmed track
     (within the cut-off), NaN if some target never was."""
-    from uavtrack_core.multitarget import ospa
     first = {}
     for k in range(1, run.steps + 1):
         truth = run.truth_states[k][:, :2]
@@ -111,6 +119,36 @@ def aggregate(rows: list[dict]) -> dict:
     }
 
 
+def graph_run(steps: int) -> dict:
+    """One lockstep run_system of the separated case (seed 0): its summary's multi-target figures."""
+    overrides = ["--targets", "3", "--uavs", "4", "--detection-probability", "0.9", "--clutter-rate", "2"]
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "run"
+        proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "run_system.py"), *overrides, "--steps",
+                               str(steps), "--out", str(out), "--quiet", "--no-plots", "--no-record"],
+                              capture_output=True, text=True, timeout=1800)
+        if proc.returncode != 0:
+            raise SystemExit(f"run_system failed:\n{proc.stdout}{proc.stderr}")
+        s = json.loads((out / "summary.json").read_text())
+    keys = ("steps_completed", "step_ms_median", "gospa_mean", "gospa_over_known_association",
+            "targets_tracked_fraction", "track_swaps", "false_tracks", "wall_s")
+    return {"command": "run_system.py " + " ".join(overrides) + f" --steps {steps}", **{k: s.get(k) for k in keys}}
+
+
+def plot(rows, cases, associations, controllers, out_dir: Path) -> None:
+    from uavtrack_core.plots import plot_gospa
+
+    def series(pick):
+        return np.array([r["gospa"] for r in rows if pick(r)])
+    if controllers:
+        plot_gospa({c: series(lambda r, c=c: r["case"] == "separated" and r["association"] == "gnn"
+                              and r["controller"] == c) for c in controllers},
+                   out_dir / "gospa_controllers.png", title="GOSPA per controller (separated targets, GNN)")
+    for c in cases:
+        plot_gospa({a: series(lambda r, a=a, c=c: r["case"] == c and r["association"] == a and r["controller"] == "osa")
+                    for a in associations}, out_dir / f"gospa_{c}.png", title=f"GOSPA, case {c} (osa)")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=20)
@@ -119,7 +157,9 @@ def main(argv=None) -> int:
     p.add_argument("--associations", default="gnn,jpda")
     p.add_argument("--controllers", default="osa,nearest,none", help="the controller study (case separated, gnn)")
     p.add_argument("--workers", type=int, default=os.cpu_count())
+    p.add_argument("--graph-steps", type=int, default=300, help="steps of the ROS graph's run (0: none)")
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--plots", type=Path, default=None, help="write GOSPA-against-time plots here")
     args = p.parse_args(argv)
     cases = list(CASES) if args.cases == "all" else args.cases.split(",")
     unknown = [c for c in cases if c not in CASES]
@@ -143,6 +183,10 @@ def main(argv=None) -> int:
         for ctl in controllers:
             mine = [r for r in rows if r["case"] == "separated" and r["association"] == "gnn" and r["controller"] == ctl]
             results["controllers"][ctl] = aggregate(mine)
+    if args.graph_steps > 0:
+        results["graph"] = graph_run(args.graph_steps)
+    if args.plots:
+        plot(rows, cases, associations, controllers, args.plots)
     from benchmark_stamp import stamped
     results = stamped(results)
     print(json.dumps({k: v for k, v in results.items() if k != "stamp"}, indent=2))
