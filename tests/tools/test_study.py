@@ -206,3 +206,22 @@ def test_a_scheduler_that_does_not_answer(tmp_path):
     assert time.monotonic() - started < 10
     assert done.returncode == 2 and f"scheduler {address} does not answer" in done.stderr
     assert not out.exists()
+
+
+def test_a_missing_spec_file_is_named(tmp_path, capsys):
+    parser = build_parser()
+    args = parser.parse_args(["study", "run", str(tmp_path / "nowhere.yaml"), "--out", str(tmp_path / "study")])
+    assert args.handler(args, parser) == 2
+    assert f"cannot read spec {tmp_path / 'nowhere.yaml'}" in capsys.readouterr().err
+
+
+def test_keys_parameters_aliases_and_a_special_key_hooked_in_with_a_line(monkeypatch):
+    from uavtrack_core.scenario import load_scenario
+    from uavtrack_tools.study import keys
+
+    assert keys.canonical_key("delay_variance") == "measurement.delay_variance"
+    assert keys.canonical_key("turn_limit") == keys.canonical_key("uav.turn_limit") == "uav.turn_limit"
+    scenario = keys.apply_keys(load_scenario(), {"uavs": 4, "turn_limit": 0.2, "measurement.doppler_variance": 3.0})
+    assert (scenario.n_uavs, scenario.turn_limit, scenario.doppler_variance) == (4, 0.2, 3.0)
+    monkeypatch.setitem(keys.SPECIAL_KEYS, "fast", lambda s, v: s.with_parameters(**{"uav.speed": 2.0 * v}))
+    assert keys.apply_keys(load_scenario(), {"fast": 10.0}).uav_speed == 20.0

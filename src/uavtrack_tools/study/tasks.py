@@ -12,9 +12,11 @@ from dataclasses import dataclass
 
 from uavtrack_core.controller_registry import PAPER_CONTROLLERS
 
-#: seeds per task at most when the chunk is auto: a stack of 500 seeds x 3 controllers x 901 steps keeps
-#: about 0.3 GB of records; past a few hundred seeds a larger stack gains little per seed
-MAX_AUTO_CHUNK = 500
+#: seeds per task at most when the chunk is auto. A larger stack costs less per seed (the search's numpy calls
+#: are shared: 1,000 seeds x 900 steps x the five paper controllers took 30% more CPU in chunks of 500 than of
+#: 1,000; 200 seeds in chunks of 100, 30% more than of 200), and keeps more in memory (1,000 seeds x 3
+#: controllers x 901 steps: about 0.7 GB of records) and in flight (an interrupted study loses those tasks)
+MAX_AUTO_CHUNK = 1000
 #: relative cost of a group's controllers, for the order of submission (the longest tasks first)
 COST_ORDER = {"osa-rh": -1, "osa-global": 0, "mem-global": 1, "osa": 2, "mem": 3, "none": 4}
 
