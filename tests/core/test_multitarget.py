@@ -129,7 +129,7 @@ def test_joint_association_is_never_worse_than_each_uav_alone():
     lower = 0
     for _ in range(200):
         predicted, covs, echoes, rx_pos, rx_vel = _two_close_targets(rng, sc)
-        joint, _ = association.gnn(predicted, covs, echoes, rx_pos, rx_vel, settings)
+        joint, _, _ = association.gnn(predicted, covs, echoes, rx_pos, rx_vel, settings)
         pred = association.predict_measurements(predicted, covs, rx_pos, rx_vel, settings.variances)
         alone = np.stack([association.assign(association.costs(
             *association.nis_and_logdet(pred.h[:, i], pred.innovation_covariance[:, i], echoes[i]),
@@ -203,3 +203,15 @@ def test_the_offline_command_line(tmp_path):
                           str(tmp_path / "bad.json")], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "measurement.detection_probability" in bad.stderr
     assert not (tmp_path / "bad.json").exists()
+
+
+def test_jpda_clusters_give_the_full_enumeration():
+    """JPDA's events per cluster of tracks that share gated echoes equal the enumeration of all tracks."""
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        tracks, echoes = int(rng.integers(2, 5)), int(rng.integers(0, 6))
+        log_g = rng.normal(0.0, 2.0, (tracks, echoes))
+        log_g[rng.random((tracks, echoes)) < 0.6] = -np.inf
+        beta = association._events(log_g, -1.0)
+        assert np.allclose(beta, association._cluster_events(log_g, -1.0))
+        assert np.allclose(beta.sum(axis=1), 1.0)

@@ -128,13 +128,21 @@ def _ambiguous(gated: list[np.ndarray]) -> bool:
     return any(g.size and (g.sum(axis=0).max() > 1 or g.sum(axis=1).max() > 1) for g in gated)
 
 
+def miss_evidence(detection_probability: float) -> float:
+    """The log-likelihood ratio a UAV's missing echo adds to a track, ``log(1 - Pd)``; 0 at ``Pd = 1``, where
+    a missing echo is one the gate refused (an outlier), not evidence that the target is not there."""
+    return 0.0 if detection_probability >= 1.0 else math.log1p(-detection_probability)
+
+
 def gnn(states, covariances, echoes: list[np.ndarray], rx_pos, rx_vel, settings: Settings):
-    """Joint GNN: per track, the index of the echo of each UAV it is given (T, N), -1 for none; and the
-    gate table per UAV (T, E_i) (which echoes fell in some track's gate)."""
+    """Joint GNN: per track, the index of the echo of each UAV it is given (T, N), -1 for none; the gate
+    table per UAV (T, E_i) (which echoes fell in some track's gate); and each track's log-likelihood ratio
+    of the step against clutter (T,): ``sum`` over its echoes of ``log(Pd N(z; h, S) / lambda)`` (the
+    negated pair costs at the prediction) and over its missing ones of ``miss_evidence``."""
     count, n = len(states), rx_pos.shape[0]
     assigned = np.full((count, n), -1)
     if count == 0:
-        return assigned, [np.zeros((0, len(z)), dtype=bool) for z in echoes]
+        return assigned, [np.zeros((0, len(z)), dtype=bool) for z in echoes], np.zeros(0)
     pred = predict_measurements(states, covariances, rx_pos, rx_vel, settings.variances)
     miss = miss_cost(settings.detection_probability)
     cost, gated = [], []
@@ -149,7 +157,13 @@ def gnn(states, covariances, echoes: list[np.ndarray], rx_pos, rx_vel, settings:
         if best is not None:
             assigned[:] = best
         _coordinate_descent(assigned, states, covariances, echoes, pred, gated, settings, miss)
-    return assigned, gated
+    evidence = np.zeros(count)
+    missing = miss_evidence(settings.detection_probability)
+    for i, c in enumerate(cost):
+        have = assigned[:, i] >= 0
+        evidence[have] -= c[have, assigned[have, i]]
+        evidence[~have] += missing
+    return assigned, gated, evidence
 
 
 def _options(cost: np.ndarray, miss: float, keep: int) -> list[tuple[float, tuple]]:
@@ -257,19 +271,54 @@ def _coordinate_descent(assigned, states, covariances, echoes, pred, gated, sett
             return
 
 
-def _events(log_g: np.ndarray, log_miss: float) -> tuple[np.ndarray, float]:
+def _clusters(gated: np.ndarray) -> list[np.ndarray]:
+    """The tracks (rows of ``gated``, (T, E)) in groups that share no gated echo with another group."""
+    count = gated.shape[0]
+    parent = list(range(count))
+
+    def root(t):
+        while parent[t] != t:
+            parent[t] = parent[parent[t]]
+            t = parent[t]
+        return t
+    for j in np.flatnonzero(gated.sum(axis=0) > 1).tolist():
+        tracks = np.flatnonzero(gated[:, j]).tolist()
+        for t in tracks[1:]:
+            parent[root(t)] = root(tracks[0])
+    groups: dict = {}
+    for t in range(count):
+        groups.setdefault(root(t), []).append(t)
+    return [np.array(g) for g in groups.values()]
+
+
+def _events(log_g: np.ndarray, log_miss: float) -> np.ndarray:
     """Marginal association probabilities (T, E+1; column E is the miss) over every feasible joint event
-    (each echo to at most one track), from the log-likelihood ratios ``log_g`` (T, E; -inf outside the gate)."""
+    (each echo to at most one track), from the log-likelihood ratios ``log_g`` (T, E; -inf outside the gate).
+    Tracks that share no gated echo are independent: the events are enumerated per cluster; a cluster of
+    more than ``EVENT_LIMIT`` events is treated track by track."""
+    count, echoes = log_g.shape
+    beta = np.zeros((count, echoes + 1))
+    gated = np.isfinite(log_g)
+    for group in _clusters(gated):
+        used = np.flatnonzero(gated[group].any(axis=0))
+        sub = log_g[np.ix_(group, used)]
+        part = _cluster_events(sub, log_miss)
+        beta[np.ix_(group, used)] = part[:, :-1]
+        beta[group, echoes] = part[:, -1]
+    return beta
+
+
+def _cluster_events(log_g: np.ndarray, log_miss: float) -> np.ndarray:
+    """``_events`` of one cluster (T, E) -> (T, E+1)."""
     count, echoes = log_g.shape
     options = [np.flatnonzero(np.isfinite(log_g[t])) for t in range(count)]
-    total_events = math.prod(len(o) + 1 for o in options)
     beta = np.zeros((count, echoes + 1))
-    if total_events > EVENT_LIMIT:
+    if count == 1 or math.prod(len(o) + 1 for o in options) > EVENT_LIMIT:
         for t in range(count):                      # each track alone (a PDA per track)
             w = np.append(log_g[t], log_miss)
             w = np.exp(w - np.max(w))
             beta[t] = w / w.sum()
-        return beta, 1.0
+        return beta
     weights, picks = [], []
 
     def walk(t, used, log_w, pick):
@@ -287,12 +336,13 @@ def _events(log_g: np.ndarray, log_miss: float) -> tuple[np.ndarray, float]:
     w /= w.sum()
     for weight, pick in zip(w.tolist(), picks):
         beta[np.arange(count), list(pick)] += weight
-    return beta, 0.0
+    return beta
 
 
 def jpda(states, covariances, echoes: list[np.ndarray], rx_pos, rx_vel, settings: Settings):
-    """JPDA, UAV after UAV: the updated states (T, 4) and covariances (T, 4, 4), each track's summed
-    probability of having been detected (T,), and per UAV which echoes fell in some gate."""
+    """JPDA, UAV after UAV: the updated states (T, 4) and covariances (T, 4, 4), each track's log-likelihood
+    ratio of the step against clutter (T,): ``sum`` over the UAVs of ``log((1 - Pd) + sum_j Pd N(z_j) / lambda)``
+    (the miss term left out at ``Pd = 1`` unless nothing was gated), and per UAV which echoes fell in some gate."""
     states, covs = np.array(states, dtype=float), np.array(covariances, dtype=float)
     count, n = states.shape[0], rx_pos.shape[0]
     detected = np.zeros(count)
@@ -308,8 +358,11 @@ def jpda(states, covariances, echoes: list[np.ndarray], rx_pos, rx_vel, settings
         nis, logdet = nis_and_logdet(h, s, z)
         c = costs(nis, logdet, settings.gate, settings.log_pd, settings.log_density)
         gated_all.append(np.isfinite(c))
-        beta, _ = _events(-c, log_miss)
-        detected += 1.0 - beta[:, -1]
+        beta = _events(-c, log_miss)
+        with np.errstate(divide="ignore"):
+            ratio = np.where(np.isfinite(c), np.exp(-c), 0.0).sum(axis=1)
+            missing = 1.0 - settings.detection_probability
+            detected += np.where((missing > 0) | (ratio > 0), np.log(missing + ratio), 0.0)
         y = z[None, :, :] - h[:, None, :]                                    # (T, E, 2)
         nu = np.einsum("te,tec->tc", beta[:, :-1], y)
         spread = np.einsum("te,tec,ted->tcd", beta[:, :-1], y, y) - nu[:, :, None] * nu[:, None, :]

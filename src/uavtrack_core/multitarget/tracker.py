@@ -2,7 +2,8 @@
 
 Per step k: ``plan`` predicts every track (``ekf.predict``) and asks the team controller for ``Psi_k``;
 ``update`` associates the UAVs' echoes with the tracks (``tracker.association``: joint GNN or JPDA), updates
-each track, keeps the table (M of N, deletion, duplicates) and, with ``tracker.initiation: echoes``, starts
+each track, keeps the table (M of N, deletion, duplicates; a step is a track's hit when its echoes' log-likelihood
+ratio against clutter is positive: in dense clutter a track that only catches false echoes misses) and, with ``tracker.initiation: echoes``, starts
 tracks from the echoes no track claimed. With ``prior``, target j's track starts at ``x0_j + L n`` (stream
 INITIAL_ESTIMATE, index j), confirmed, at the target's appear step. One track, every echo detected, no
 clutter: the update is ``agents.Tracker``'s (the per-UAV gate, one batch EKF update), number for number.
@@ -114,12 +115,12 @@ class MultiTargetTracker:
         states = np.array([t.state for t in tracks]).reshape(-1, 4)
         covs = np.array([t.covariance for t in tracks]).reshape(-1, 4, 4)
         if self.settings.association == "jpda":
-            new_states, new_covs, detected, gated = association.jpda(states, covs, echoes, positions, velocities,
+            new_states, new_covs, evidence, gated = association.jpda(states, covs, echoes, positions, velocities,
                                                                      self.association)
-            hits = detected >= 0.5
         else:
-            assigned, gated = association.gnn(states, covs, echoes, positions, velocities, self.association)
-            new_states, new_covs, hits = self._batch_updates(states, covs, assigned, echoes, positions, velocities)
+            assigned, gated, evidence = association.gnn(states, covs, echoes, positions, velocities, self.association)
+            new_states, new_covs = self._batch_updates(states, covs, assigned, echoes, positions, velocities)
+        hits = evidence > 0.0
         for track, state, cov, hit in zip(tracks, new_states, new_covs, hits):
             cov, repaired = gating.guard_covariance(cov)
             self.covariance_repairs += int(repaired)
@@ -145,7 +146,7 @@ class MultiTargetTracker:
                                 None if used.size == n else used)
             out_states.append(result.state)
             out_covs.append(result.covariance)
-        return out_states, out_covs, (assigned >= 0).any(axis=1)
+        return out_states, out_covs
 
     def _births(self, echoes, gated, positions, velocities) -> tuple:
         if self.settings.initiation != "echoes":

@@ -57,22 +57,31 @@ class TrackTable:
                 if (t.confirmed and t.misses >= s.delete_misses)
                 or (not t.confirmed and len(t.hits) >= s.confirm_window)}
         alive = [t for t in self.tracks if t.id not in gone]
-        for i, a in enumerate(alive):
-            for b in alive[i + 1:]:
-                if a.id in gone or b.id in gone:
-                    continue
-                d = a.state[:2] - b.state[:2]
-                try:
-                    close = d @ np.linalg.solve(a.covariance[:2, :2] + b.covariance[:2, :2], d) < DUPLICATE_GATE
-                except np.linalg.LinAlgError:
-                    close = False
-                if close:
-                    gone.add(_younger(a, b).id)
+        close = _close_pairs(alive)
+        for i, j in zip(*np.nonzero(np.triu(close, 1))):
+            a, b = alive[i], alive[j]
+            if a.id not in gone and b.id not in gone:
+                gone.add(_younger(a, b).id)
         self.tracks = [t for t in self.tracks if t.id not in gone]
         return sorted(gone)
 
     def weights(self, tentative_weight: float) -> np.ndarray:
         return np.array([1.0 if t.confirmed else tentative_weight for t in self.tracks])
+
+
+def _close_pairs(tracks: list[Track]) -> np.ndarray:
+    """(T, T): ``dp^T (P_a + P_b)^-1 dp < DUPLICATE_GATE`` over the position blocks (closed-form 2 x 2)."""
+    if len(tracks) < 2:
+        return np.zeros((len(tracks), len(tracks)), dtype=bool)
+    xy = np.array([t.state[:2] for t in tracks])
+    p = np.array([t.covariance[:2, :2] for t in tracks])
+    d = xy[:, None, :] - xy[None, :, :]
+    s = p[:, None] + p[None, :]
+    det = s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        d2 = (s[..., 1, 1] * d[..., 0] ** 2 - 2.0 * s[..., 0, 1] * d[..., 0] * d[..., 1]
+              + s[..., 0, 0] * d[..., 1] ** 2) / det
+    return np.isfinite(d2) & (d2 < DUPLICATE_GATE)
 
 
 def _younger(a: Track, b: Track) -> Track:
