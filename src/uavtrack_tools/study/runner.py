@@ -1,7 +1,8 @@
 """The Dask side of a study: a cluster to fly on, and the loop that hands each finished task to the store.
 
 ``Cluster(None, W)`` starts an embedded ``LocalCluster`` of W worker processes (default: one per core), one
-thread each (a task is numpy-bound; Dask's workers start with one BLAS thread); ``Cluster(ADDRESS)``
+thread each (a task is numpy-bound; Dask's workers start with one BLAS thread), without Dask's statistical
+profiler; ``Cluster(ADDRESS)``
 connects to a running scheduler (``dask scheduler`` and ``dask worker ADDRESS`` on the hosts), refused
 within ``connect_timeout`` seconds if it does not answer. A worker that dies loses its tasks to the others
 (the scheduler runs them again: Dask's ``allowed-failures``); a task's own error stops the study.
@@ -30,9 +31,13 @@ class Cluster:
         self.scheduler = scheduler
         self._local = None
         if scheduler is None:
-            self._local = distributed.LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                                   processes=True, dashboard_address=None,
-                                                   silence_logs=logging.ERROR)
+            import dask
+
+            # no statistical profiler in the workers: it samples the task's stack 100 times a second
+            with dask.config.set({"distributed.worker.profile.enabled": False}):
+                self._local = distributed.LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                                       processes=True, dashboard_address=None,
+                                                       silence_logs=logging.ERROR)
             self.client = distributed.Client(self._local)
             return
         try:
