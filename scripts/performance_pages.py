@@ -89,6 +89,22 @@ def tracking(doc: dict) -> Figures:
                            "last-100 RMSE (m)", "step median (ms)", "step p99 (ms)"], rows, headline)
 
 
+def study(doc: dict) -> Figures:
+    """benchmark_study: the study engine on a LocalCluster against the multiprocessing path, per path."""
+    paths = doc.get("paths", {})
+    rows = [[name, p.get("wall_s_median"), p.get("wall_s"), p.get("controller_steps_per_s"), p.get("cpu_s"),
+             p.get("chunk")] for name, p in paths.items()]
+    ratio = doc.get("study_over_multiprocessing")
+    headline = (f"study / multiprocessing wall {fmt(ratio)} at {doc.get('seeds')} seeds × {doc.get('steps')} steps "
+                f"× {len(doc.get('controllers', []))} controllers")
+    setup = (f"{doc.get('seeds')} seeds × {doc.get('steps')} steps × {', '.join(doc.get('controllers', []))}, "
+             f"{doc.get('workers')} workers, {doc.get('rounds')} interleaved rounds; study / multiprocessing "
+             f"{fmt(ratio)} (goal ≤ 1.10: {fmt(doc.get('goal_study_at_most_10_percent_slower'))}); the same "
+             f"numbers on both paths: {fmt(doc.get('results_equal'))}")
+    return Figures(setup, ["path", "wall median (s)", "wall per round (s)", "controller-steps/s", "tasks' CPU (s)",
+                           "seeds per task"], rows, headline)
+
+
 def controllers(doc: dict) -> Figures:
     """benchmark_controllers: plan time per team size and controller, and the global search's excess."""
     rows = []
@@ -284,6 +300,11 @@ BENCHMARKS = (
               "The offline Monte-Carlo comparison of the heading controllers: each controller flies the same seeds; "
               "per controller the time-averaged RMSE, the PCRLB, NEES, the fraction of diverged seeds, the RMSE "
               "of the last 100 steps and the base's per-step compute.", tracking),
+    Benchmark("benchmark_study", "Studies on Dask against the multiprocessing path",
+              "The same Monte-Carlo runs (the controllers on the same seeds of the paper scenario) through "
+              "`uavtrack study`'s engine on a Dask LocalCluster (cluster start, a Parquet part per task and "
+              "summary.json included) and through the ProcessPoolExecutor path it replaced, in alternating order: "
+              "wall time per round, its median, controller-steps per second and the tasks' CPU time.", study),
     Benchmark("benchmark_controllers", "Controllers at large N: plan time and the global search's excess",
               "The offline closed loop per team size N: the time of each step's plan (predict and choose the "
               "headings), and, where the global controllers run, how far their objective is from the gradient "
