@@ -183,6 +183,9 @@ def test_resume_after_sigint_flies_only_the_missing_tasks(clean, tmp_path):
     ({"grid": {"uavs": []}}, "grid key 'uavs' has no values: the grid is empty"),
     ({"grid": {}}, "the grid is empty"),
     ({"seed_count": 3}, "unknown spec key 'seed_count'"),
+    ({"grid": {"targets": [1, 3]}, "controllers": ["osa", "mem-global"]}, "'mem-global' cannot fly point 1"),
+    ({"controllers": ["osa", "nearest"]}, "'nearest' gives each UAV its nearest track"),
+    ({"grid": {"clutter_rate": [-1.0]}}, "key 'clutter_rate' = -1.0"),
 ])
 def test_bad_spec_exit_2_naming_it_nothing_written(tmp_path, capsys, changes, named):
     out = tmp_path / "study"
@@ -225,3 +228,31 @@ def test_keys_parameters_aliases_and_a_special_key_hooked_in_with_a_line(monkeyp
     assert (scenario.n_uavs, scenario.turn_limit, scenario.doppler_variance) == (4, 0.2, 3.0)
     monkeypatch.setitem(keys.SPECIAL_KEYS, "fast", lambda s, v: s.with_parameters(**{"uav.speed": 2.0 * v}))
     assert keys.apply_keys(load_scenario(), {"fast": 10.0}).uav_speed == 20.0
+
+
+def test_a_grid_of_many_targets_flies_simulate_multi(tmp_path):
+    """The multi-target keys in the grid: each row's figures are ``simulate_multi``'s of its seed, the summary
+    and the report give GOSPA per cell."""
+    from uavtrack_core.multitarget.simulation import simulate_multi, summary
+
+    out = tmp_path / "study"
+    spec_path = write_spec(tmp_path / "spec.yaml", controllers=["none", "osa"], seeds=2, steps=20,
+                           parameters={"uavs": 3, "detection_probability": 0.9},
+                           grid={"targets": [2], "clutter_rate": [0.0, 2.0]})
+    done = study(["run", str(spec_path), "--out", str(out), "--workers", "1"])
+    assert done.returncode == 0, done.stderr
+    spec = load_spec(spec_path)
+    table = store.read_results(out)
+    for row in table.to_pylist():
+        scenario = spec.points[row["point"]].scenario
+        expected = summary(simulate_multi(scenario, row["controller"], row["seed"], 20), scenario)
+        for key in ("gospa_mean", "ospa_mean", "targets_tracked_fraction", "false_tracks", "track_swaps"):
+            assert row[key] == expected[key], key
+        assert row["rmse"] != row["rmse"]              # NaN: not a single target's figure
+    cells = json.loads((out / "summary.json").read_text())["cells"]
+    assert len(cells) == 4 and all(c["gospa_mean"] > 0 and c["rmse_mean"] is None for c in cells)
+    report = study(["report", str(out)])
+    assert report.returncode == 0, report.stderr
+    text = (out / "report.md").read_text()
+    assert "Cells with many targets" in text and "per-seed GOSPA ratio" in text
+    assert (out / "figures" / "gospa-p0001.png").is_file()

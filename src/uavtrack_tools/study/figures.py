@@ -2,6 +2,7 @@
 
 * ``rmse_figure``: RMSE against time per controller with its 95% band over the seeds (bootstrap), and each controller's
   PCRLB ``sqrt(mean_s tr([J_k^-1]_pos))`` dotted in its colour (log scale);
+* ``gospa_figure`` (a point with many targets): GOSPA against time per controller with its 95% band;
 * ``nees_figure``: the mean NEES over the seeds against time per controller, with the chi-square 95% bounds
   of a consistent filter (``statistics.nees_bounds``) and the expected value 4.
 """
@@ -51,6 +52,24 @@ def nees_figure(curves: dict, dt: float, title: str, path: Path) -> Path:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("NEES (4 states)")
     ax.set_title(f"mean NEES over seeds: {title}", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="best", fontsize=7)
+    return _save(fig, path)
+
+
+def gospa_figure(curves: dict, dt: float, title: str, path: Path) -> Path:
+    """``curves``: controller -> (S, T+1) GOSPA per step (NaN at step 0); the mean over the seeds with its 95%
+    band (bootstrap over seeds, as the RMSE's), log scale."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 5))
+    for controller, g in curves.items():
+        mean, low, high = rmse_band(np.square(g))
+        t = dt * np.arange(mean.size)
+        line, = ax.semilogy(t[1:], mean[1:], lw=1.2, label=f"{controller} GOSPA ({g.shape[0]} seeds)")
+        ax.fill_between(t[1:], low[1:], high[1:], color=line.get_color(), alpha=0.2, lw=0)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("GOSPA [m] (root mean square over seeds)")
+    ax.set_title(f"GOSPA (95% band over seeds): {title}", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="best", fontsize=7)
     return _save(fig, path)

@@ -10,6 +10,10 @@ which writes it), so any worker process of the project's environment can import 
   (T+1,), exactly as ``metrics.run_metrics`` of ``simulate`` of that seed, and ``step_ms`` (the base's compute
   per step, a measurement: float32);
 * with shadows: ``cost`` and ``shadow_cost`` (T,) of the shadowed rows (None elsewhere).
+
+A point with many targets flies ``multitarget.simulation.simulate_multi`` per (controller, seed) instead; its
+rows carry ``multitarget.simulation.summary``'s figures (``MULTI_FIGURES``) and the per-step ``gospa`` (T+1,
+NaN at step 0), the single-target figures NaN and their curves None.
 """
 
 from __future__ import annotations
@@ -20,7 +24,13 @@ import time
 import numpy as np
 
 from uavtrack_core.montecarlo import simulate_together
+from uavtrack_core.multitarget import ospa
+from uavtrack_core.multitarget.simulation import simulate_multi, summary
 from uavtrack_core.scenario import scenario_from_parameters
+
+#: a many-targets row's figures (``multitarget.simulation.summary``'s keys)
+MULTI_FIGURES = ("gospa_mean", "ospa_mean", "gospa_known_association_mean", "targets_tracked_fraction",
+                 "false_tracks", "track_swaps")
 
 _SCENARIOS: dict = {}
 _MEMORY_HELD = False
@@ -61,6 +71,10 @@ def fly_task(task) -> dict:
     hold_freed_memory()
     started, cpu = time.perf_counter(), time.process_time()
     scenario = _scenario(task.parameters)
+    if scenario.multi_target:
+        rows = _fly_many_targets(task, scenario)
+        return {"key": task.key, "cpu_s": time.process_time() - cpu, "wall_s": time.perf_counter() - started,
+                "columns": rows}
     shadowed = set(task.shadow_seeds)
     runs = simulate_together(scenario, list(task.controllers), list(task.seeds), steps=task.steps,
                              shadows=task.shadows or None, shadow_seeds=task.shadow_seeds)
@@ -84,3 +98,29 @@ def fly_task(task) -> dict:
             rows["shadow_cost"].append(seed_runs.shadow_cost[i, 1:].copy() if shadow else None)
     return {"key": task.key, "cpu_s": time.process_time() - cpu, "wall_s": time.perf_counter() - started,
             "columns": rows}
+
+
+def _fly_many_targets(task, scenario) -> dict:
+    """The rows of a point with many targets: ``simulate_multi`` of each (controller, seed) and its summary."""
+    rows = {name: [] for name in ("controller", "seed", "rmse", "final_error", "nees_mean", "pcrlb_mean", "diverged",
+                                  "squared_error", "nees", "pcrlb", "step_ms", "cost", "shadow_cost", "gospa",
+                                  *MULTI_FIGURES)}
+    cutoff, order = scenario.targets.ospa_cutoff, scenario.targets.ospa_order
+    for name in task.controllers:
+        for seed in task.seeds:
+            run = simulate_multi(scenario, name, seed, task.steps)
+            figures = summary(run, scenario)
+            rows["controller"].append(name)
+            rows["seed"].append(int(seed))
+            for key in ("rmse", "final_error", "nees_mean", "pcrlb_mean"):
+                rows[key].append(float("nan"))
+            rows["diverged"].append(False)
+            for key in ("squared_error", "nees", "pcrlb", "cost", "shadow_cost"):
+                rows[key].append(None)
+            rows["step_ms"].append((1e3 * np.asarray(run.step_seconds, dtype=float)).astype(np.float32))
+            gospa = ospa.gospa_series([s[:, :2] for s in run.truth_states[1:]],
+                                      [run.confirmed_xy(k) for k in range(1, run.steps + 1)], cutoff, order)
+            rows["gospa"].append(np.concatenate([[np.nan], gospa]))
+            for key in MULTI_FIGURES:
+                rows[key].append(float(figures[key]))
+    return rows

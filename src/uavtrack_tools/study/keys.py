@@ -7,7 +7,8 @@ A key is one of:
 * a short alias of one: any dot-suffix of its name that no other parameter shares (``delay_variance``,
   ``turn_limit``, ``speed``); derived from ``PARAMETER_SPECS``, so a parameter added there has its alias;
 * a special key of :data:`SPECIAL_KEYS`, a function ``(scenario, value) -> scenario`` for what is not one
-  parameter (``uavs``: the team size, ``with_formation``). A new one is one line of that table.
+  parameter (``uavs``: the team size, ``with_formation``; ``targets``: the number of targets, ``with_targets``).
+  A new one is one line of that table.
 
 Special keys apply first, in the table's order, then every parameter at once (one validation).
 """
@@ -16,7 +17,14 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
-from uavtrack_core.scenario import PARAMETER_SPECS, ROS_RESERVED_KEYS, Scenario, ScenarioError, with_formation
+from uavtrack_core.scenario import (
+    PARAMETER_SPECS,
+    ROS_RESERVED_KEYS,
+    Scenario,
+    ScenarioError,
+    with_formation,
+    with_targets,
+)
 
 from .errors import StudyError
 
@@ -27,9 +35,17 @@ def _team_size(scenario: Scenario, value: Any) -> Scenario:
     return with_formation(scenario, value)
 
 
+def _target_count(scenario: Scenario, value: Any) -> Scenario:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ScenarioError(f"'targets' must be a positive integer (targets, the file's then the default spread), "
+                            f"got {value!r}", "targets")
+    return with_targets(scenario, value)
+
+
 #: key -> (scenario, value) -> scenario, for the keys that are not one scenario parameter
 SPECIAL_KEYS: dict[str, Callable[[Scenario, Any], Scenario]] = {
     "uavs": _team_size,
+    "targets": _target_count,
 }
 
 #: parameters a study does not vary: each cell's seeds and steps come from the study itself

@@ -26,7 +26,7 @@ from typing import Any
 
 import yaml
 
-from uavtrack_core.controller_registry import ControllerNameError, resolve_controller
+from uavtrack_core.controller_registry import TEAM_CONTROLLERS, ControllerNameError, resolve_controller
 from uavtrack_core.scenario import Scenario, ScenarioError, load_scenario
 
 from .errors import StudyError
@@ -58,6 +58,11 @@ class Spec:
     points: list = field(default_factory=list)
     shadows: dict = field(default_factory=dict)
     shadow_seeds: tuple = ()
+
+    @property
+    def multi_target(self) -> bool:
+        """Some point has many targets (its rows carry the multi-target figures)."""
+        return any(p.scenario.multi_target for p in self.points)
 
     def document(self) -> dict:
         """What defines the study's results (``study.json``; ``--resume`` refuses a study that differs): the spec's
@@ -120,7 +125,29 @@ def spec_from_document(document: dict, base: Path | None = None) -> Spec:
     for index, combination in enumerate(itertools.product(*(grid[k] for k in names))):
         values = dict(zip(names, combination))
         spec.points.append(Point(index, values, apply_keys(fixed, values)))
+    _check_controllers(spec)
     return spec
+
+
+def _check_controllers(spec: Spec) -> None:
+    """A point with many targets flies the team controllers only (and no shadows); ``nearest`` needs many."""
+    for point in spec.points:
+        if point.scenario.multi_target:
+            wrong = [c for c in spec.controllers if c not in TEAM_CONTROLLERS]
+            if wrong:
+                raise StudyError(f"'controllers': '{wrong[0]}' cannot fly point {point.index} "
+                                 f"({_point_text(point)}), which has many targets, missed echoes or clutter: "
+                                 f"its controllers are {', '.join(TEAM_CONTROLLERS)}", wrong[0])
+            if spec.shadows:
+                raise StudyError(f"'shadows': point {point.index} ({_point_text(point)}) has many targets; "
+                                 "shadows are for one target", "shadows")
+        elif "nearest" in spec.controllers:
+            raise StudyError(f"'controllers': 'nearest' gives each UAV its nearest track, and point {point.index} "
+                             f"({_point_text(point)}) has one target", "nearest")
+
+
+def _point_text(point: Point) -> str:
+    return ", ".join(f"{k} = {v}" for k, v in point.values.items()) or "the scenario as given"
 
 
 def _positive(value: Any, key: str) -> int:
@@ -148,6 +175,8 @@ def _controllers(value: Any) -> tuple:
     if not isinstance(value, list) or not value:
         raise StudyError(f"'controllers' must list at least one controller, got {value!r}", "controllers")
     for name in value:
+        if name in TEAM_CONTROLLERS:
+            continue                 # checked against the kind of run of every point (``_check_controllers``)
         try:
             resolve_controller(name)
         except ControllerNameError as exc:

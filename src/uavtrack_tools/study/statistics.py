@@ -49,7 +49,8 @@ def paired(rmse_a: dict, rmse_b: dict) -> dict | None:
 
 def axis_rows(cells: list, key: str, controllers: list, figures: tuple) -> list:
     """One grid axis: per value and controller, each figure averaged over the cells at that value (the other
-    axes' points): ``[(value, controller, cells, {figure: mean})]`` in the grid's order."""
+    axes' points; a cell without that figure, one of many targets for a single target's figure or the reverse,
+    left out): ``[(value, controller, cells, {figure: mean})]`` in the grid's order."""
     out = []
     values = []
     for cell in cells:
@@ -58,6 +59,9 @@ def axis_rows(cells: list, key: str, controllers: list, figures: tuple) -> list:
     for value in values:
         for controller in controllers:
             chosen = [c for c in cells if c["params"][key] == value and c["controller"] == controller]
-            means = {f: float(np.mean([c[f] for c in chosen])) if chosen else None for f in figures}
+            means = {}
+            for f in figures:
+                known = [c[f] for c in chosen if c.get(f) is not None]
+                means[f] = float(np.mean(known)) if known else None
             out.append((value, controller, len(chosen), means))
     return out

@@ -5,7 +5,8 @@
 * ``results/<task>.parquet``: one part per finished task, written by the client as the task's result arrives
   (a temporary file, then a rename), so an interrupted study loses at most the tasks in flight. Together the
   parts are one table (``read_results``), one row per (point, controller, seed): ``point``, a column per grid
-  key, ``controller``, ``seed``, the figures of ``fly`` and its per-step arrays as fixed-size list columns.
+  key, ``controller``, ``seed``, the figures of ``fly`` and its per-step arrays as fixed-size list columns
+  (with points of many targets: their figures and per-step GOSPA too, null in the other rows).
 
 Why Parquet through pyarrow: columnar, so the figure columns read without the per-step arrays
 (``pandas.read_parquet(DIR / "results", columns=[...])``); typed (the grid's values keep their type); each
@@ -27,10 +28,12 @@ import pyarrow.parquet as pq
 from uavtrack_core.files import write_json_atomic
 
 from .errors import StudyError
+from .fly import MULTI_FIGURES
 
 STUDY_FILE = "study.json"
 RESULTS = "results"
 FIGURES = ("rmse", "final_error", "nees_mean", "pcrlb_mean")
+
 CURVES = ("squared_error", "nees", "pcrlb")
 
 
@@ -60,6 +63,9 @@ def schema(spec) -> pa.Schema:
     fields += [pa.field(name, pa.float64()) for name in FIGURES] + [pa.field("diverged", pa.bool_())]
     fields += [pa.field(name, pa.list_(pa.float64(), steps)) for name in CURVES]
     fields.append(pa.field("step_ms", pa.list_(pa.float32(), steps)))
+    if spec.multi_target:
+        fields += [pa.field(name, pa.float64()) for name in MULTI_FIGURES]
+        fields.append(pa.field("gospa", pa.list_(pa.float64(), steps)))
     if spec.shadows:
         fields += [pa.field(name, pa.list_(pa.float64(), spec.steps)) for name in ("cost", "shadow_cost")]
     return pa.schema(fields)
@@ -87,9 +93,9 @@ def task_table(spec, task, result: dict) -> pa.Table:
         elif name in spec.grid:
             arrays.append(pa.array([_axis_value(point.values[name], kind)] * rows, type=kind))
         elif pa.types.is_fixed_size_list(kind):
-            arrays.append(_fixed_list(columns[name], kind.value_type, kind.list_size))
+            arrays.append(_fixed_list(columns.get(name, [None] * rows), kind.value_type, kind.list_size))
         else:
-            arrays.append(pa.array(columns[name], type=kind))
+            arrays.append(pa.array(columns.get(name, [None] * rows), type=kind))
     metadata = {"task": task.key, "controllers": "+".join(task.controllers), "cpu_s": repr(result["cpu_s"]),
                 "wall_s": repr(result["wall_s"])}
     return pa.Table.from_arrays(arrays, schema=target.with_metadata(metadata))

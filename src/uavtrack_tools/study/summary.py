@@ -4,7 +4,10 @@ study's wall time and throughput.
 Per cell: ``point``, ``params`` (the grid's values), ``controller``, ``seeds``, ``rmse_mean`` (mean over k = 1..T
 of ``RMSE_k``, the RMSE over the cell's seeds), ``nees_mean``, ``pcrlb_mean``, ``rmse_over_pcrlb``,
 ``diverged_fraction``, ``final100_rmse``, ``final_error_median`` and the base's compute per step
-(``step_ms_median``, ``step_ms_p99``). Study: ``wall_s`` (every session's, added), ``controller_steps``
+(``step_ms_median``, ``step_ms_p99``). A cell with many targets has, instead of the single target's figures (None),
+the means over its seeds of ``gospa_mean``, ``ospa_mean``, ``false_tracks`` and ``track_swaps``,
+``gospa_over_known_association`` (the ratio of the means), ``targets_tracked_fraction`` (the worst seed's worst
+target) and ``runs_with_lost_target`` (seeds whose worst target was tracked on less than 0.99 of its steps). Study: ``wall_s`` (every session's, added), ``controller_steps``
 (rows x steps), ``controller_steps_per_s`` and ``cpu_s`` (the tasks' CPU time).
 """
 
@@ -43,10 +46,37 @@ def cell_figures(runs: list, scenario) -> dict:
     return {k: figures[k] for k in CELL_KEYS}
 
 
+MULTI_CELL_KEYS = ("gospa_mean", "ospa_mean", "gospa_over_known_association", "targets_tracked_fraction",
+                   "runs_with_lost_target", "false_tracks", "track_swaps")
+
+
+def many_target_figures(table, controller: str) -> dict:
+    """A many-targets cell's figures (``MULTI_CELL_KEYS``, the single target's None) from its rows."""
+    rows = table.filter(np.asarray(table.column("controller").to_pylist()) == controller)
+    value = {name: np.asarray(rows.column(name).to_pylist(), dtype=float) for name in store.MULTI_FIGURES}
+    step_ms = store.curves(rows, "step_ms").astype(float)[:, 1:]
+    bank = float(np.mean(value["gospa_known_association_mean"]))
+    return {**{k: None for k in CELL_KEYS},
+            "gospa_mean": float(np.mean(value["gospa_mean"])), "ospa_mean": float(np.mean(value["ospa_mean"])),
+            "gospa_over_known_association": float(np.mean(value["gospa_mean"])) / bank if bank > 0 else None,
+            "targets_tracked_fraction": float(np.min(value["targets_tracked_fraction"])),
+            "runs_with_lost_target": int(np.sum(value["targets_tracked_fraction"] < 0.99)),
+            "false_tracks": float(np.mean(value["false_tracks"])), "track_swaps": float(np.mean(value["track_swaps"])),
+            "step_ms_median": float(np.median(step_ms)), "step_ms_p99": float(np.percentile(step_ms, 99)),
+            "seeds": rows.num_rows}
+
+
 def summarize(directory: Path, spec, wall_s: float) -> dict:
     """Every cell's figures from the results, and the study's totals; written to ``DIR/summary.json``."""
     cells, rows = [], 0
     for point in spec.points:
+        if point.scenario.multi_target:
+            table = store.read_results(directory, point.index, columns=["controller", "step_ms", *store.MULTI_FIGURES])
+            for controller in spec.controllers:
+                figures = many_target_figures(table, controller)
+                rows += figures["seeds"]
+                cells.append({"point": point.index, "params": point.values, "controller": controller, **figures})
+            continue
         table = store.read_results(directory, point.index, columns=_COLUMNS)
         for controller in spec.controllers:
             runs = cell_runs(table, controller)
