@@ -3,8 +3,8 @@
 A track is *tentative* until it has had echoes in ``confirm_hits`` of its last ``confirm_window`` steps (M of N),
 then *confirmed*. A tentative track that has not been confirmed within ``confirm_window`` steps of its birth
 is dropped; a confirmed one is deleted after ``delete_misses`` steps in a row without an echo. Two tracks
-whose position estimates agree (``d^2 = dp^T (P_a + P_b)^-1 dp`` below the chi-square 2-dof 99% point) are
-one: the younger goes. Ids are never reused.
+whose state estimates agree (``d^2 = dx^T (P_a + P_b)^-1 dx`` below the chi-square 4-dof 99% point) are one:
+the younger goes. Ids are never reused.
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: chi2_2^-1(0.99): two tracks this close in position are duplicates
-DUPLICATE_GATE = 9.21
+#: chi2_4^-1(0.99): two tracks this close in state are duplicates
+DUPLICATE_GATE = 13.28
 
 
 @dataclass
@@ -70,17 +70,17 @@ class TrackTable:
 
 
 def _close_pairs(tracks: list[Track]) -> np.ndarray:
-    """(T, T): ``dp^T (P_a + P_b)^-1 dp < DUPLICATE_GATE`` over the position blocks (closed-form 2 x 2)."""
-    if len(tracks) < 2:
-        return np.zeros((len(tracks), len(tracks)), dtype=bool)
-    xy = np.array([t.state[:2] for t in tracks])
-    p = np.array([t.covariance[:2, :2] for t in tracks])
-    d = xy[:, None, :] - xy[None, :, :]
-    s = p[:, None] + p[None, :]
-    det = s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        d2 = (s[..., 1, 1] * d[..., 0] ** 2 - 2.0 * s[..., 0, 1] * d[..., 0] * d[..., 1]
-              + s[..., 0, 0] * d[..., 1] ** 2) / det
+    """(T, T): ``dx^T (P_a + P_b)^-1 dx < DUPLICATE_GATE`` over the whole state (position and velocity: two
+    targets that cross are in one place with two velocities, and stay two tracks)."""
+    count = len(tracks)
+    if count < 2:
+        return np.zeros((count, count), dtype=bool)
+    x = np.array([t.state for t in tracks])
+    p = np.array([t.covariance for t in tracks])
+    d = x[:, None, :] - x[None, :, :]
+    s = p[:, None] + p[None, :] + 1e-9 * np.eye(4)
+    with np.errstate(invalid="ignore"):
+        d2 = (d * np.linalg.solve(s, d[..., None])[..., 0]).sum(axis=-1)
     return np.isfinite(d2) & (d2 < DUPLICATE_GATE)
 
 
