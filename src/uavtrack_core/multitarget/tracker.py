@@ -31,6 +31,12 @@ def prior_estimate(scenario, seed: int, target: int) -> tuple[np.ndarray, np.nda
     return scenario.targets.initial_states[target] + np.linalg.cholesky(p0) @ rng.standard_normal(4), p0
 
 
+#: the log-likelihood ratio a step must reach to be a tentative track's hit (a confirmed one's: 0): odds of
+#: 1000 to 1 that the echoes are the track's rather than clutter, so a candidate born of false echoes in dense
+#: clutter is not confirmed by the false echoes its wide gate keeps catching
+TENTATIVE_EVIDENCE = float(np.log(1000.0))
+
+
 @dataclass(frozen=True)
 class StepTracks:
     """The tracks after a step: ids (T,), states (T, 4), covariances (T, 4, 4), confirmed (T,)."""
@@ -120,7 +126,7 @@ class MultiTargetTracker:
         else:
             assigned, gated, evidence = association.gnn(states, covs, echoes, positions, velocities, self.association)
             new_states, new_covs = self._batch_updates(states, covs, assigned, echoes, positions, velocities)
-        hits = evidence > 0.0
+        hits = evidence > np.array([0.0 if t.confirmed else TENTATIVE_EVIDENCE for t in tracks]).reshape(-1)
         for track, state, cov, hit in zip(tracks, new_states, new_covs, hits):
             cov, repaired = gating.guard_covariance(cov)
             self.covariance_repairs += int(repaired)
