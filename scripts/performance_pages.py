@@ -263,6 +263,36 @@ def system(doc: dict) -> Figures:
                            "first estimate (s)", "base CPU s/step", "peak RSS (MB)"], rows, headline, labels=2)
 
 
+def multitarget(doc: dict) -> Figures:
+    """benchmark_multitarget: a row per case and association (controller osa), then per controller (the
+    separated case, GNN); the graph's run in the setup."""
+    rows = []
+    entries = [(f"{case}", a, "osa", e) for key, e in doc.get("cases", {}).items() for case, a in [key.split("/")]]
+    entries += [("separated", "gnn", ctl, e) for ctl, e in doc.get("controllers", {}).items() if ctl != "osa"]
+    for case, association, controller, e in entries:
+        rows.append([case, association, controller, e.get("runs"), e.get("worst_tracked_fraction_min"),
+                     e.get("runs_with_lost_target"), e.get("runs_with_swap"), e.get("false_tracks_per_run"),
+                     e.get("gospa_mean"), e.get("gospa_over_known_association"), e.get("update_ms_median"),
+                     e.get("step_ms_median"), e.get("confirmed_within_steps_max")])
+    g = doc.get("graph") or {}
+    graph = (f"; the ROS graph (`{g.get('command')}`, lockstep): the base's plan + update median "
+             f"{fmt(g.get('step_ms_median'))} ms a step, GOSPA {fmt(g.get('gospa_over_known_association'))} × the "
+             f"known-association bank's" if g else "")
+    setup = (f"M = {doc.get('targets')} targets, N = {doc.get('uavs')} UAVs, {doc.get('seeds')} seeds × "
+             f"{doc.get('steps')} steps per row, {fmt(doc.get('wall_s'))} s wall in all{graph}")
+    sep = dig(doc, "cases", "separated/gnn") or {}
+    enc = dig(doc, "cases", "encounter/gnn") or {}
+    headline = (f"separated: worst target {fmt(sep.get('worst_tracked_fraction_min'))}, GOSPA "
+                f"{fmt(sep.get('gospa_over_known_association'))} × known association, "
+                f"{fmt(sep.get('update_ms_median'))} ms/step; encounter: {fmt(enc.get('runs_disturbed'))} of "
+                f"{fmt(enc.get('runs'))} runs disturbed")
+    return Figures(setup, ["case", "association", "controller", "runs", "worst target tracked (min)",
+                           "runs with a lost target", "runs with a swap", "false tracks per run", "GOSPA (m)",
+                           "GOSPA / known association", "association + update (ms, median)",
+                           "base step (ms, median)", "steps to confirm every target (max)"], rows, headline,
+                   labels=3)
+
+
 def stonesoup(doc: dict) -> Figures:
     """benchmark_stonesoup: per association, a row per seed and the medians: uavtrack against Stone Soup on the
     same echoes."""
@@ -346,6 +376,12 @@ BENCHMARKS = (
               "traffic and process layout with no tracking work) per team size and layout: loop rate, its ratio "
               "to the bare loop, command to first estimate, the base's CPU per step and the peak RSS of every "
               "process together.", system),
+    Benchmark("benchmark_multitarget", "Many targets: clutter, missed echoes, births, a slow encounter",
+              "The offline many-target runs (`simulate_multi`, M = 3, N = 4) of the issue's cases: separated "
+              "targets in sparse clutter, dense clutter, tracks born from echoes, two targets passing within "
+              "50 m; per case and association the worst target's tracked fraction, runs with a lost target or a "
+              "swap, false tracks, GOSPA against the bank of EKFs told the true association, and the time per "
+              "step; then the team controller against `nearest` and `none` on the same seeds.", multitarget),
     Benchmark("benchmark_stonesoup", "A peer on the same echoes: Stone Soup against uavtrack's many-target tracker",
               "uavtrack's many-target run (`simulate_multi`) and Stone Soup's EKF tracker (a bistatic delay/Doppler "
               "measurement model per UAV, GNN or JPDA, the UAVs' detections processed UAV after UAV, tracks from "
