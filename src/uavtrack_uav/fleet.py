@@ -75,7 +75,7 @@ def share_truth(container: Node, nodes: list[UavNode]) -> None:
     configured one of ``nodes`` (``take_truth``, in order) whose graph it belongs to."""
 
     def on_truth(data: bytes, multi: bool) -> None:
-        configured = [node for node in nodes if getattr(node, "configured", True) and node.multi == multi]
+        configured = [node for node in nodes if getattr(node, "configured", True) and getattr(node, "multi", False) == multi]
         if not configured:
             return
         truth = (read_targets if multi else read_truth)(container, data, configured[0].dt)

@@ -24,7 +24,7 @@ from uavtrack_core.scenario import load_scenario, with_formation
 from uavtrack_core.simulation import simulate
 from uavtrack_uav.faults import planned_faults
 
-from .helpers import KillOnStart, bag_estimates, offline_estimates, pid_alive
+from .helpers import KillOnStart, bag_estimates, offline_estimates, pid_alive, start_run_system
 
 ROOT = Path(__file__).resolve().parents[2]
 RUN_SYSTEM = ROOT / "scripts" / "run_system.py"
@@ -292,11 +292,20 @@ def test_malformed_bytes_on_a_uav_topic_are_dropped_counted_and_recorded(ros_env
         for data in garbage:          # transient-local: the base and the recorder get them when they match
             publisher.publish(data)
         out = tmp_path / "run"
-        proc = run_system(ros_env, out, "--steps", "30")
+        # realtime, 6 s of steps: a lockstep run of 30 steps can end before this foreign publisher has matched
+        # the base (discovery on a loaded machine); the test waits for the match, with a deadline
+        proc = start_run_system(ros_env, out, "--mode", "realtime", "--rate", "5", "--steps", "30")
+        deadline = time.monotonic() + 60.0
+        while publisher.get_subscription_count() < 2 and proc.poll() is None:   # the base and the recorder
+            if time.monotonic() > deadline:
+                proc.kill()
+                raise AssertionError("the base and the recorder did not match the garbage publisher within 60 s")
+            time.sleep(0.05)
+        output, _ = proc.communicate(timeout=150)
     finally:
         node.destroy_node()
         rclpy.shutdown(context=context)
-    assert proc.returncode == 0, proc.stderr
+    assert proc.returncode == 0, output
     s = summary_of(out)
     assert s["complete"] and s["fault_counts"]["malformed_input"] == len(garbage), s["fault_counts"]
     assert "malformed" in (out / "logs" / "base_station.log").read_text()
