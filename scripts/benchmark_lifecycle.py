@@ -26,7 +26,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from uavtrack_core.files import write_json_atomic  # noqa: E402
 
 
 def run(tree: Path, out: Path, *args: str) -> dict:
@@ -93,11 +92,8 @@ def main() -> int:
     if "compared" in trees:
         results["first_estimate_ratio"] = (results["startup"]["this"]["first_estimate_s"]
                                            / results["startup"]["compared"]["first_estimate_s"])
-    from benchmark_stamp import stamped  # scripts/ is on sys.path (the script's own directory)
-    results = stamped(results)
-    print(json.dumps({k: v for k, v in results.items() if k != "stamp"}, indent=2))
-    if args.json:
-        write_json_atomic(args.json, results)
+    from benchmark_stamp import publish  # scripts/ is on sys.path (the script's own directory)
+    publish(results, args.json)
     return 0
 
 

@@ -42,7 +42,6 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from uavtrack_core.files import write_json_atomic  # noqa: E402
 from uavtrack_core.multitarget import ospa  # noqa: E402
 from uavtrack_core.multitarget.simulation import simulate_multi, summary  # noqa: E402
 from uavtrack_core.scenario import load_scenario, with_formation, with_targets  # noqa: E402
@@ -187,11 +186,8 @@ def main(argv=None) -> int:
         results["graph"] = graph_run(args.graph_steps)
     if args.plots:
         plot(rows, cases, associations, controllers, args.plots)
-    from benchmark_stamp import stamped
-    results = stamped(results)
-    print(json.dumps({k: v for k, v in results.items() if k != "stamp"}, indent=2))
-    if args.json:
-        write_json_atomic(args.json, results)
+    from benchmark_stamp import publish  # scripts/ is on sys.path (the script's own directory)
+    publish(results, args.json)
     return 0
 
 

@@ -84,3 +84,17 @@ def stamp(argv: list[str] | None = None) -> dict:
 def stamped(document: dict, argv: list[str] | None = None) -> dict:
     """``document`` with its stamp first (its own keys unchanged), ready to write as the benchmark's JSON."""
     return {"stamp": stamp(argv), **{k: v for k, v in document.items() if k != "stamp"}}
+
+
+def publish(document: dict, path=None, argv: list[str] | None = None) -> dict:
+    """The benchmark's ending: ``document`` stamped, its figures printed, and written to ``path`` (atomically)
+    if given; the stamped document."""
+    import json
+
+    from uavtrack_core.files import write_json_atomic
+
+    document = stamped(document, argv)
+    print(json.dumps({k: v for k, v in document.items() if k != "stamp"}, indent=2))
+    if path:
+        write_json_atomic(path, document)
+    return document

@@ -47,7 +47,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
 import math
 import os
 import statistics
@@ -90,7 +89,6 @@ from stonesoup.updater.kalman import ExtendedKalmanUpdater  # noqa: E402
 
 from uavtrack_core import bistatic, ekf, gating  # noqa: E402
 from uavtrack_core.angles import yaw_through_quaternion  # noqa: E402
-from uavtrack_core.files import write_json_atomic  # noqa: E402
 from uavtrack_core.multitarget import ospa  # noqa: E402
 from uavtrack_core.multitarget.echoes import EchoSensor  # noqa: E402
 from uavtrack_core.multitarget.simulation import BURN_IN, simulate_multi, summary  # noqa: E402
@@ -369,11 +367,8 @@ def main() -> int:
             rows.append(one_seed(base, association, args.transition, seed, args.steps))
         results["associations"][association] = {"median": medians(rows), "per_seed": rows}
     results["load_average_after"] = os.getloadavg()[0]
-    from benchmark_stamp import stamped  # scripts/ is on sys.path (the script's own directory)
-    results = stamped(results)
-    print(json.dumps({k: v for k, v in results.items() if k != "stamp"}, indent=2))
-    if args.json:
-        write_json_atomic(args.json, results)
+    from benchmark_stamp import publish  # scripts/ is on sys.path (the script's own directory)
+    publish(results, args.json)
     return 0
 
 
