@@ -2,7 +2,8 @@
 
 A bar on a terminal (``uavtrack_core.progress.Progress``'s tqdm bar, the tasks and workers as its postfix),
 a line per tenth of the seed runs on a pipe (``progress: 120/1000 seeds, 3/40 tasks, 12.5 seeds/s, ETA 70 s,
-2 workers``). A seed run is one (cell, seed): a row of the results. Rate and ETA count this session's runs.
+2 workers``). A seed run is one (cell, seed): a row of the results. Rate and ETA count the runs flown since
+this command started.
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ class StudyProgress(Progress):
         self.done = done_runs
 
     def report(self, done_runs: int, done_tasks: int, workers: int) -> None:
-        """The counts so far (seed runs and tasks, this session's and the resumed ones) and the workers alive."""
+        """The counts so far (seed runs and tasks, flown by this command and by the one resumed) and the
+        workers alive."""
         self.tasks = (done_tasks, self.tasks[1])
         self.workers = workers
         note = f"tasks {done_tasks}/{self.tasks[1]}, {workers} workers"
