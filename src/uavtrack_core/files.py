@@ -9,13 +9,14 @@ import tempfile
 from pathlib import Path
 
 
-def write_atomic(path, write) -> Path:
-    """Create ``path`` by calling ``write(stream)`` on a temporary file, then renaming it into place."""
+def write_atomic(path, write, mode: str = "w") -> Path:
+    """Create ``path`` by calling ``write(stream)`` on a temporary file (opened with ``mode``: ``"wb"`` for
+    bytes), then renaming it into place."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(handle, "w") as stream:
+        with os.fdopen(handle, mode) as stream:
             write(stream)
         os.replace(temporary, path)
     except BaseException:

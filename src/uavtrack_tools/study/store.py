@@ -17,15 +17,13 @@ straight into a (seeds, T+1) array for time curves; and a part file is a whole f
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from uavtrack_core.files import write_json_atomic
+from uavtrack_core.files import write_atomic, write_json_atomic
 
 from .errors import StudyError
 from .fly import MULTI_FIGURES
@@ -103,19 +101,8 @@ def task_table(spec, task, result: dict) -> pa.Table:
 
 def write_part(directory: Path, table: pa.Table) -> Path:
     """``results/<task>.parquet``, whole or not at all (a temporary file in the same directory, then a rename)."""
-    folder = Path(directory) / RESULTS
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{table.schema.metadata[b'task'].decode()}.parquet"
-    handle, temporary = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(handle)
-    try:
-        pq.write_table(table, temporary)
-        os.replace(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-        raise
-    return path
+    path = Path(directory) / RESULTS / f"{table.schema.metadata[b'task'].decode()}.parquet"
+    return write_atomic(path, lambda stream: pq.write_table(table, stream), mode="wb")
 
 
 def done_tasks(directory: Path) -> set:
