@@ -167,27 +167,28 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in PARAMETERS}
 
 @dataclass(frozen=True)
 class Targets:
-    """The targets, their echoes and the tracker's settings of a run (M targets; arrays float64, steps int)."""
+    """The targets, their echoes and the tracker's settings of a run (M targets; arrays float64, steps int),
+    every value from the scenario's parameters (``_targets_of``; the defaults are the scenario file's)."""
 
     initial_states: np.ndarray      # (M, 4)
     process_noise_diag: np.ndarray  # (M, 4)
     appear_step: np.ndarray         # (M,)
     disappear_step: np.ndarray      # (M,), -1: never
-    detection_probability: float = 1.0
-    clutter_rate: float = 0.0
-    clutter_delay_window: np.ndarray = field(default_factory=lambda: np.array([0.0, 180000.0]))
-    clutter_doppler_window: np.ndarray = field(default_factory=lambda: np.array([-210.0, 210.0]))
-    association: str = "gnn"
-    initiation: str = "prior"
-    gate_probability: float = 0.9999
-    confirm_hits: int = 3
-    confirm_window: int = 5
-    delete_misses: int = 10
-    birth_uavs: int = 4
-    tentative_weight: float = 0.25
-    ospa_cutoff: float = 100.0
-    ospa_order: float = 2.0
-    multi: bool = False             # not the paper's one always-detected target without clutter (is_multi_target)
+    detection_probability: float
+    clutter_rate: float
+    clutter_delay_window: np.ndarray
+    clutter_doppler_window: np.ndarray
+    association: str
+    initiation: str
+    gate_probability: float
+    confirm_hits: int
+    confirm_window: int
+    delete_misses: int
+    birth_uavs: int
+    tentative_weight: float
+    ospa_cutoff: float
+    ospa_order: float
+    multi: bool                     # not the paper's one always-detected target without clutter (is_multi_target)
 
     @property
     def count(self) -> int:
