@@ -20,11 +20,13 @@ run: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest --numprocesses=auto --maxprocesses=$(TEST_PROCESSES) $(PYTEST_ARGS)
 
-# ruff (pyflakes, bugbear, import order), the layer contracts (import-linter), no function over 80 lines
+# ruff (pyflakes, bugbear, import order), the layer contracts (import-linter), no function over 80 lines,
+# no import cycle inside a room
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests scripts docs/examples
 	$(VENV)/bin/lint-imports --no-cache
 	$(PY) scripts/check_function_length.py src
+	$(PY) scripts/check_import_cycles.py
 
 benchmark: $(STAMP)
 	$(PY) scripts/benchmark_tracking.py --seeds 50 --steps 900 --json runs/benchmark_tracking.json

@@ -21,12 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
-
-from uavtrack_core.agents import TargetTruth, Tracker, UavAgent  # noqa: E402
-from uavtrack_core.files import write_json_atomic  # noqa: E402
-from uavtrack_core.scenario import load_scenario, with_formation  # noqa: E402
+from uavtrack_core.agents import TargetTruth, Tracker, UavAgent
+from uavtrack_core.files import write_json_atomic
+from uavtrack_core.scenario import load_scenario, with_formation
 
 
 def closed_loop(scenario, controller: str, steps: int, shadow: str | None = None) -> dict:

@@ -28,11 +28,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
+from uavtrack_tools.net import linkfaults, netns
+from uavtrack_tools.ros.domains import claim_domain_id, isolated_environment
 
-from uavtrack_tools.net import linkfaults, netns  # noqa: E402
-from uavtrack_tools.ros.domains import claim_domain_id, isolated_environment  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def run(script: str, out: Path, args: list[str]) -> dict:

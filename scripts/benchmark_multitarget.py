@@ -39,12 +39,11 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
+from uavtrack_core.multitarget import ospa
+from uavtrack_core.multitarget.simulation import simulate_multi, summary
+from uavtrack_core.scenario import load_scenario, with_formation, with_targets
 
-from uavtrack_core.multitarget import ospa  # noqa: E402
-from uavtrack_core.multitarget.simulation import simulate_multi, summary  # noqa: E402
-from uavtrack_core.scenario import load_scenario, with_formation, with_targets  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 SPARSE = {"measurement.detection_probability": 0.9, "measurement.clutter_rate": 2.0}
 DENSE = {"measurement.detection_probability": 0.8, "measurement.clutter_rate": 500.0}

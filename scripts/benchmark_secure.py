@@ -19,10 +19,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
+from uavtrack_core.files import write_json_atomic
 
-from uavtrack_core.files import write_json_atomic  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 _spec = importlib.util.spec_from_file_location("benchmark_system", ROOT / "scripts" / "benchmark_system.py")
 benchmark_system = importlib.util.module_from_spec(_spec)

@@ -38,10 +38,9 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
+from uavtrack_core.files import write_json_atomic
 
-from uavtrack_core.files import write_json_atomic  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 RUN_SYSTEM = ROOT / "scripts" / "run_system.py"
 BARE_LOOP_TIMEOUT_S = 300.0

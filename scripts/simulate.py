@@ -17,14 +17,11 @@ import json
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
-
-from uavtrack_core.files import write_json_atomic  # noqa: E402
-from uavtrack_core.metrics import run_summary  # noqa: E402
-from uavtrack_core.multitarget.simulation import simulate_multi, summary  # noqa: E402
-from uavtrack_core.scenario import ScenarioError, load_scenario, with_overrides  # noqa: E402
-from uavtrack_core.simulation import simulate  # noqa: E402
+from uavtrack_core.files import write_json_atomic
+from uavtrack_core.metrics import run_summary
+from uavtrack_core.multitarget.simulation import simulate_multi, summary
+from uavtrack_core.scenario import ScenarioError, load_scenario, with_overrides
+from uavtrack_core.simulation import simulate
 
 
 def main(argv=None) -> int:

@@ -21,11 +21,10 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
+from uavtrack_core.files import write_json_atomic
+from uavtrack_tools.ros.domains import claim_domain_id
 
-from uavtrack_core.files import write_json_atomic  # noqa: E402
-from uavtrack_tools.ros.domains import claim_domain_id  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def one_run(index: int, args, workdir: Path) -> dict:

@@ -13,7 +13,7 @@ from uavtrack_tools.bag import read_bag
 
 from .helpers import ROOT, bag_estimates, run_system, summary
 
-sys.path.insert(0, str(ROOT / "tests" / "core"))
+sys.path.insert(0, str(ROOT / "src" / "uavtrack_core" / "test"))
 from test_user_controllers import EXAMPLE_DIR, FAULTY, install_entry_point  # noqa: E402
 
 

@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 from conftest import UAVTRACK, publisher_args
+from uavtrack_bringup.paths import foxglove_layout
 from uavtrack_msgs_py import topics
 from uavtrack_tools.bag import iter_messages
 from uavtrack_tools.ros.msgdefs import schema_text
@@ -293,11 +294,11 @@ def test_run_system_live_serves_the_run_and_refuses_a_taken_port(ros_env, proces
 
 
 def test_the_foxglove_layout_shows_the_graph_topics():
-    """docs/foxglove_layout.json: the 3D panel in the map frame with /visualization, the plots fed by its
+    """The bringup's foxglove_layout.json: the 3D panel in the map frame with /visualization, the plots fed by its
     script from topics of the graph and the base's filter status, the diagnostics panel on /diagnostics."""
     from uavtrack_msgs_py import diagnostics
 
-    layout = json.loads((ROOT / "docs" / "foxglove_layout.json").read_text())
+    layout = json.loads(foxglove_layout().read_text())
     panels = layout["configById"]
     three_d = panels["3D!uavtrack"]
     assert three_d["followTf"] == topics.MAP_FRAME and three_d["topics"][topics.VISUALIZATION]["visible"]

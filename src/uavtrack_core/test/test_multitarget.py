@@ -190,7 +190,7 @@ def test_the_offline_command_line(tmp_path):
     import subprocess
     import sys
     from pathlib import Path
-    script = Path(__file__).resolve().parents[2] / "scripts" / "simulate.py"
+    script = Path(__file__).resolve().parents[3] / "scripts" / "simulate.py"
     out = tmp_path / "figures.json"
     ok = subprocess.run([sys.executable, str(script), "--targets", "2", "--uavs", "3", "--clutter-rate", "1",
                          "--detection-probability", "0.95", "--steps", "40", "--json", str(out)],

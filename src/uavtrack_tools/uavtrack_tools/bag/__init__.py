@@ -13,13 +13,13 @@ A library, as rosbag2_py is (the ``uavtrack bag`` verbs are ``cli.bag``): it use
 
 from uavtrack_tools.bag.convert import convert_bags
 from uavtrack_tools.bag.convert_options import ConvertError, OutputBag, load_output_options
+from uavtrack_tools.bag.mcap_summary import read_metadata
 from uavtrack_tools.bag.metadata import (
                      CUSTOM_DATA_RECORD,
                      BagSummary,
                      FileRecord,
                      NotABag,
                      TopicRecord,
-                     read_metadata,
                      storage_files,
 )
 from uavtrack_tools.bag.reader import (

@@ -15,7 +15,7 @@ from uavtrack_core.montecarlo import simulate_seeds, simulate_together
 from uavtrack_core.scenario import load_scenario
 from uavtrack_core.simulation import simulate
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 @pytest.mark.parametrize("controller", ["none", "osa", "mem", "osa-global"])

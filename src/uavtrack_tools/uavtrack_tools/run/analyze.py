@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from uavtrack_core.files import finite_or_none
-from uavtrack_tools.bag.metadata import NotABag, read_metadata
+from uavtrack_tools.bag.mcap_summary import read_metadata
+from uavtrack_tools.bag.metadata import NotABag
 from uavtrack_tools.bag.reader import iter_messages, mcap_statistics, read_custom_data
 from uavtrack_tools.run.monitor import RunCollector
 from uavtrack_tools.run.summary import run_figures

@@ -158,7 +158,8 @@ class NotABag(ValueError):
     """The path is not a rosbag2 bag (directory or lone MCAP file) this tool can read."""
 
 
-def _metadata_file(bag_dir: Path) -> dict:
+def read_metadata_file(bag_dir: Path) -> dict:
+    """The ``rosbag2_bagfile_information`` mapping of ``bag_dir/metadata.yaml`` (NotABag with the reason)."""
     path = bag_dir / METADATA_FILE
     if not path.is_file():
         if (bag_dir / "bag" / METADATA_FILE).is_file():  # a run directory of run_system.py
@@ -172,18 +173,6 @@ def _metadata_file(bag_dir: Path) -> dict:
     if not isinstance(information, dict):
         raise NotABag(f"{path} is not rosbag2 metadata: rosbag2_bagfile_information is not a mapping")
     return information
-
-
-def read_metadata(bag) -> dict:
-    """The ``rosbag2_bagfile_information`` mapping of a bag directory, or of a lone MCAP file (from its summary)."""
-    bag = Path(bag)
-    if not bag.exists():
-        raise NotABag(f"bag '{bag}' does not exist")
-    if bag.is_dir():
-        return _metadata_file(bag)
-    from uavtrack_tools.bag.mcap_summary import lone_file_summary
-
-    return lone_file_summary(bag).information()
 
 
 def split_order(paths) -> list[Path]:
@@ -204,7 +193,7 @@ def storage_files(bag) -> list[Path]:
     if not bag.is_dir():
         raise NotABag(f"bag '{bag}' does not exist")
     try:
-        listed = [bag / name for name in _metadata_file(bag).get("relative_file_paths") or []]
+        listed = [bag / name for name in read_metadata_file(bag).get("relative_file_paths") or []]
     except NotABag:
         listed = []
     for path in listed:

@@ -13,7 +13,7 @@ from uavtrack_core import metrics, plots
 from uavtrack_core.scenario import load_scenario
 from uavtrack_core.simulation import simulate
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 PNG = b"\x89PNG\r\n\x1a\n"
 
 

@@ -13,7 +13,7 @@ from uavtrack_core.scenario import ScenarioError, load_scenario
 from uavtrack_core.simulation import simulate
 from uavtrack_core.uav import limit_heading
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 EXAMPLE_DIR = ROOT / "docs" / "examples" / "standoff_controller"
 
 

@@ -18,7 +18,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from uavtrack_tools.bag.metadata import NotABag, read_metadata, topic_records
+from uavtrack_tools.bag.mcap_summary import read_metadata
+from uavtrack_tools.bag.metadata import NotABag, topic_records
 from uavtrack_tools.bag.reader import check_finished
 from uavtrack_tools.ros.msgdefs import UnknownMessageType, message_class
 from uavtrack_tools.ros.qos import BadQosProfile, playback_offer, profile_from_dict

@@ -5,7 +5,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from uavtrack_tools.bag.metadata import read_metadata, storage_files
+from uavtrack_tools.bag.mcap_summary import read_metadata
+from uavtrack_tools.bag.metadata import storage_files
 
 
 def format_size(size: int) -> str:

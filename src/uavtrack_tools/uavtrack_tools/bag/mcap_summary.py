@@ -24,6 +24,7 @@ from uavtrack_tools.bag.metadata import (
     FileRecord,
     NotABag,
     TopicRecord,
+    read_metadata_file,
 )
 from uavtrack_tools.ros.qos import BadQosProfile, profile_from_dict, profile_to_dict, profiles_from_yaml
 
@@ -179,3 +180,13 @@ def bag_summary(files: list[FileSummary]) -> BagSummary:
 def lone_file_summary(path) -> BagSummary:
     """The metadata of a lone MCAP file, as ``ros2 bag info FILE`` shows it."""
     return bag_summary([read_file_summary(path)])
+
+
+def read_metadata(bag) -> dict:
+    """The ``rosbag2_bagfile_information`` mapping of a bag directory, or of a lone MCAP file (from its summary)."""
+    bag = Path(bag)
+    if not bag.exists():
+        raise NotABag(f"bag '{bag}' does not exist")
+    if bag.is_dir():
+        return read_metadata_file(bag)
+    return lone_file_summary(bag).information()

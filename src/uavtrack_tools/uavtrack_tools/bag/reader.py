@@ -16,8 +16,8 @@ from typing import Any, Iterable, Iterator
 from mcap.reader import make_reader
 from mcap.records import Statistics
 
-from uavtrack_tools.bag.mcap_summary import check_magic, read_file_summary
-from uavtrack_tools.bag.metadata import CUSTOM_DATA_RECORD, NotABag, read_metadata, storage_files
+from uavtrack_tools.bag.mcap_summary import check_magic, read_file_summary, read_metadata
+from uavtrack_tools.bag.metadata import CUSTOM_DATA_RECORD, NotABag, storage_files
 from uavtrack_tools.ros.msgdefs import message_class
 
 

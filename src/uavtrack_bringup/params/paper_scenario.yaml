@@ -1,0 +1,1 @@
+../../uavtrack_core/uavtrack_core/data/paper_scenario.yaml
