@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from uavtrack_tools.run.failures import RunFailed
+from uavtrack_tools.run.layout import managed_node_names
 from uavtrack_tools.run.processes import Child
 
 #: activation groups, each after the one before is active: the world, the UAVs, the base
@@ -31,11 +33,25 @@ GOAL_STATE = {"configure": "inactive", "activate": "active", "deactivate": "inac
 RETRY_S = 1.0
 
 
-def managed_nodes(child: Child) -> list[str]:
-    """The fully qualified names of the managed nodes a child process hosts."""
-    if child.uavs:
-        return [f"/uav{i + 1}/uav" for i in child.uavs]
-    return [f"/{child.name}"] if child.name in ("sim", "base_station") else []
+@dataclass
+class ExternalNode:
+    """A managed node this process did not start (a launch file's): taken as alive, never restarted; its
+    reasons are in its own log."""
+
+    name: str
+    pid: int | None = None
+    restarts: int = 0
+    log_path: Path | None = None
+
+    def alive(self) -> bool:
+        return True
+
+
+def managed_nodes(child: Child | ExternalNode) -> list[str]:
+    """The fully qualified names of the managed nodes a child process hosts (an external node: itself)."""
+    if isinstance(child, ExternalNode):
+        return [child.name]
+    return managed_node_names(child.name, child.uavs)
 
 
 def logger_name(node: str) -> str:
@@ -46,6 +62,8 @@ def logger_name(node: str) -> str:
 def failure_reason(child: Child, node: str, transition: str) -> str:
     """The reason ``node`` logged for its failed ``transition`` (the last such line of its child's log)."""
     marker = f"[{logger_name(node)}]: {transition} failed: "
+    if child.log_path is None:
+        return "see the node's log"
     try:
         lines = child.log_path.read_text(errors="replace").splitlines()
     except OSError:

@@ -95,15 +95,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def run_scenario(config=None, seed=None, steps=None, mode=None, rate=None, uavs=None, targets=None,
+                 detection_probability=None, clutter_rate=None, controller=None):
+    """The scenario of a run: the params file ``config`` (default: the paper's), the given values over it
+    (None keeps the file's), validated together (ScenarioError naming a bad one). run_system's options and
+    the bringup's launch arguments alike."""
+    overrides = {key: value for key, value in (("seed", seed), ("steps", steps), ("system.mode", mode),
+                                               ("system.rate", rate)) if value is not None}
+    return with_overrides(load_scenario(config, **overrides), uavs, targets, detection_probability, clutter_rate,
+                          controller)
+
+
 def configure(args):
     """The validated scenario of the command line (raises ScenarioError)."""
-    overrides = {}
-    for key, value in (("seed", args.seed), ("steps", args.steps), ("system.mode", args.mode),
-                       ("system.rate", args.rate)):
-        if value is not None:
-            overrides[key] = value
-    scenario = with_overrides(load_scenario(args.config, **overrides), args.uavs, args.targets,
-                              args.detection_probability, args.clutter_rate, args.controller)
+    scenario = run_scenario(args.config, args.seed, args.steps, args.mode, args.rate, args.uavs, args.targets,
+                            args.detection_probability, args.clutter_rate, args.controller)
     if scenario.multi_target and args.respawn:
         raise ScenarioError("--respawn is not supported with many targets (the base keeps no checkpoint of its "
                             "tracks)", "respawn")
