@@ -4,8 +4,8 @@ managed nodes with one params file, brought to active by uavtrack's lifecycle ma
     ros2 launch uavtrack_bringup uavtrack.launch.py uavs:=4 controller:=mem seed:=3
 
 The arguments are ``uavtrack_bringup.launch_graph.ARGUMENTS`` (``ros2 launch ... --show-args``). The
-processes are those ``run_system`` starts (``uavtrack_tools.run.layout``); the launch ends when the sim
-has finished the run."""
+processes are those ``run_system`` starts (``uavtrack_tools.run.layout``); at the end of the run the
+lifecycle manager shuts the nodes down, and the launch ends once every process of the graph has exited."""
 
 from pathlib import Path
 
@@ -33,13 +33,20 @@ def _graph(context):
     values = {name: LaunchConfiguration(name).perform(context) for name, _default, _text in ARGUMENTS}
     graph = launch_graph(values, Path(launch_config.log_dir))
     actions = [_process_action(process, graph.params_file) for process in graph.processes]
-    sim = next(action for action, process in zip(actions, graph.processes) if process.name == "sim")
+    running = {id(action) for action in actions}
+
+    def exited(event, _context):
+        """Once every process of the graph has exited (the run is over, or they died), the launch ends."""
+        running.discard(id(event.action))
+        return [] if running else [LogInfo(msg="uavtrack: every process of the graph has exited"),
+                                   EmitEvent(event=Shutdown(reason="the graph has exited"))]
+
     manager = Node(package="uavtrack_tools", executable="lifecycle_manager", name="lifecycle_manager",
-                   output="screen", parameters=[{"node_names": graph.managed_nodes, "autostart": graph.autostart,
-                                                 "startup_timeout": graph.startup_timeout}])
-    ended = RegisterEventHandler(OnProcessExit(target_action=sim, on_exit=[
-        LogInfo(msg="uavtrack: the sim has finished the run"), EmitEvent(event=Shutdown(reason="run complete"))]))
-    return [LogInfo(msg=f"uavtrack: params file {graph.params_file}"), *actions, manager, ended]
+                   output="screen", parameters=[str(graph.params_file), {
+                       "node_names": graph.managed_nodes, "autostart": graph.autostart,
+                       "startup_timeout": graph.startup_timeout}])
+    handlers = [RegisterEventHandler(OnProcessExit(target_action=action, on_exit=exited)) for action in actions]
+    return [LogInfo(msg=f"uavtrack: params file {graph.params_file}"), *actions, manager, *handlers]
 
 
 def generate_launch_description():

@@ -54,6 +54,11 @@ def managed_nodes(child: Child | ExternalNode) -> list[str]:
     return managed_node_names(child.name, child.uavs)
 
 
+def is_graph_node(name: str) -> bool:
+    """Whether ``name`` is a managed node of the graph, one of an ``ACTIVATION_ORDER`` group."""
+    return name in ("/sim", "/base_station") or (name.endswith("/uav") and name.count("/") == 2)
+
+
 def logger_name(node: str) -> str:
     """rclpy's logger name of a node (``/uav1/uav`` -> ``uav1.uav``)."""
     return node.strip("/").replace("/", ".")

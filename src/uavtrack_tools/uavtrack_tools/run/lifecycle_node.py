@@ -4,7 +4,9 @@ UAVs, the base), for a graph that a launch file started. Nav2's ``lifecycle_mana
 
 Parameters: ``node_names`` (the managed nodes, fully qualified), ``autostart`` (bring them up as soon as
 their services are seen), ``startup_timeout`` (seconds; the bring-up fails past it, naming what it waited
-for). Services (``std_srvs/srv/Trigger``): ``~/startup``, ``~/shutdown`` (deactivate, cleanup and shut down
+for), ``shutdown_at_end`` (once the step-closing message of the scenario's last step is seen, shut every
+node down as ``run_system`` does at the end of a run), and the scenario's parameters (the graph's params
+file: its steps, dt and number of targets tell the end of the run). Services (``std_srvs/srv/Trigger``): ``~/startup``, ``~/shutdown`` (deactivate, cleanup and shut down
 every node, the base first) and ``~/is_active``.
 """
 
@@ -14,16 +16,24 @@ import sys
 import time
 
 import rclpy
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
 from std_srvs.srv import Trigger
 
+from uavtrack_core.scenario import ScenarioError
+from uavtrack_msgs_py import qos, topics
+from uavtrack_msgs_py.parameters import declare_scenario_parameters
+from uavtrack_msgs_py.stamps import stamp_step
 from uavtrack_tools.ros.polling import POLL_PERIOD_S
 from uavtrack_tools.run.failures import RunFailed
-from uavtrack_tools.run.lifecycle import ExternalNode, LifecycleManager, StartUp, shut_down
+from uavtrack_tools.run.lifecycle import ExternalNode, LifecycleManager, StartUp, is_graph_node, shut_down
 
+#: the manager's own parameters, beside the scenario's
+OWN_PARAMETERS = ("node_names", "autostart", "startup_timeout", "shutdown_at_end")
 #: run_system's --startup-timeout default
 DEFAULT_STARTUP_TIMEOUT_S = 60.0
 
@@ -40,9 +50,16 @@ class LifecycleManagerNode(Node):
             description="configure and activate the nodes as soon as their lifecycle services are seen")).value
         self.timeout_s = self.declare_parameter("startup_timeout", DEFAULT_STARTUP_TIMEOUT_S, ParameterDescriptor(
             description="seconds the bring-up may take before it fails, naming what it waited for")).value
+        self.shutdown_at_end = self.declare_parameter("shutdown_at_end", True, ParameterDescriptor(
+            description="shut every node down once the step-closing message of the run's last step is seen")).value
+        self.scenario = declare_scenario_parameters(self, extra_known=OWN_PARAMETERS)
         names = [name for name in names if name]
         if not names:
             raise ValueError("parameter 'node_names' is empty: name the managed nodes to bring up")
+        strangers = [name for name in names if not is_graph_node(name)]
+        if strangers:
+            raise ValueError(f"parameter 'node_names': {', '.join(strangers)} is not a managed node of the uavtrack "
+                             "graph (/sim, /uavK/uav, /base_station), whose activation order this manager keeps")
         if not self.timeout_s > 0:
             raise ValueError(f"parameter 'startup_timeout' must be positive, got {self.timeout_s}")
         self.manager = LifecycleManager(self, [ExternalNode(name) for name in names])
@@ -55,6 +72,10 @@ class LifecycleManagerNode(Node):
         self.create_service(Trigger, "~/shutdown", self.on_shutdown, callback_group=services)
         self.create_service(Trigger, "~/is_active", self.on_is_active, callback_group=services)
         self.create_timer(POLL_PERIOD_S, self.poll)
+        if self.shutdown_at_end:
+            topic = topics.step_topic(self.scenario.multi_target)
+            kind = PointCloud2 if self.scenario.multi_target else Odometry
+            self.create_subscription(kind, topic, self.on_step_closed, qos.of_topic(topic), callback_group=services)
         self.get_logger().info(f"managing {', '.join(names)}" + (" (autostart)" if self.autostart else ""))
         if self.autostart:
             self.begin()
@@ -78,6 +99,12 @@ class LifecycleManagerNode(Node):
             self.active = True
             self.get_logger().info(f"every node active in {time.monotonic() - self.started_at:.2f} s")
 
+    def on_step_closed(self, message) -> None:
+        """The run's last step closed: every node shut down, the base first (as at the end of a run)."""
+        if self.active and stamp_step(message.header.stamp, self.scenario.dt) >= self.scenario.steps:
+            self.get_logger().info(f"step {self.scenario.steps} closed: the run is over, shutting the nodes down")
+            self.on_shutdown(None, Trigger.Response())
+
     def on_startup(self, _request, response):
         if self.active:
             response.success, response.message = True, "already active"
@@ -94,6 +121,7 @@ class LifecycleManagerNode(Node):
                   self.timeout_s / 4, messages.append)
         response.success = not messages
         response.message = "; ".join(messages) or "every node shut down"
+        self.get_logger().info(response.message)
         return response
 
     def on_is_active(self, _request, response):
@@ -106,7 +134,7 @@ def main(args=None) -> int:
     rclpy.init(args=args if args is not None else sys.argv)
     try:
         node = LifecycleManagerNode()
-    except ValueError as exc:
+    except (ValueError, ScenarioError) as exc:
         print(f"lifecycle_manager: error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
