@@ -8,7 +8,6 @@
   <license>Apache-2.0</license>
 
   <exec_depend>uavtrack_core</exec_depend>
-  <exec_depend>uavtrack_msgs_py</exec_depend>
   <exec_depend>uavtrack_sim</exec_depend>
   <exec_depend>uavtrack_uav</exec_depend>
   <exec_depend>uavtrack_base</exec_depend>
