@@ -1,7 +1,8 @@
 """The ``uavtrack`` command line, modelled on ros2cli: one module per verb family.
 
 Room: ``common`` (the shared options and the session handler) and one module per family
-(``topic``, ``node``, ``param``, ``lifecycle``, ``bag``, ``keystore``, ``live``, ``study``), each with ``GROUP``, ``HELP`` and
+(``topic``, ``node``, ``param``, ``service``, ``lifecycle``, ``interface``, ``bag``, ``keystore``, ``live``,
+``study``), each with ``GROUP``, ``HELP`` and
 ``register(group_parser, common)``; the verbs' code lives in the rooms below (``introspection``,
 ``bag``, ``secure``, ``live``, ``run``, ``study``). The top layer: it may import any room of ``uavtrack_tools``.
 
@@ -16,11 +17,11 @@ import argparse
 import os
 import sys
 
-from uavtrack_tools.cli import bag, keystore, lifecycle, live, node, param, study, topic
+from uavtrack_tools.cli import bag, interface, keystore, lifecycle, live, node, param, service, study, topic
 from uavtrack_tools.cli.common import common_options
 
 #: the verb families, in ``--help`` order
-FAMILIES = (topic, node, param, lifecycle, bag, keystore, live, study)
+FAMILIES = (topic, node, param, service, lifecycle, interface, bag, keystore, live, study)
 
 
 def build_parser() -> argparse.ArgumentParser:

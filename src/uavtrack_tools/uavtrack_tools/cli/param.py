@@ -1,12 +1,14 @@
-"""``uavtrack param list|get|set|describe|dump``, as ``ros2 param`` (code: ``introspection.param``)."""
+"""``uavtrack param list|get|set|describe|dump|load``, as ``ros2 param`` (code: ``introspection.param``)."""
 
 from __future__ import annotations
+
+import sys
 
 from uavtrack_tools.cli.common import add_verbs, in_session
 from uavtrack_tools.introspection import param
 
 GROUP = "param"
-HELP = "parameters of running nodes: list, get, set, describe, dump"
+HELP = "parameters of running nodes: list, get, set, describe, dump, load"
 
 
 def _node_options(parser, optional: bool = False) -> None:
@@ -59,3 +61,22 @@ def register(group, common) -> None:
     _node_options(dump)
     dump.set_defaults(handler=in_session("param_dump", lambda session, a: param.param_dump(
         session, a.node_name, a.timeout)))
+
+    load = verbs.add_parser("load", parents=[common], help="set the parameters a params file gives a node",
+                            description="Set the parameters of a params file's '/**' section and of the node's "
+                                        "own section (which overrides it) on a running node, like 'ros2 param "
+                                        "load'. Exit 1 if the node refuses one, 2 if the file gives it nothing.")
+    _node_options(load)
+    load.add_argument("parameter_file", metavar="FILE", help="params file (YAML, ROS 2 format)")
+    load.add_argument("--no-use-wildcard", action="store_true", help="leave out the '/**' section")
+    load.set_defaults(handler=_load)
+
+
+def _load(args, parser) -> int:
+    try:   # a file that cannot be read, or gives the node nothing, is refused before a node starts
+        parameters = param.read_params_file(args.parameter_file, args.node_name, not args.no_use_wildcard)
+    except param.ParamsFileError as error:
+        print(f"uavtrack param load: {error}", file=sys.stderr)
+        return 2
+    return in_session("param_load", lambda session, a: param.param_load(
+        session, a.node_name, parameters, a.timeout))(args, parser)

@@ -1,4 +1,4 @@
-"""``uavtrack topic list|echo|hz|info|pub|bw``, as ``ros2 topic`` (code: ``introspection``)."""
+"""``uavtrack topic list|echo|hz|info|type|find|pub|bw``, as ``ros2 topic`` (code: ``introspection``)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from uavtrack_tools.introspection import bw, echo, graph, hz, pub
 from uavtrack_tools.ros.graph import absolute_topic
 
 GROUP = "topic"
-HELP = "topics: list, echo, hz, bw, info, pub"
+HELP = "topics: list, echo, hz, bw, info, type, find, pub"
 
 #: ``topic pub``'s QoS options and the rclpy enumeration whose short keys they take (checked when the
 #: command runs: building the parser must not import rclpy)
@@ -53,6 +53,23 @@ def register(group, common) -> None:
     info.add_argument("--spin-time", type=float, default=3.0, metavar="S", help="discovery time limit")
     info.set_defaults(handler=in_session("topic_info", lambda session, a: graph.topic_info(
         session, absolute_topic(a.topic), a.verbose, a.spin_time)))
+
+    kind = verbs.add_parser("type", parents=[common], help="print a topic's type",
+                            description="Print a topic's type (exit 1, printing nothing, if it is not found).")
+    kind.add_argument("topic", help="topic name")
+    kind.add_argument("--include-hidden-topics", action="store_true", help="consider hidden topics too")
+    kind.add_argument("--spin-time", type=float, default=3.0, metavar="S", help="discovery time limit")
+    kind.set_defaults(handler=in_session("topic_type", lambda session, a: graph.topic_type(
+        session, absolute_topic(a.topic), a.include_hidden_topics, a.spin_time)))
+
+    find = verbs.add_parser("find", parents=[common], help="list the topics of a type",
+                            description="List the topics of a given message type.")
+    find.add_argument("topic_type", metavar="TYPE", help="message type (e.g. nav_msgs/msg/Odometry)")
+    find.add_argument("-c", "--count-topics", action="store_true", help="print only the number of topics")
+    find.add_argument("--include-hidden-topics", action="store_true", help="consider hidden topics too")
+    find.add_argument("--spin-time", type=float, default=3.0, metavar="S", help="discovery time limit")
+    find.set_defaults(handler=in_session("topic_find", lambda session, a: graph.topic_find(
+        session, a.topic_type, a.count_topics, a.include_hidden_topics, a.spin_time)))
 
     _register_pub(verbs, common)
 

@@ -1,4 +1,4 @@
-"""Graph queries behind ``uavtrack topic list|info`` and ``uavtrack node list``."""
+"""Graph queries behind ``uavtrack topic list|info|type|find`` and ``uavtrack node list``."""
 
 from __future__ import annotations
 
@@ -13,16 +13,17 @@ from uavtrack_tools.ros.graph import (
 from uavtrack_tools.ros.session import RosSession
 
 
-def topic_list(session: RosSession, show_types: bool, include_hidden: bool, spin_time: float) -> list[str]:
+def settled_topics(session: RosSession, include_hidden: bool, spin_time: float) -> list[tuple[str, tuple]]:
+    """The graph's topics and their types once discovery has settled (at most ``spin_time`` s)."""
     node = session.node
     topics = settle(session, lambda: sorted((n, tuple(t)) for n, t in node.get_topic_names_and_types()),
                     minimum=min(DISCOVERY_MINIMUM, spin_time), maximum=spin_time)
-    lines = []
-    for name, types in topics:
-        if not include_hidden and is_hidden_name(name):
-            continue
-        lines.append(f"{name} [{', '.join(types)}]" if show_types else name)
-    return lines
+    return [(name, types) for name, types in topics if include_hidden or not is_hidden_name(name)]
+
+
+def topic_list(session: RosSession, show_types: bool, include_hidden: bool, spin_time: float) -> list[str]:
+    return [f"{name} [{', '.join(types)}]" if show_types else name
+            for name, types in settled_topics(session, include_hidden, spin_time)]
 
 
 def node_list(session: RosSession, include_hidden: bool, spin_time: float) -> list[str]:
@@ -59,3 +60,26 @@ def topic_info(session: RosSession, topic: str, verbose: bool, spin_time: float)
     for endpoint in subscriptions:
         lines += [str(endpoint), ""]
     return lines
+
+
+def topic_type(session: RosSession, topic: str, include_hidden: bool, spin_time: float) -> list[str] | int:
+    """``ros2 topic type``: the topic's types once it is in the graph; 1 (nothing printed) if it is not
+    within ``spin_time``."""
+    found: list[str] = []
+
+    def present() -> bool:
+        found[:] = dict(session.node.get_topic_names_and_types()).get(topic, [])
+        return bool(found) and (include_hidden or not is_hidden_name(topic))
+
+    if not session.spin_until(present, spin_time):
+        if session.stopping:
+            raise KeyboardInterrupt
+        return 1
+    return list(found)
+
+
+def topic_find(session: RosSession, topic_type: str, count: bool, include_hidden: bool,
+               spin_time: float) -> list[str]:
+    """``ros2 topic find``: the topics that have ``topic_type`` (``count``: how many)."""
+    names = [name for name, types in settled_topics(session, include_hidden, spin_time) if topic_type in types]
+    return [str(len(names))] if count else names

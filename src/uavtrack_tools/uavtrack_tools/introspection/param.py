@@ -1,12 +1,13 @@
-"""``uavtrack param list|get|set|describe|dump``: a running node's parameters over its parameter services.
+"""``uavtrack param list|get|set|describe|dump|load``: a running node's parameters over its parameter services.
 
 Output as ``ros2 param``: ``describe`` prints each descriptor (type, description, read-only,
 range, additional constraints), ``list`` prints ``  name`` lines (under ``/node:`` headers when no node
 is given), ``get`` prints ``Double value is: 0.5``, ``set`` prints ``Set parameter successful``
 or, on stderr, ``Setting parameter failed: <the node's reason>`` (a read-only parameter, a value
 out of range, or what the node's own callback says), ``dump`` prints a params file
-(``/node: ros__parameters: ...``, dotted names nested) that ``--params-file`` accepts.
-Unlike ros2 (which exits 0), a refused ``set`` exits 1 so a script can tell.
+(``/node: ros__parameters: ...``, dotted names nested) that ``--params-file`` accepts; ``load`` sets
+what a params file gives the node and prints ``Set parameter NAME successful`` for each (``... failed:
+<reason>`` on stderr). Unlike ros2 (which exits 0), a refused ``set`` or ``load`` exits 1 so a script can tell.
 """
 
 from __future__ import annotations
@@ -75,6 +76,10 @@ class ParameterClient:
 
     def types(self, names: list[str]) -> dict[str, int]:
         return {d.name: d.type for d in self.descriptors(names)}
+
+    def set_all(self, parameters: list) -> list:
+        """Set rcl_interfaces Parameters in one ``set_parameters`` call (not atomically): one result each."""
+        return list(self._call(self.client.set_parameters(parameters), "set_parameters").results)
 
     def set(self, name: str, text: str):
         """Set ``name`` from ``text`` read as YAML (the type guessed as ros2 does); the SetParametersResult."""
@@ -210,3 +215,61 @@ def param_dump(session: RosSession, node_name: str, timeout: float) -> str:
             else ((), ())
     document = {full: {"ros__parameters": nested(zip(names, (python_value(v) for v in values)))}}
     return yaml.safe_dump(document, default_flow_style=False)
+
+
+class ParamsFileError(ValueError):
+    """A params file that cannot be read, or has nothing for the node (the message says which)."""
+
+
+def _flattened(prefix: str, tree: dict) -> dict:
+    """``{a: {b: 1}}`` -> ``{"a.b": 1}``."""
+    flat = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            flat.update(_flattened(f"{prefix}{key}.", value))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
+def read_params_file(path: str, node_name: str, use_wildcard: bool) -> list:
+    """The rcl_interfaces Parameters a params file gives ``node_name``: its ``/**`` section (unless not
+    ``use_wildcard``), then its own section (``/ns/node``), which overrides it. Each value is read back
+    from its text as ``ros2 param set`` reads one (rclpy's ``parameter_dict_from_yaml_file`` does the same)."""
+    from rcl_interfaces.msg import Parameter
+    from rclpy.parameter import get_parameter_value
+
+    try:
+        with open(path) as stream:
+            document = yaml.safe_load(stream)
+    except OSError as error:
+        raise ParamsFileError(f"{path}: {error.strerror}") from None
+    except yaml.YAMLError as error:
+        raise ParamsFileError(f"{path} is not YAML: {error}") from None
+    if not isinstance(document, dict):
+        raise ParamsFileError(f"{path} is not a ROS 2 params file (a mapping of node names)")
+    full = absolute_node_name(node_name)
+    keys = (["/**"] if use_wildcard and "/**" in document else []) + [key for key in document
+                                                                      if absolute_node_name(str(key)) == full]
+    if not keys:
+        raise ParamsFileError(f"Param file does not contain parameters for {full}, only for nodes: {list(document)}")
+    values: dict = {}
+    for key in keys:
+        section = document[key]
+        if not isinstance(section, dict) or not isinstance(section.get("ros__parameters"), dict):
+            raise ParamsFileError(f"YAML file is not a valid ROS parameter file for node {key}")
+        values.update(_flattened("", section["ros__parameters"]))
+    return [Parameter(name=name, value=get_parameter_value(str(value))) for name, value in values.items()]
+
+
+def param_load(session: RosSession, node_name: str, parameters: list, timeout: float) -> int:
+    """Set ``parameters`` on the node, printing ros2's line per parameter (failures on stderr); 1 if any
+    was refused."""
+    full = absolute_node_name(node_name)
+    wait_for_node(session, full, timeout)
+    results = ParameterClient(session, full, timeout).set_all(parameters) if parameters else []
+    for parameter, result in zip(parameters, results):
+        line = f"Set parameter {parameter.name} {'successful' if result.successful else 'failed'}"
+        line += f": {result.reason}" if result.reason else ""
+        print(line, file=sys.stdout if result.successful else sys.stderr, flush=True)
+    return 0 if all(result.successful for result in results) else 1

@@ -56,7 +56,9 @@ def message_class(type_name: str):
         raise UnknownMessageType(f"package {package!r} has no message {name!r}") from None
 
 
-def _share_prefixes() -> list[Path]:
+def share_prefixes() -> list[Path]:
+    """The install prefixes searched for definitions and the ament index: ``AMENT_PREFIX_PATH``, then
+    ``sys.prefix`` (the PyPI wheels' prefix, which sets no AMENT_PREFIX_PATH)."""
     prefixes = [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     prefixes.append(Path(sys.prefix))
     return prefixes
@@ -65,12 +67,12 @@ def _share_prefixes() -> list[Path]:
 @lru_cache(maxsize=None)
 def msg_file_text(package: str, name: str) -> str:
     """The text of ``share/<package>/msg/<name>.msg`` from AMENT_PREFIX_PATH or sys.prefix."""
-    for prefix in _share_prefixes():
+    for prefix in share_prefixes():
         path = prefix / "share" / package / "msg" / f"{name}.msg"
         if path.is_file():
             return path.read_text()
     raise UnknownMessageType(
-        f"no {package}/msg/{name}.msg under {', '.join(str(p) for p in _share_prefixes())}/share")
+        f"no {package}/msg/{name}.msg under {', '.join(str(p) for p in share_prefixes())}/share")
 
 
 def _base_type(field_type: str) -> str:
