@@ -32,6 +32,7 @@ from uavtrack_core.scenario import ScenarioError
 
 from . import hostcheck, qos, topics
 from .lifecycle import ManagedNode, bring_down, bring_up
+from .parent import die_with_parent
 
 #: seconds the nodes of a process that have finished wait, together, for their readers' acknowledgements
 FINISHED_ACK_TIMEOUT_S = 2.0
@@ -193,6 +194,7 @@ def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor_kind: str 
     pattern), spin until every node with a ``done`` Future has completed it, or a signal.
     Nodes built before one that fails to build are destroyed too."""
     try:
+        die_with_parent()              # a launcher's child ends with it (``parent``)
         preload_type_supports()
         # rclpy's first log call finds its caller with inspect, which first maps every loaded module to its
         # file (realpath of each): 0.1 s of a node's construction after the gate, here before it

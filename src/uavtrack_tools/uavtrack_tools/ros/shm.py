@@ -2,13 +2,16 @@
 
 Fast DDS holds an ``flock`` on ``<segment>_el`` while a segment or port is alive. A file the
 killed process had mapped whose lock is now free is a zombie; other processes' live
-segments stay locked and are never touched.
+segments stay locked and are never touched. A process that died with its launcher (a SIGKILLed
+``run_system`` leaves its own) is cleaned up by the next run: ``remove_stale_orphans`` takes this
+user's zombies older than a few seconds (a younger file may be one whose lock is not taken yet).
 """
 
 from __future__ import annotations
 
 import fcntl
 import os
+import time
 from pathlib import Path
 
 SHM = Path("/dev/shm")
@@ -60,3 +63,22 @@ def fastdds_files() -> set[Path]:
 def remove_orphans_since(before: set[Path]) -> list[Path]:
     """Remove the Fast DDS files created since the snapshot ``before`` that no live process holds."""
     return remove_zombies(fastdds_files() - before)
+
+
+#: seconds a Fast DDS file must exist before an unlocked one counts as a zombie of an earlier run (a
+#: participant creates its segment, then its ``_el`` lock, then takes it)
+STALE_AFTER_S = 10.0
+
+
+def remove_stale_orphans(min_age_s: float = STALE_AFTER_S) -> list[Path]:
+    """Remove this user's Fast DDS files older than ``min_age_s`` that no live process holds: what
+    processes of earlier runs that died without cleaning up left behind."""
+    now, uid, stale = time.time(), os.getuid(), set()
+    for path in fastdds_files():
+        try:
+            info = path.with_name(path.name + "_el").stat()
+        except OSError:
+            continue
+        if info.st_uid == uid and now - info.st_mtime > min_age_s:
+            stale.add(path)
+    return remove_zombies(stale)

@@ -3,8 +3,9 @@
 ``stop_all`` sends SIGINT (rclpy shuts down cleanly and removes its Fast DDS
 shared-memory segments), waits, then SIGKILLs whatever is left. A killed process
 cannot remove its segments, so ``remove_orphan_segments`` deletes the Fast DDS
-files in /dev/shm that appeared during the run and whose lock no live process
-holds (see ``shm``).
+files in /dev/shm that appeared during the run, or are older than a few seconds,
+and whose lock no live process holds (see ``shm``). Every child is bound to this
+process (``uavtrack_msgs_py.parent``): it gets SIGTERM when this one dies.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from uavtrack_tools.ros.shm import fastdds_files, remove_orphans_since
+from uavtrack_msgs_py.parent import child_environment
+from uavtrack_tools.ros.shm import fastdds_files, remove_orphans_since, remove_stale_orphans
 
 
 @dataclass
@@ -51,8 +53,9 @@ class Child:
         self.planned_argv = self.planned_argv or list(self.argv)
 
     def start(self, env: dict) -> None:
-        """Start it with ``env`` plus its own variables."""
-        env = {**env, **self.env}
+        """Start it with ``env`` plus its own variables, bound to this process: it ends when this one
+        dies, however (``uavtrack_msgs_py.parent``; call from the main thread)."""
+        env = child_environment({**env, **self.env})
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         log = open(self.log_path, "ab")
         try:
@@ -116,5 +119,6 @@ def shm_snapshot() -> set:
 
 
 def remove_orphan_segments(before: set) -> list[str]:
-    """Delete the Fast DDS files created since ``before`` whose lock no live process holds."""
-    return [p.name for p in remove_orphans_since(before)]
+    """Delete the Fast DDS files created since ``before`` whose lock no live process holds, and this
+    user's older ones that nobody holds either (an earlier run's, whose launcher was killed)."""
+    return [p.name for p in [*remove_orphans_since(before), *remove_stale_orphans()]]

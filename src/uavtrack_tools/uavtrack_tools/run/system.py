@@ -410,7 +410,8 @@ class SystemRun:
         def on_signal(signum, _frame):
             self.signals.append(signal.Signals(signum).name)
 
-        old_handlers = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        # SIGHUP (its terminal closed) stops the run as SIGTERM does
+        old_handlers = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
         self.shm_before = shm_snapshot()
         try:
             code = self.run_phases()
