@@ -95,15 +95,19 @@ def zombie_segments() -> int:
 
 def one_try(tmp: Path, name: str, sig: signal.Signals, steps: int) -> dict:
     run_dir = tmp / name
-    orchestrator = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "run_system.py"), "--out", str(run_dir),
-                                     "--quiet", "--no-plots", "--steps", str(steps)],
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    errors = tmp / f"{name}.stderr"
+    with open(errors, "w") as stderr:
+        orchestrator = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "run_system.py"), "--out",
+                                         str(run_dir), "--quiet", "--no-plots", "--steps", str(steps)],
+                                        stdout=subprocess.DEVNULL, stderr=stderr, start_new_session=True)
     try:
         pids = running(run_dir, orchestrator, 4, 120.0)
     except RuntimeError as exc:
-        os.killpg(orchestrator.pid, signal.SIGKILL)
+        if orchestrator.poll() is None:
+            os.killpg(orchestrator.pid, signal.SIGKILL)
         orchestrator.wait()
-        return {"signal": sig.name, "error": str(exc)}
+        last = (errors.read_text(errors="replace").strip().splitlines() or [""])[-1]
+        return {"signal": sig.name, "error": f"{exc}: {last}"}
     os.kill(orchestrator.pid, sig)
     sent = time.monotonic()
     orchestrator_exit = None

@@ -135,3 +135,27 @@ def test_a_child_whose_launcher_is_already_gone_exits(tmp_path):
     assert done.returncode == 1
     assert "is gone" in done.stderr
     assert not (tmp_path / "ready").exists()
+
+
+def test_a_studys_local_cluster_ends_with_the_study(tmp_path):
+    from tests.tools.test_study import UAVTRACK, parts, write_spec
+
+    spec, out = write_spec(tmp_path / "spec.yaml", chunk=1, steps=200), tmp_path / "study"
+    run = subprocess.Popen([*UAVTRACK, "study", "run", str(spec), "--out", str(out), "--workers", "2", "--quiet"],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while not parts(out) and run.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert parts(out), "no task finished"
+        workers = children_of(run.pid)
+        assert len(workers) >= 2, workers                 # the two workers (and multiprocessing's tracker)
+        run.kill()
+        run.wait(timeout=30)
+        assert wait_gone(workers) == []
+    finally:
+        kill_all(workers)
+        if run.poll() is None:
+            run.kill()
+            run.wait()

@@ -507,7 +507,8 @@ class BaseStationNode(ManagedNode):
         for i in arrived:
             tau, doppler, arrival_ns = self.measurements[i][k]
             positions[i], headings[i] = self.fleet.state_at(i, k)
-            if validation.check_range(tau, doppler, positions[i], *self.noise_std, self.scenario.max_target_speed,
+            speed = validation.speed_limit(self.scenario, k)
+            if validation.check_range(tau, doppler, positions[i], *self.noise_std, speed,
                                       self.scenario.uav_speed) is not None:
                 self.reject(i, k, "range", "measurement")
                 continue

@@ -12,8 +12,10 @@ A measurement ``(tau, f)`` of UAV i stamped step k is dropped, with a reason, wh
   ``tau < |p_i| - RANGE_SIGMAS s_tau`` (the triangle inequality gives
   ``tau = r0 + ri >= |p_i|``), or ``|f| > 2 v_max + V + RANGE_SIGMAS s_f``
   (each of the two range rates is bounded by the relative speed: ``|f| <= |v| + |v - u|``,
-  with ``v_max`` = ``measurement.max_target_speed``). The ``RANGE_SIGMAS`` slack keeps
-  honest noise inside the bounds.
+  with ``v_max`` at step k the larger of ``measurement.max_target_speed`` and the speed the
+  scenario's perturbed target exceeds with probability below 1e-15, ``target.speed_bound``:
+  its random-walk velocity has no hard bound, and an honest echo must never be dropped). The
+  ``RANGE_SIGMAS`` slack keeps honest noise inside the bounds.
 
 Dropped measurements never reach the EKF; outliers that pass are left to the NIS gate.
 """
@@ -21,6 +23,8 @@ Dropped measurements never reach the EKF; outliers that pass are left to the NIS
 from __future__ import annotations
 
 import math
+
+from uavtrack_core.target import speed_bound
 
 REASONS = ("malformed", "nonfinite", "frame", "past", "future", "range")
 RANGE_SIGMAS = 6.0
@@ -38,6 +42,11 @@ def check_arrival(tau: float, doppler: float, frame_id: str, step: int, expected
     if step > collecting_step + future_steps:
         return "future"
     return None
+
+
+def speed_limit(scenario, step: int) -> float:
+    """``v_max`` of step ``step``: the declared speed, or what the scenario's truth can reach, if more."""
+    return max(scenario.max_target_speed, speed_bound(scenario.target_initial_state[2:], scenario.process_noise_diag, step))
 
 
 def doppler_bound(max_target_speed: float, uav_speed: float) -> float:

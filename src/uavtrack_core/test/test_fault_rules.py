@@ -11,7 +11,7 @@ from scipy.stats import chi2
 
 from uavtrack_base.fleet import FleetView
 from uavtrack_base.health import NisWindow
-from uavtrack_base.validation import RANGE_SIGMAS, check_arrival, check_range, doppler_bound
+from uavtrack_base.validation import RANGE_SIGMAS, check_arrival, check_range, doppler_bound, speed_limit
 from uavtrack_core import random_streams
 from uavtrack_core.scenario import load_scenario
 from uavtrack_uav.failsafe import HOLD, step_heading
@@ -39,6 +39,31 @@ def test_range_rules_follow_the_triangle_inequality_and_the_speed_bound():
     assert doppler_bound(100.0, 10.0) == 210.0
     assert check_range(900.0, 210.0, p, *std, 100.0, 10.0) is None
     assert check_range(900.0, -(210.0 + RANGE_SIGMAS * std[1] + 1.0), p, *std, 100.0, 10.0) == "range"
+
+
+def test_the_speed_bound_holds_for_every_truth_the_scenario_draws():
+    from uavtrack_core.agents import TargetTruth
+
+    sc = load_scenario()
+    assert speed_limit(sc, 0) == sc.max_target_speed == 100.0          # the declared speed is a floor
+    bounds = np.array([speed_limit(sc, k) for k in range(3001)])
+    assert np.all(np.diff(bounds) >= 0.0) and bounds[3000] > 300.0
+    fastest_over = -math.inf
+    for seed in range(40):                        # seed 3 passes 100 m/s after about 1,000 steps
+        truth = TargetTruth(sc, seed)
+        speeds = np.array([np.hypot(*truth.step()[2:]) for _ in range(3000)])
+        fastest_over = max(fastest_over, float(np.max(speeds - bounds[1:])))
+    assert fastest_over < 0.0
+
+
+def test_an_outlier_no_honest_target_could_produce_is_still_refused():
+    sc = load_scenario()
+    p, std = (300.0, 400.0), (math.sqrt(80.0), math.sqrt(10.0))
+    for k in (1, 100, 3000):
+        limit = doppler_bound(speed_limit(sc, k), sc.uav_speed) + RANGE_SIGMAS * std[1]
+        assert check_range(900.0, limit - 1.0, p, *std, speed_limit(sc, k), sc.uav_speed) is None
+        assert check_range(900.0, -(limit + 1.0), p, *std, speed_limit(sc, k), sc.uav_speed) == "range"
+    assert check_range(900.0, 1.0e4, p, *std, speed_limit(sc, 3000), sc.uav_speed) == "range"
 
 
 def test_nis_window_flags_only_a_full_window_above_the_quantile():
