@@ -5,7 +5,6 @@ steps; its random-walk velocity has no bound, the boundary's speed is derived fr
 from __future__ import annotations
 
 import numpy as np
-
 from tests.ros.helpers import bag_estimates, offline_estimates, run_system, summary
 
 STEPS, SEED = 3000, 3
