@@ -71,6 +71,9 @@ def test_the_nodes_end_with_their_orchestrator(ros_env, tmp_path, sig):
             proc.wait()
     if sig == signal.SIGKILL:
         assert code == -signal.SIGKILL
+        info = subprocess.run([sys.executable, "-m", "uavtrack_tools.cli", "bag", "info", str(out / "bag")],
+                              capture_output=True, text=True, timeout=120)
+        assert info.returncode == 1 and "never closed" in info.stderr, info.stderr   # and says how to recover it
         return
     assert code == 130                               # stopped as by SIGTERM: the summary written, the bag closed
     result = summary(out)

@@ -79,8 +79,7 @@ def test_written_bag_reads_back_with_both_decoders_and_consistent_counts(tmp_pat
 def test_reindex_recovers_the_complete_chunks_of_a_cut_file(tmp_path):
     writer = _write_bag(tmp_path / "cut", 400, chunk_size=2048)
     writer.flush()
-    complete = read_metadata(tmp_path / "cut")  # written at open and at a flush after new topics: no counts
-    assert complete["message_count"] == 0
+    assert not (tmp_path / "cut" / "metadata.yaml").exists()   # written at a split and at close only
     # the state a SIGKILL leaves: everything flushed so far is on disk, no summary, no footer
     shutil.copy(writer.path, tmp_path / "cut.mcap.partial")
     writer.close()

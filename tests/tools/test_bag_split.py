@@ -124,7 +124,7 @@ def cut(path: Path, fraction: float) -> None:
 def test_reindex_of_a_killed_split_recording_recovers_every_complete_chunk(tmp_path):
     """The state a SIGKILL leaves: the files before the last finished, the last one without summary (its chunks
     flushed every 20 messages: the last 10 of 1010 were in the chunk in progress) and cut inside the last
-    flushed chunk's message index, metadata.yaml from the last split (no counts)."""
+    flushed chunk's message index, metadata.yaml from the last split (the files finished, with their counts)."""
     storage = BagStorage(McapWriterOptions(chunk_size=1 << 20), max_bagfile_size=30_000)
     writer = write_split(tmp_path / "k", 1010, storage, flush_every=20)
     bag = tmp_path / "k"
@@ -135,7 +135,8 @@ def test_reindex_of_a_killed_split_recording_recovers_every_complete_chunk(tmp_p
     writer.close()
     (bag / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": early}))
     last.write_bytes((tmp_path / "partial").read_bytes()[:-100])   # and the last chunk cut
-    assert early["message_count"] == 0 and [f["path"] for f in early["files"]][-1] == last.name
+    assert early["message_count"] == sum(f["message_count"] for f in early["files"]) > 0
+    assert last.name not in [f["path"] for f in early["files"]]
     with pytest.raises(PlayError, match=f"'{last}' is not finished .* uavtrack bag reindex {bag}"):
         load_playlist(bag)
 
@@ -147,7 +148,7 @@ def test_reindex_of_a_killed_split_recording_recovers_every_complete_chunk(tmp_p
     recovered = stamps(bag)
     assert recovered == list(range(1000))
     metadata = read_metadata(bag)
-    assert metadata["relative_file_paths"] == [f["path"] for f in early["files"]]
+    assert metadata["relative_file_paths"] == [f["path"] for f in early["files"]] + [last.name]
     assert metadata["message_count"] == len(recovered) == sum(f["message_count"] for f in metadata["files"])
     assert metadata["custom_data"] == CUSTOM and metadata["ros_distro"] == "jazzy"
     check_finished(bag)   # every file finished now

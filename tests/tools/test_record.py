@@ -111,9 +111,11 @@ def test_sigkill_loses_at_most_the_last_flush_period(ros_env, processes, tmp_pat
     killed_at_ns = time.time_ns()
     recorder.kill()
 
-    assert (bag / "metadata.yaml").is_file() and (bag / "killed_0.mcap").is_file()
-    assert _topic_counts(read_metadata(bag)) == {"/odom": 0}  # the early metadata: topics, no counts
+    # no metadata before the bag is closed (or split), as rosbag2: nothing looks closed that is not
+    assert not (bag / "metadata.yaml").exists() and (bag / "killed_0.mcap").is_file()
     assert mcap_statistics_or_none(bag) is None  # no summary: the file was cut
+    info = run_uavtrack(["bag", "info", bag], ros_env)
+    assert info.returncode == 1 and "never closed" in info.stderr and f"uavtrack bag reindex {bag}" in info.stderr
 
     result = run_uavtrack(["bag", "reindex", bag], ros_env)
     assert result.returncode == 0, result.stderr
@@ -172,11 +174,11 @@ def test_sigkill_of_a_split_recording_is_recovered_file_by_file(ros_env, process
     killed_at_ns = time.time_ns()
     recorder.kill()
 
-    listed = read_metadata(bag)["relative_file_paths"]
-    assert len(listed) >= 3 and _topic_counts(read_metadata(bag)) == {"/odom": 0}
-    # the kill can land between the next file's creation and the metadata that lists it
+    listed = read_metadata(bag)["relative_file_paths"]     # the finished files, as of the last split
+    assert len(listed) >= 2 and _topic_counts(read_metadata(bag))["/odom"] > 0
+    # the kill can land between the next file's creation and the metadata that lists the one before it
     on_disk = sorted((p.name for p in bag.glob("killed_*.mcap")), key=lambda name: int(name[7:-5]))
-    assert on_disk[:len(listed)] == listed and len(on_disk) - len(listed) <= 1, (on_disk, listed)
+    assert on_disk[:len(listed)] == listed and 1 <= len(on_disk) - len(listed) <= 2, (on_disk, listed)
     result = run_uavtrack(["bag", "reindex", bag], ros_env)
     assert result.returncode == 0, result.stderr
     assert f"{on_disk[-1]}: cut off" in result.stdout and (bag / f"{on_disk[-1]}.truncated").is_file(), result.stdout

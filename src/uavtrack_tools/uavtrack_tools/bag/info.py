@@ -1,4 +1,5 @@
-"""The text of ``uavtrack bag info``, laid out like ``ros2 bag info``."""
+"""The text of ``uavtrack bag info``, laid out like ``ros2 bag info``; a bag whose recorder died before it
+closed the bag (``NeverClosed``) is named as such, with what can be read of it and how to recover it."""
 
 from __future__ import annotations
 
@@ -6,7 +7,24 @@ import time
 from pathlib import Path
 
 from uavtrack_tools.bag.mcap_summary import read_metadata
-from uavtrack_tools.bag.metadata import storage_files
+from uavtrack_tools.bag.metadata import METADATA_FILE, NotABag, split_order, storage_files, unfinished_files
+
+
+class NeverClosed(NotABag):
+    """A bag directory with an MCAP file its recorder never finished: metadata.yaml, if any, does not
+    describe what the files hold."""
+
+
+def never_closed_text(bag_dir: Path, unfinished: list[Path]) -> str:
+    """What ``bag info`` says of a bag that was never closed: files, size, the command that recovers it."""
+    files = split_order(bag_dir.glob("*.mcap"))
+    metadata = "its metadata.yaml does not count them" if (bag_dir / METADATA_FILE).exists() else \
+        f"it has no {METADATA_FILE}"
+    return (f"bag '{bag_dir}' was never closed (its recorder died, or is still recording): {', '.join(p.name for p in unfinished)} "
+            f"{'has' if len(unfinished) == 1 else 'have'} no summary or footer and {metadata}\n"
+            f"{'Files:':<19}{(chr(10) + ' ' * 19).join(p.name for p in files)}\n"
+            f"{'Bag size:':<19}{format_size(sum(p.stat().st_size for p in files))}\n"
+            f"recover it with:   uavtrack bag reindex {bag_dir}")
 
 
 def format_size(size: int) -> str:
@@ -25,6 +43,9 @@ def format_time(nanoseconds: int) -> str:
 
 
 def bag_info_text(bag_dir) -> str:
+    """``ros2 bag info``'s text; NeverClosed (with ``never_closed_text``) for a bag its recorder never closed."""
+    if Path(bag_dir).is_dir() and (unfinished := unfinished_files(Path(bag_dir))):
+        raise NeverClosed(never_closed_text(Path(bag_dir), unfinished))
     info = read_metadata(Path(bag_dir))
     files = storage_files(bag_dir)
     start = int(info["starting_time"]["nanoseconds_since_epoch"])

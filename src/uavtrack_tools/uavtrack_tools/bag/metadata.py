@@ -15,6 +15,7 @@ from pathlib import Path
 
 import yaml
 
+from uavtrack_tools.bag.mcap_writer import MAGIC
 from uavtrack_tools.ros.qos import profiles_from_yaml
 
 METADATA_FILE = "metadata.yaml"
@@ -184,9 +185,26 @@ def split_order(paths) -> list[Path]:
     return sorted((Path(p) for p in paths), key=key)
 
 
+def unfinished_files(bag_dir: Path) -> list[Path]:
+    """The ``*.mcap`` files of ``bag_dir`` that begin with the MCAP magic but do not end with it (a finished
+    file's last bytes), in split order: their writer was stopped, or is still writing, before their summary
+    and footer. A file that is not MCAP at all is not one of them (readers name it as such)."""
+    unfinished = []
+    for path in split_order(Path(bag_dir).glob("*.mcap")):
+        with open(path, "rb") as stream:
+            head = stream.read(len(MAGIC))
+            size = stream.seek(0, 2)
+            stream.seek(max(0, size - len(MAGIC)))
+            if head == MAGIC and (size < 2 * len(MAGIC) or stream.read() != MAGIC):
+                unfinished.append(path)
+    return unfinished
+
+
 def storage_files(bag) -> list[Path]:
     """The bag's storage files in order: a lone file itself; those metadata.yaml lists (NotABag naming one that
-    is missing); without metadata.yaml, every ``*.mcap`` in the directory in split order."""
+    is missing) and after them any unfinished file it does not list (the one a killed writer was writing: the
+    metadata of a split describes only the files finished); without metadata.yaml, every ``*.mcap`` in the
+    directory in split order."""
     bag = Path(bag)
     if bag.is_file():
         return [bag]
@@ -199,4 +217,6 @@ def storage_files(bag) -> list[Path]:
     for path in listed:
         if not path.is_file():
             raise NotABag(f"'{path}', listed in {bag / METADATA_FILE}, is missing")
-    return listed or split_order(bag.glob("*.mcap"))
+    if not listed:
+        return split_order(bag.glob("*.mcap"))
+    return listed + [path for path in unfinished_files(bag) if path not in listed]

@@ -7,9 +7,10 @@ A split happens, as in rosbag2, before the first message that finds the current 
 file is finished (``rosbag2`` Metadata record, summary, footer) and the next one starts with every schema
 and channel registered again. Chunks are closed when they reach the chunk size or when ``flush()`` is
 called (the recorder does so every ``flush_period``), so a killed writer loses only the chunk in progress.
-``metadata.yaml`` is written at open and at each split (topics and files, message counts zero: until the
-bag is closed the counts live in the MCAP files, and ``reindex`` rebuilds them after a kill), at the first
-flush after new topics, and at ``close()`` with every count; always atomically.
+``metadata.yaml`` is written as rosbag2 writes it: at each split, describing the files finished so far with
+their counts, and at ``close()``, describing every file; always atomically. So no metadata ever describes a
+file still being written, and a bag whose writer was killed is one with an unfinished file on disk
+(``bag info`` says so; ``reindex`` rebuilds the metadata from the files).
 
 ``custom_data`` (string keys and values, e.g. the scenario a run was recorded with) goes into
 metadata.yaml's rosbag2 ``custom_data`` field and into an MCAP Metadata record named
@@ -96,9 +97,7 @@ class BagWriter:
         self._files: list[FileRecord] = []
         self._file_last_ns = 0
         self.closed = False
-        self._metadata_stale = False
         self._open_file()
-        write_metadata(self.bag_dir, self._summary_locked(counts=False))
 
     @property
     def topics(self) -> dict[str, TopicRecord]:
@@ -155,9 +154,6 @@ class BagWriter:
             self._topics[name] = TopicRecord(name, type_name, profiles, type_description_hash,
                                              serialization_format=serialization_format)
             self._sequence[name] = 0
-            # the early metadata (topics, for reindex after a kill) is rewritten at the next flush, once
-            # for every topic registered since: per topic it cost O(topics) YAML each, 10 s for 100 topics
-            self._metadata_stale = True
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Append one serialized message of a registered topic (to a new file if the current one is full)."""
@@ -189,10 +185,11 @@ class BagWriter:
                     or (limit_ns and log_time_ns - current.starting_time_ns > limit_ns))
 
     def _split(self) -> None:
+        """Finish the current file, describe the finished files in metadata.yaml, start the next one."""
         self._finish_file()
+        finished = self._summary_locked()
         self._open_file()
-        write_metadata(self.bag_dir, self._summary_locked(counts=False))
-        self._metadata_stale = False
+        write_metadata(self.bag_dir, finished)
 
     def _finish_file(self) -> None:
         """The current file's ``rosbag2`` record (the bag's metadata so far, as rosbag2 stores it), summary and
@@ -207,17 +204,12 @@ class BagWriter:
         with self._lock:
             if not self.closed:
                 self._mcap.flush()
-                if self._metadata_stale:
-                    self._metadata_stale = False
-                    write_metadata(self.bag_dir, self._summary_locked(counts=False))
 
-    def _summary_locked(self, counts: bool = True) -> BagSummary:
-        """The bag's summary; ``counts=False``: the early metadata, topics and files without counts."""
-        topics = [TopicRecord(t.name, t.type, t.offered_qos_profiles, t.type_description_hash,
-                              t.message_count if counts else 0, t.serialization_format)
-                  for t in self._topics.values()]
-        files = [FileRecord(f.path, f.starting_time_ns, f.duration_ns, f.message_count if counts else 0)
-                 for f in self._files]
+    def _summary_locked(self) -> BagSummary:
+        """The bag's summary: every topic and file with its counts so far."""
+        topics = [TopicRecord(t.name, t.type, t.offered_qos_profiles, t.type_description_hash, t.message_count,
+                              t.serialization_format) for t in self._topics.values()]
+        files = [FileRecord(f.path, f.starting_time_ns, f.duration_ns, f.message_count) for f in self._files]
         return BagSummary(topics, files, dict(self.custom_data) if self.custom_data else None)
 
     def summary(self) -> BagSummary:

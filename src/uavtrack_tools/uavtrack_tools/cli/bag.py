@@ -196,10 +196,13 @@ def _play(args, parser) -> int:
 
 
 def _info(args, parser) -> int:
-    from uavtrack_tools.bag.info import bag_info_text
+    from uavtrack_tools.bag.info import NeverClosed, bag_info_text
 
     try:
         print(bag_info_text(args.bag))
+    except NeverClosed as error:       # exit 1, as ros2 bag info on a bag without valid metadata
+        print(f"uavtrack bag info: {error}", file=sys.stderr)
+        return 1
     except NotABag as error:
         print(f"uavtrack bag info: {error}", file=sys.stderr)
         return 2
