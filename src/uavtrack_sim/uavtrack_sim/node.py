@@ -13,14 +13,24 @@ whatever the others do. It finishes after the base's estimate of the last step
 A managed node (``uavtrack_msgs_py.lifecycle``): configure reads the scenario and creates its
 endpoints; activate publishes step 0 (the first time); while inactive it holds the clock (an
 estimate that arrives meanwhile is acted on at the next activate; realtime ticks are skipped).
+
+Checkpoint (one target): with ``checkpoint_file`` set (run_system --respawn sets it), the sim writes the
+truth, its step and the truth stream's state after every step (``checkpoint``); a sim configured with
+that file present resumes from it: activate publishes that step again, and the base's estimate of it
+(transient-local) releases the next. In realtime it first draws, unpublished, the steps that passed
+while it was dead (the truth stays the fault-free run's) and goes on from the one due now.
 """
 
 from __future__ import annotations
 
+import math
 import sys
+import time
+from pathlib import Path
 
 import numpy as np
 from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import PointCloud2
@@ -28,12 +38,14 @@ from visualization_msgs.msg import MarkerArray
 
 from uavtrack_core.agents import TargetTruth
 from uavtrack_core.multitarget.scene import TargetsTruth
+from uavtrack_core.scenario import ScenarioError
 from uavtrack_msgs_py import clouds, conversions, endpoints, markers, qos, topics
 from uavtrack_msgs_py.cdr import CdrError, CdrReader
 from uavtrack_msgs_py.lifecycle import MANAGED_PARAMETERS, ManagedNode
-from uavtrack_msgs_py.parameters import declare_scenario_parameters
+from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
 from uavtrack_msgs_py.runtime import kill_if_past, run_node
 from uavtrack_msgs_py.stamps import nanoseconds_step, stamp_step
+from uavtrack_sim.checkpoint import SimCheckpoint, SimCheckpointError, read_sim_checkpoint, write_sim_checkpoint
 
 
 class SimNode(ManagedNode):
@@ -41,11 +53,15 @@ class SimNode(ManagedNode):
         super().__init__("sim")
 
     def configure_node(self) -> None:
-        self.scenario = declare_scenario_parameters(self, extra_known=MANAGED_PARAMETERS)
+        self.scenario = declare_scenario_parameters(self, extra_known=(*MANAGED_PARAMETERS, "checkpoint_file"))
         sc = self.scenario
         self.dt = sc.dt
         self.multi = sc.multi_target
         self.truth = TargetsTruth(sc, sc.seed) if self.multi else TargetTruth(sc, sc.seed)
+        self.checkpoint_path, self.resume = self.declare_checkpoint()
+        self.started_unix_s: float | None = None
+        if self.resume is not None:
+            self.restore(self.resume)
         self.shown_targets = np.zeros(0, dtype=int)        # many targets: the ids drawn last
         self.published_first = False
         self.held_estimate: int | None = None     # the step of an estimate that came while inactive
@@ -63,7 +79,41 @@ class SimNode(ManagedNode):
             f"sim configured: {sc.steps} steps of {sc.dt} s, mode {sc.mode}"
             + (f" at rate {sc.rate}" if sc.mode == "realtime" else ""))
 
+    def declare_checkpoint(self) -> tuple[Path | None, SimCheckpoint | None]:
+        """``checkpoint_file``: where to write the truth after every step, and the checkpoint found there
+        (None: a fresh start); ScenarioError for one that cannot be read, or with many targets."""
+        text = declare_checked(self, "checkpoint_file", "", ParameterDescriptor(
+            name="checkpoint_file", type=ParameterType.PARAMETER_STRING, read_only=True,
+            description="write the truth here after every step, and resume from it if it exists at configure "
+                        "(a restarted sim); empty: no checkpoint",
+            additional_constraints="a file path, or empty"))
+        if not text:
+            return None, None
+        if self.multi:
+            raise ScenarioError("parameter 'checkpoint_file': the sim of many targets keeps no checkpoint "
+                                "(leave it empty)", "checkpoint_file")
+        try:
+            return Path(text), read_sim_checkpoint(Path(text))
+        except SimCheckpointError as exc:
+            raise ScenarioError(str(exc), "checkpoint_file") from exc
+
+    def restore(self, cp: SimCheckpoint) -> None:
+        """The truth as it was after step ``cp.step``: its state, its step and its stream."""
+        self.truth.state = np.array(cp.state, dtype=float)
+        self.truth.step_index = cp.step
+        self.truth.rng.bit_generator.state = cp.stream
+        self.started_unix_s = cp.started_unix_s
+
+    def save_checkpoint(self) -> None:
+        if self.checkpoint_path is not None:
+            write_sim_checkpoint(self.checkpoint_path, SimCheckpoint(
+                self.truth.step_index, self.truth.state.tolist(), self.truth.rng.bit_generator.state,
+                self.started_unix_s))
+
     def activate_node(self) -> None:
+        if not self.published_first and self.resume is not None:
+            self.published_first = True
+            self.resume_run()
         if not self.published_first:
             self.published_first = True
             self.publish_step()
@@ -72,8 +122,24 @@ class SimNode(ManagedNode):
             k, self.held_estimate = self.held_estimate, None
             self.act_on_estimate(k)
 
+    def resume_run(self) -> None:
+        """A restarted sim: publish the checkpoint's step again (lockstep: the base's estimate of it releases
+        the next); realtime: first draw the steps that passed meanwhile, then tick on from the one due."""
+        sc, k = self.scenario, self.truth.step_index
+        if sc.mode == "realtime" and self.started_unix_s is not None:
+            period = self.dt / sc.rate
+            due = min(sc.steps, int(math.floor((time.time() - self.started_unix_s) / period)))
+            while self.truth.step_index < due:
+                self.truth.step()
+            self.started = True
+            self.timer = self.create_timer(period, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.publish_step()
+        self.get_logger().info(f"sim resumed after step {k} from {self.checkpoint_path}: step "
+                               f"{self.truth.step_index} published ({self.truth.step_index - k} drawn unpublished)")
+
     def publish_step(self) -> None:
         k = self.truth.step_index
+        self.save_checkpoint()
         self.clock_pub.publish(conversions.clock_cdr(k, self.dt))
         if self.multi:
             ids = self.truth.alive
@@ -121,6 +187,8 @@ class SimNode(ManagedNode):
             return
         if not self.started and k == 0:
             self.started = True
+            self.started_unix_s = time.time()
+            self.save_checkpoint()
             period = self.dt / self.scenario.rate
             self.timer = self.create_timer(period, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
             self.get_logger().info(f"realtime: a step every {period:.4f} s")

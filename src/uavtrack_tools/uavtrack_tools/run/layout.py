@@ -52,11 +52,13 @@ def managed_node_names(process_name: str, uavs) -> list[str]:
 def graph_processes(n_uavs: int, expected_estimate_subscribers: int, uav_processes: int | None = None,
                     checkpoint: Path | None = None, use_sim_time: bool = True) -> list[GraphProcess]:
     """The sim, ``uav_processes`` UAV processes (default: ``default_uav_processes``; N means one per UAV),
-    the base station (waiting for ``expected_estimate_subscribers`` on its estimate before step 0, writing
-    its checkpoint to ``checkpoint`` if given: a respawned base resumes from it)."""
+    the base station (waiting for ``expected_estimate_subscribers`` on its estimate before step 0). Given a
+    ``checkpoint`` directory, the sim and the base write their checkpoints in it (``sim.json``,
+    ``base_station.json``): a respawned one resumes from it."""
     sim_time = ("use_sim_time", "true" if use_sim_time else "false")
     k = default_uav_processes(n_uavs) if uav_processes is None else uav_processes
-    processes = [GraphProcess("sim", "uavtrack_sim", "sim", "uavtrack_sim.node", ("/sim",), "sim")]
+    sim = (("checkpoint_file", str(checkpoint / "sim.json")),) if checkpoint is not None else ()
+    processes = [GraphProcess("sim", "uavtrack_sim", "sim", "uavtrack_sim.node", ("/sim",), "sim", parameters=sim)]
     if k == n_uavs:
         processes += [GraphProcess(f"uav{i + 1}", "uavtrack_uav", "uav", "uavtrack_uav.node",
                                    (f"/uav{i + 1}/uav",), "uav", f"/uav{i + 1}", (f"__ns:=/uav{i + 1}",),
@@ -70,7 +72,7 @@ def graph_processes(n_uavs: int, expected_estimate_subscribers: int, uav_process
                                           tuple(group)))
     base = [sim_time, ("min_estimate_subscribers", str(expected_estimate_subscribers))]
     if checkpoint is not None:
-        base.append(("checkpoint_file", str(checkpoint)))
+        base.append(("checkpoint_file", str(checkpoint / "base_station.json")))
     processes.append(GraphProcess("base_station", "uavtrack_base", "base_station", "uavtrack_base.node",
                                   ("/base_station",), "base_station", parameters=tuple(base)))
     return processes

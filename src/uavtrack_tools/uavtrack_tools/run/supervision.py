@@ -25,7 +25,12 @@
   advance, so the run stops at once; in realtime the sim and the UAVs go on until the
   sim finishes; either way the run is incomplete (exit 1, ``failed_node`` =
   base_station), and during start-up it is fatal at once in both modes.
-* The sim dies: fatal at once (exit 1).
+* The sim dies: with ``--respawn`` (one target) it is started again (at most ``MAX_RESPAWNS`` times)
+  and resumes from the checkpoint it wrote after its last step (``uavtrack_sim.checkpoint``): in
+  lockstep every UAV is waited for as a respawned one meanwhile (no step timeout: the UAVs cannot
+  measure without the truth), so the run equals the fault-free one; in realtime the steps that
+  passed while it was dead are drawn but never published. Each outage is in summary.json's
+  ``sim_outages``. Without ``--respawn``: fatal at once (exit 1).
 * ``--kill NODE@STEP`` (fault injection for tests and demonstrations): the process
   of NODE SIGKILLs itself when it is about to begin step STEP + 1 (a UAV before it
   flies it, the base before it closes it, the sim before it publishes it), so the
@@ -138,6 +143,7 @@ class Supervisor:
         # lockstep: UAV index -> (the step its new process must report, monotonic deadline)
         self.respawning: dict[int, tuple[int, float]] = {}
         self.outages: list[dict] = []      # the base's: died after step, when, recovered at which step
+        self.sim_outages: list[dict] = []  # the sim's, the same
 
     def caught_up(self, collector, done: int) -> None:
         """Stop waiting for the respawned UAVs that have flown two steps past the one completed when they
@@ -179,6 +185,9 @@ class Supervisor:
                 self.uav_process_died(child, code, done, collector)
             elif child.name == "base_station" and self.respawn and self.respawns.get(child.name, 0) < MAX_RESPAWNS:
                 self.restart_base(child, code, done)
+            elif (child.name == "sim" and self.respawn and not self.scenario.multi_target
+                  and self.respawns.get(child.name, 0) < MAX_RESPAWNS):
+                self.restart_sim(child, code, done)
             elif done < 0:
                 reason = f"node {child.name} (pid {child.pid}) exited with code {code} during start-up"
                 self.faultlog.add(step, "node_died", child.name, "run stopped", exit_code=code, pid=child.pid,
@@ -213,26 +222,54 @@ class Supervisor:
         self.log(f"run_system: base_station (pid {pid}) exited with code {code} {when}; respawned (pid {child.pid}), "
                  f"{how}")
 
+    def restart_sim(self, child, code: int, done: int) -> None:
+        """Start the sim again (``--respawn``): it brings itself up and resumes from its checkpoint. In
+        lockstep every UAV is waited for without a step timeout until it has flown two steps on."""
+        pid, step = child.pid, max(done, 0)
+        child.argv = child.planned_argv + ["-p", "autostart:=true"]
+        child.previous.append(PreviousProcess(pid, code, step))
+        child.start(self.env)
+        child.restarts += 1
+        self.respawns[child.name] = self.respawns.get(child.name, 0) + 1
+        if done >= 0 and self.scenario.mode == "lockstep":
+            deadline = time.monotonic() + self.catch_up_timeout
+            self.respawning.update({i: (min(done + 2, self.scenario.steps), deadline)
+                                    for i in range(self.scenario.n_uavs) if i not in self.absent})
+        startup = {"during_startup": True} if done < 0 else {}
+        self.faultlog.add(step, "node_died", "sim", f"respawned as pid {child.pid}, resuming from its checkpoint",
+                          exit_code=code, pid=pid, **startup)
+        self.sim_outages.append({"died_after_step": done, "pid": pid, "exit_code": code,
+                                 "respawned_pid": child.pid, "died_monotonic": time.monotonic()})
+        self.log(f"run_system: sim (pid {pid}) exited with code {code} after step {step}; respawned "
+                 f"(pid {child.pid}), resuming from its checkpoint")
+
     def base_recovered(self, done: int) -> None:
-        """Close the open outage once an estimate past the step the base died after has arrived."""
-        for outage in self.outages:
+        """Close the open outage (the base's or the sim's) once an estimate past the step it died after has
+        arrived."""
+        for outage in self.outages + self.sim_outages:
             if "recovered_s" not in outage and done > outage["died_after_step"]:
                 outage["recovered_s"] = time.monotonic() - outage["died_monotonic"]
                 outage["first_step_after"] = done
 
-    def outage_summary(self, collector) -> list[dict]:
-        """summary.json's ``base_outages``: when the base died, how long until the run went on, the steps that
-        went without commands (realtime) and the filter's NEES over the steps after it (about 4: consistent)."""
+    def outage_summary(self, collector, outages: list[dict] | None = None) -> list[dict]:
+        """summary.json's ``base_outages`` (or, given ``sim_outages``, those): when the node died, how long
+        until the run went on, the steps that went without an estimate (realtime: commands not sent, or
+        truth not published: ``steps_missed``) and the filter's NEES over the steps after it (about 4:
+        consistent)."""
         from uavtrack_core.metrics import nees
 
         out = []
         run = collector.run() if collector is not None and collector.steps_completed >= 1 else None
-        for outage in self.outages:
+        for outage in self.outages if outages is None else outages:
             entry = {k: v for k, v in outage.items() if k != "died_monotonic"}
             after = outage["died_after_step"]
             if run is not None and after >= 0:
-                missing = collector.steps_without_estimate()
-                entry["steps_without_commands"] = len([k for k in missing if k > after])
+                if outages is None:
+                    missing = collector.steps_without_estimate()
+                    entry["steps_without_commands"] = len([k for k in missing if k > after])
+                else:               # the steps whose truth was never published
+                    entry["steps_missed"] = int(np.sum(~np.isfinite(collector.truth[after + 1:
+                                                                                   collector.steps_completed + 1, 0])))
                 values = nees(run)[after + 1:]
                 values = values[np.isfinite(values)]
                 entry["nees_after_outage"] = float(np.mean(values)) if values.size else None

@@ -167,7 +167,7 @@ class SystemRun:
         # the live process (it subscribes to every topic, the estimate among them: without it counted, the
         # base could start with the live process and the sim before this process's gate had opened)
         own_live = self.args.live is not None and self.args.no_record
-        checkpoint = run_dir / "checkpoint" / "base_station.json" if self.args.respawn else None
+        checkpoint = run_dir / "checkpoint" if self.args.respawn else None
         children = node_commands(scenario, run_dir / "params.yaml", run_dir,
                                  2 + (not self.args.no_record) + own_live, self.args.uav_processes, checkpoint)
         armed = arm_kills(children, getattr(self.args, "kills", []))
@@ -306,7 +306,7 @@ class SystemRun:
             raise RunFailed(str(exc), exc.node) from exc
         if supervisor.absent and watch.startup.configured:     # declared once the base is configured
             watch.absent_parameter.update(supervisor.absent)
-        if supervisor.outages:
+        if supervisor.outages or supervisor.sim_outages:
             supervisor.base_recovered(done)
         if self.args.respawn:
             supervisor.caught_up(watch.collector, done)
@@ -383,6 +383,8 @@ class SystemRun:
                 summary["lifecycle"] = watch.lifecycle.summary()
             if watch.supervisor.outages:
                 summary["base_outages"] = watch.supervisor.outage_summary(watch.collector)
+            if watch.supervisor.sim_outages:
+                summary["sim_outages"] = watch.supervisor.outage_summary(watch.collector, watch.supervisor.sim_outages)
         if watch is not None and watch.collector.steps_completed >= 1 and not self.args.no_plots:
             try:
                 summary["plots"] = [str(p.relative_to(plan.run_dir)) for p in plot_of(plan.scenario, watch.collector,
