@@ -8,8 +8,8 @@ Each round, in this order: ``run_system.py --steps S`` of this tree (lockstep, N
 with ``--respawn --kill base_station@S/2``. Reported, medians over the rounds: command to first estimate
 (summary.json ``timings.first_estimate_s``), the lifecycle's configure and activate (``timings``, and the
 slowest node's transition from ``lifecycle``), the end-of-run shutdown, and the killed base's recovery:
-seconds from its death to the next estimate (``base_outages.recovered_s``) and the run's wall time
-against the fault-free one.
+seconds from its death to the next estimate (``base_outages.recovered_s``, every round's as well as the
+median) and the run's wall time against the fault-free one.
 """
 
 from __future__ import annotations
@@ -82,6 +82,7 @@ def main() -> int:
             (outage,) = s["base_outages"]
             recoveries.append({"recovered_s": outage["recovered_s"], "wall_s": s["wall_s"],
                                "nees_after_outage": outage["nees_after_outage"]})
+            print(f"round {r + 1}: the base recovered in {outage['recovered_s']:.3f} s", file=sys.stderr, flush=True)
     commits = {name: subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"], capture_output=True,
                                     text=True).stdout.strip() for name, tree in trees.items()}
     results = {"repeat": args.repeat, "steps": args.steps, "trees": {k: str(v) for k, v in trees.items()},

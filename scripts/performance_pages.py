@@ -233,7 +233,9 @@ def lifecycle(doc: dict) -> Figures:
                      figures.get("activated_s"), figures.get("shutdown_s"), figures.get("wall_s")])
     killed = doc.get("killed_base", {})
     rows.append(["base killed at the middle step (--respawn)", None, None, None, None, killed.get("wall_s")])
-    recovered = (f"a killed base's recovery {fmt(killed.get('recovered_s'))} s (median), NEES after it "
+    rounds = [r.get("recovered_s") for r in killed.get("repetitions", [])]
+    recovered = (f"a killed base's recovery {fmt(killed.get('recovered_s'))} s (median"
+                 + (f"; every round: {fmt(rounds)} s" if rounds else "") + f"), NEES after it "
                  f"{fmt(killed.get('nees_after_outage'))}")
     ratio = doc.get("first_estimate_ratio")
     headline = (f"first estimate {fmt(dig(doc, 'startup', 'this', 'first_estimate_s'))} s"

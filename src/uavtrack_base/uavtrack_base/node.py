@@ -372,8 +372,9 @@ class BaseStationNode(ManagedNode):
         self.publish_reports(0, None, [])
 
     def try_resume(self) -> None:
-        """A restarted base: once every UAV's odometry of the checkpoint's step is in (or a step timeout
-        has passed, or in realtime the sim's clock is seen), restore the filter and send the next commands;
+        """A restarted base: once every UAV's odometry of the checkpoint's step is in and the estimate has its
+        subscribers (or a step timeout has passed, or in realtime the sim's clock is seen), restore the
+        filter and send the next commands (lockstep: and close the next step if it is in already);
         in realtime, predict across the steps the sim has gone on without it."""
         cp = self.resume
         if cp is None or not self.active:
@@ -381,6 +382,10 @@ class BaseStationNode(ManagedNode):
         waiting = [i for i in range(self.n) if i not in self.fleet.absent and not self.fleet.reported(i, cp.step)]
         timed_out = time.monotonic() - self.resume_started > self.scenario.step_timeout
         if self.scenario.mode == "lockstep" and waiting and not timed_out:
+            return
+        # as at the start: the estimate's readers (the sim, the orchestrator's monitor and recorder) must have
+        # matched this new writer first, or a lockstep run can race to its end before they see a step of it
+        if self.estimate_pub.get_subscription_count() < self.min_estimate_subscribers and not timed_out:
             return
         if self.scenario.mode == "realtime" and (self.clock_step == 0 or (waiting and not timed_out)):
             return
@@ -401,6 +406,10 @@ class BaseStationNode(ManagedNode):
         if not skipped:
             self.publish_estimate(k)     # the sim may be waiting for it (lockstep)
         self.command_next(k)
+        if self.scenario.mode == "lockstep":
+            # the UAVs may have flown the next step before the old base died: its measurements and odometry
+            # came in with their history while resuming, and no other message will come to close it
+            self.try_close()
 
     def try_close(self) -> None:
         """Close step k once the measurement (or its rejection) and odometry of every UAV it waits for are

@@ -260,6 +260,7 @@ class SystemRun:
                 if done >= 0:
                     self.progress.update(done)
             if done >= sc.steps:
+                watch.supervisor.base_recovered(done)     # an outage the run went past before it was looked at
                 self.outcome.complete = True
                 self.mark("last_estimate_s")
                 return
