@@ -5,6 +5,9 @@ both of which rosbag2's presets set apart. This writer lays out the ``mcap`` pac
 (``mcap.records``) the way mcap's C++ writer, which rosbag2_storage_mcap uses, lays them out:
 
 - schemas and channels go into the chunk in progress (without chunking: straight into the data section);
+- a message record is packed in one ``struct`` call into the chunk's ``bytearray`` and its index entry
+  appended to an ``array`` per channel: the records ``mcap.records.Message`` and ``MessageIndex`` would
+  write, byte for byte, without a Python object and a dozen calls per message;
 - a chunk is closed once its uncompressed records reach ``chunk_size``, or on ``flush()``; it is stored
   uncompressed when it is under 1 KiB or compression saves less than 2%, unless ``force_compression``;
   its message indexes follow it; metadata records go between chunks;
@@ -19,7 +22,9 @@ compares with its split size.
 from __future__ import annotations
 
 import struct
+import sys
 import zlib
+from array import array
 
 import lz4.frame
 import zstandard
@@ -32,8 +37,6 @@ from mcap.records import (
     DataEnd,
     Footer,
     Header,
-    Message,
-    MessageIndex,
     Metadata,
     MetadataIndex,
     Schema,
@@ -48,6 +51,12 @@ ZSTD_LEVELS = {"fastest": -5, "fast": -3, "default": 1, "slow": 5, "slowest": 19
 LZ4_LEVELS = {"fastest": -1, "fast": 0, "default": 9, "slow": 10, "slowest": 12}
 _MIN_COMPRESSED_CHUNK = 1024
 _MIN_COMPRESSION_RATIO = 1.02
+#: a Message record's opcode, length, channel id, sequence, log and publish time (then the data)
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+_MESSAGE_FIXED = _MESSAGE_HEAD.size - 9
+#: a MessageIndex record's opcode, length, channel id and byte length of its (log time, offset) pairs
+_INDEX_HEAD = struct.Struct("<BQHI")
+_LITTLE_ENDIAN = sys.byteorder == "little"
 
 
 def chunk_compressor(options: McapWriterOptions):
@@ -60,6 +69,15 @@ def chunk_compressor(options: McapWriterOptions):
     return "", None
 
 
+def _index_record(channel_id: int, index: array) -> bytes:
+    """The MessageIndex record of one channel: its (log time, offset) pairs as little-endian uint64."""
+    if not _LITTLE_ENDIAN:
+        index = array("Q", index)
+        index.byteswap()
+    entries = index.tobytes()
+    return _INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 2 + 4 + len(entries), channel_id, len(entries)) + entries
+
+
 class McapFileWriter:
     """Writes one MCAP file into the binary ``stream``: ``start``, registrations and messages, ``finish``."""
 
@@ -68,9 +86,9 @@ class McapFileWriter:
         self.size = 0
         self._stream = stream
         self._out = RecordBuilder()
-        self._chunk = RecordBuilder() if options.chunking else None
-        self._chunk_index: dict[int, MessageIndex] = {}
-        self._chunk_span: tuple[int, int] | None = None
+        self._chunk = bytearray() if options.chunking else None
+        self._chunk_index: dict[int, array] = {}      # channel id -> log time, offset, log time, offset, ...
+        self._chunk_start = self._chunk_end = -1      # the chunk's message time span (-1: no message yet)
         self._compression, self._compress = chunk_compressor(options)
         self._data_crc = 0
         self._schemas: list[Schema] = []
@@ -112,10 +130,10 @@ class McapFileWriter:
         return channel.id
 
     def _write_definition(self, record) -> None:
+        record.write(self._out)
         if self._chunk is not None:
-            record.write(self._chunk)
+            self._chunk += self._out.end()
         else:
-            record.write(self._out)
             self._emit_records()
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
@@ -127,22 +145,28 @@ class McapFileWriter:
         elif log_time > stats.message_end_time:
             stats.message_end_time = log_time
         stats.message_count += 1
-        stats.channel_message_counts[channel_id] = stats.channel_message_counts.get(channel_id, 0) + 1
-        message = Message(channel_id=channel_id, log_time=log_time, data=data, publish_time=publish_time,
-                          sequence=sequence)
+        counts = stats.channel_message_counts
+        counts[channel_id] = counts.get(channel_id, 0) + 1
+        head = _MESSAGE_HEAD.pack(Opcode.MESSAGE, _MESSAGE_FIXED + len(data), channel_id, sequence, log_time,
+                                  publish_time)
         chunk = self._chunk
         if chunk is None:
-            message.write(self._out)
-            self._emit_records()
+            self._emit(head + data)
             return
         index = self._chunk_index.get(channel_id)
         if index is None:
-            index = self._chunk_index[channel_id] = MessageIndex(channel_id=channel_id, records=[])
-        index.records.append((log_time, chunk.count))
-        message.write(chunk)
-        span = self._chunk_span
-        self._chunk_span = (log_time, log_time) if span is None else (min(span[0], log_time), max(span[1], log_time))
-        if chunk.count >= self.options.chunk_size:
+            index = self._chunk_index[channel_id] = array("Q")
+        index.append(log_time)
+        index.append(len(chunk))
+        chunk += head
+        chunk += data
+        if self._chunk_start < 0:
+            self._chunk_start = self._chunk_end = log_time
+        elif log_time < self._chunk_start:
+            self._chunk_start = log_time
+        elif log_time > self._chunk_end:
+            self._chunk_end = log_time
+        if len(chunk) >= self.options.chunk_size:
             self._close_chunk()
 
     def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
@@ -155,15 +179,16 @@ class McapFileWriter:
 
     def _close_chunk(self) -> None:
         """Write the chunk in progress and its message indexes (a chunk without messages waits for one)."""
-        if self._chunk is None or self._chunk_span is None:
+        if self._chunk is None or self._chunk_start < 0:
             return
-        uncompressed = self._chunk.end()
+        uncompressed = bytes(self._chunk)
+        self._chunk = bytearray()
         compression, data = "", uncompressed
         if self._compress is not None and (self.options.force_compression or len(uncompressed) >= _MIN_COMPRESSED_CHUNK):
             compressed = self._compress(uncompressed)
             if self.options.force_compression or len(uncompressed) >= _MIN_COMPRESSION_RATIO * len(compressed):
                 compression, data = self._compression, compressed
-        start, end = self._chunk_span
+        start, end = self._chunk_start, self._chunk_end
         offset = self.size
         Chunk(compression=compression, data=data, message_start_time=start, message_end_time=end,
               uncompressed_crc=zlib.crc32(uncompressed) if self.options.chunk_crc else 0,
@@ -174,7 +199,7 @@ class McapFileWriter:
         if self.options.message_index:
             for channel_id, index in self._chunk_index.items():
                 offsets[channel_id] = self.size + self._out.count
-                index.write(self._out)
+                self._out.write(_index_record(channel_id, index))
         index_length = self._out.count
         self._emit_records()
         self._chunk_indexes.append(ChunkIndex(
@@ -183,7 +208,7 @@ class McapFileWriter:
             compressed_size=len(data), uncompressed_size=len(uncompressed)))
         self.statistics.chunk_count += 1
         self._chunk_index = {}
-        self._chunk_span = None
+        self._chunk_start = self._chunk_end = -1
 
     def flush(self) -> None:
         """Close the chunk in progress and hand everything written to the operating system."""

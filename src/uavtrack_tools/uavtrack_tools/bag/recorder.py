@@ -12,6 +12,12 @@ with the QoS their publishers will offer, before any publisher exists: matching 
 overlaps the publishers' own start-up (subscribing only once a publisher was
 discovered cost 8 s of matching at start-up with 32 UAVs). Such a topic's channel is
 registered with its first message, with the offers of the publishers discovered by then.
+
+The hot path is a take and an append: each message's bytes, log and publish time are queued and written in
+batches (``BagWriter.write_batch``: one lock, no per-message object) of ``PENDING_LIMIT`` messages, at every
+``poll()`` and before every flush, so a flushed bag holds every message taken before the flush. A
+process that owns the recorder takes its messages by polling (``poll``; ``ros.polling``), not through an
+executor that rebuilds its wait set for every message.
 """
 
 from __future__ import annotations
@@ -27,6 +33,9 @@ from uavtrack_tools.bag.writer import BagWriter
 from uavtrack_tools.ros.discovery import is_hidden, new_topics, raw_subscription, type_hash
 from uavtrack_tools.ros.msgdefs import UnknownMessageType
 from uavtrack_tools.ros.qos import profile_to_dict
+
+#: messages taken and not yet written: at most this many before they are written in one batch
+PENDING_LIMIT = 512
 
 
 class BagRecorder:
@@ -65,15 +74,17 @@ class BagRecorder:
         self._timer = None
         self._last_flush = 0.0
         self._expected: dict[str, tuple[str, object]] = {}
+        self._pending: list[tuple[str, bytes, int, int | None]] = []   # (topic, data, log ns, publish ns)
 
     def _absolute(self, topic: str) -> str:
         return topic if topic.startswith("/") else f"/{topic}"
 
     @property
     def counts(self) -> dict[str, int]:
-        """Messages written so far, per subscribed topic."""
+        """Messages written so far (every message taken), per subscribed topic."""
         if self.writer is None:
             return {}
+        self.write_pending()
         return {name: record.message_count for name, record in self.writer.topics.items()}
 
     @property
@@ -119,8 +130,8 @@ class BagRecorder:
             self.on_subscribed(topic, type_name, qos)
 
     def listen(self, topic: str, callback: Callable[[bytes], None]) -> None:
-        """Also hand every recorded message of ``topic`` (its CDR bytes) to ``callback``, after writing it:
-        one subscription serves the bag and a live consumer."""
+        """Also hand every recorded message of ``topic`` (its CDR bytes) to ``callback`` as it is taken: one
+        subscription serves the bag and a live consumer."""
         self._listeners.setdefault(self._absolute(topic), []).append(callback)
 
     def matched_publishers(self, topic: str) -> int:
@@ -140,7 +151,26 @@ class BagRecorder:
         now = time.monotonic()
         if now - self._last_flush >= self.flush_period:
             self._last_flush = now
+            self.write_pending()
             self.writer.flush()
+
+    def write_pending(self) -> None:
+        """Write the messages taken so far into the bag (in the order they were taken)."""
+        pending = self._pending
+        if pending and self.writer is not None:
+            try:
+                self.writer.write_batch(pending)
+            finally:
+                pending.clear()
+
+    def poll(self, budget_s: float | None = None) -> int:
+        """Take every message queued on this recorder's subscriptions (for at most ``budget_s``; None:
+        ``polling.HANDLE_BUDGET_S``) and write them; the count taken."""
+        from uavtrack_tools.ros.polling import HANDLE_BUDGET_S, take_messages
+
+        taken = take_messages(self._subscriptions.values(), HANDLE_BUDGET_S if budget_s is None else budget_s)
+        self.write_pending()
+        return taken
 
     def discover(self) -> None:
         """Subscribe to every wanted topic that has appeared with a publisher since the last call."""
@@ -174,12 +204,15 @@ class BagRecorder:
         # the node's clock (sim time with use_sim_time), read without building an rclpy Time for every
         # message: Clock.now() took 7 us against 1.9 us (a tenth of the orchestrator's samples at N = 32)
         now = self.node.get_clock().handle.get_now
-        writer = self.writer
+        pending = self._pending
+        append = pending.append
+        write_pending = self.write_pending
         listeners = self._listeners.setdefault(topic, [])
 
         def on_message(data, info):
-            source = info.get("source_timestamp") if isinstance(info, dict) else None
-            writer.write(topic, data, now().nanoseconds, source or None)
+            append((topic, data, now().nanoseconds, info.get("source_timestamp") or None if type(info) is dict else None))
+            if len(pending) >= PENDING_LIMIT:
+                write_pending()
             for listener in listeners:
                 listener(data)
 
@@ -189,7 +222,9 @@ class BagRecorder:
         """Write every message already delivered to a subscription but not yet taken by the executor."""
         from uavtrack_tools.ros.polling import take_messages
 
-        return take_messages(self._subscriptions.values(), budget_s=float("inf"))
+        taken = take_messages(self._subscriptions.values(), budget_s=float("inf"))
+        self.write_pending()
+        return taken
 
     def stop(self):
         """Stop recording, record what is queued, finalise the bag; returns its BagSummary (idempotent)."""

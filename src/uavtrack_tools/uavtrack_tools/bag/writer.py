@@ -161,26 +161,34 @@ class BagWriter:
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Append one serialized message of a registered topic (to a new file if the current one is full)."""
+        self.write_batch(((topic, data, log_time_ns, publish_time_ns),))
+
+    def write_batch(self, messages) -> None:
+        """Append ``(topic, data, log_time_ns, publish_time_ns or None)`` of registered topics, in order, under
+        one lock: what ``write`` of each would write, a split checked before every message."""
         with self._lock:
             if self.closed:
                 return
+            split = bool(self.storage.max_bagfile_size or self.storage.max_bagfile_duration_ns)
             current = self._files[-1]
-            if current.message_count and self._full(current, log_time_ns):
-                self._split()
-                current = self._files[-1]
-            sequence = self._sequence[topic]
-            self._mcap.add_message(self._channels[topic].id, log_time_ns, bytes(data),
-                                   log_time_ns if publish_time_ns is None else publish_time_ns,
-                                   sequence & 0xFFFFFFFF)
-            self._sequence[topic] = sequence + 1
-            self._topics[topic].message_count += 1
-            if current.message_count == 0:
-                current.starting_time_ns = self._file_last_ns = log_time_ns
-            elif log_time_ns < current.starting_time_ns:
-                current.starting_time_ns = log_time_ns
-            elif log_time_ns > self._file_last_ns:
-                self._file_last_ns = log_time_ns
-            current.message_count += 1
+            add, channels, topics, sequences = self._mcap.add_message, self._channels, self._topics, self._sequence
+            for topic, data, log_time_ns, publish_time_ns in messages:
+                if split and current.message_count and self._full(current, log_time_ns):
+                    current.duration_ns = self._file_last_ns - current.starting_time_ns
+                    self._split()
+                    current, add = self._files[-1], self._mcap.add_message
+                sequence = sequences[topic]
+                add(channels[topic].id, log_time_ns, data, log_time_ns if publish_time_ns is None else publish_time_ns,
+                    sequence & 0xFFFFFFFF)
+                sequences[topic] = sequence + 1
+                topics[topic].message_count += 1
+                if current.message_count == 0:
+                    current.starting_time_ns = self._file_last_ns = log_time_ns
+                elif log_time_ns < current.starting_time_ns:
+                    current.starting_time_ns = log_time_ns
+                elif log_time_ns > self._file_last_ns:
+                    self._file_last_ns = log_time_ns
+                current.message_count += 1
             current.duration_ns = self._file_last_ns - current.starting_time_ns
 
     def _full(self, current: FileRecord, log_time_ns: int) -> bool:

@@ -155,12 +155,38 @@ def _record(args, parser) -> int:
             return 1
         print(f"Recording to '{output}'...", flush=True)
         try:
-            session.spin_for(float("inf") if args.max_duration is None else args.max_duration)
+            _poll_recorder(session, recorder, float("inf") if args.max_duration is None else args.max_duration)
         finally:
             summary = recorder.stop()
     print(f"Recorded {summary.message_count} messages on {len(summary.topics)} topics to '{output}'"
           + (f" ({len(summary.files)} files)" if len(summary.files) > 1 else ""), flush=True)
     return 0
+
+
+def _poll_recorder(session, recorder, seconds: float) -> None:
+    """Record for ``seconds`` or until a stop is requested: every poll takes and writes each queued message
+    (the clock's too, with sim time), the executor runs only the timers and services (``ros.polling``)."""
+    from uavtrack_tools.ros.polling import (
+        EXECUTOR_PERIOD_S,
+        POLL_PERIOD_S,
+        handle_ready,
+        polling_executor,
+        take_messages,
+    )
+
+    executor = polling_executor(session.node.context)
+    executor.add_node(session.node)
+    deadline, executor_due = time.monotonic() + seconds, 0.0
+    try:
+        while not session.stopping and time.monotonic() < deadline:
+            take_messages(session.node.subscriptions)
+            recorder.write_pending()
+            if time.monotonic() >= executor_due:
+                executor_due = time.monotonic() + EXECUTOR_PERIOD_S
+                handle_ready(executor, budget_s=0.01)
+            time.sleep(min(POLL_PERIOD_S, max(0.0, deadline - time.monotonic())))
+    finally:
+        executor.shutdown(timeout_sec=1.0)
 
 
 def _play(args, parser) -> int:
