@@ -276,7 +276,7 @@ def main() -> int:
     for n in sizes:
         # one process per UAV only for small teams: with 34 DDS participants discovery on this machine
         # completed in 10 s once and stalled (23 of 36 nodes visible after 5 minutes) another time
-        layouts = {n, 1} if n <= 8 else {default_uav_processes(n), 1}
+        layouts = {n, 1, default_uav_processes(n)} if n <= 8 else {default_uav_processes(n), 1}
         cases += [(n, k) for k in sorted(layouts, reverse=True)]
     rounds: dict[tuple[int, int], dict[str, list]] = {c: {"system": [], "bare": []} for c in cases}
     make_runs, realtime_runs = [], []
@@ -308,6 +308,7 @@ def main() -> int:
             ratios = [s["loop_steps_per_s"] / b["loop_steps_per_s"] for s, b in zip(runs["system"], runs["bare"])]
             results["cases"][f"N{n}_K{k}"] = {
                 "uavs": n, "uav_processes": k, "layout": "one process per UAV" if k == n else f"{k} fleet process(es)",
+                "default_layout": k == default_uav_processes(n),
                 "steps": steps_for(n, k), "system": system, "bare_loop": bare,
                 "system_over_bare_loop_rate": statistics.median(ratios),
                 "equal_to_offline_checked_by_tests": True}

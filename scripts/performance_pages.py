@@ -245,7 +245,8 @@ def lifecycle(doc: dict) -> Figures:
 
 def system(doc: dict) -> Figures:
     """benchmark_system: one row per team size and layout; make run and realtime N = 32 in the setup."""
-    rows = [[c.get("uavs"), c.get("layout"), c.get("steps"), dig(c, "system", "loop_steps_per_s"),
+    rows = [[c.get("uavs"), f"{c.get('layout')}{' (default)' if c.get('default_layout') else ''}", c.get("steps"),
+             dig(c, "system", "loop_steps_per_s"),
              dig(c, "bare_loop", "loop_steps_per_s"), c.get("system_over_bare_loop_rate"),
              dig(c, "system", "command_to_first_estimate_s"), dig(c, "system", "cpu_s_per_step", "base", "total"),
              dig(c, "system", "peak_rss_all_processes_mb")] for c in doc.get("cases", {}).values()]

@@ -104,7 +104,9 @@ def test_uav_groups_cover_the_team_in_near_equal_blocks():
             groups = uav_groups(n, k)
             assert [i for g in groups for i in g] == list(range(n))
             assert max(map(len, groups)) - min(map(len, groups)) <= 1
-    assert [default_uav_processes(n) for n in (1, 2, 4, 5, 32, 33, 64)] == [1, 2, 4, 1, 1, 2, 2]
+    assert [default_uav_processes(n, cores=2) for n in (1, 2, 4, 5, 32, 33, 64)] == [1, 2, 4, 2, 2, 2, 2]
+    assert [default_uav_processes(n, cores=1) for n in (1, 4, 5, 32, 33, 64, 65)] == [1, 4, 1, 1, 2, 2, 3]
+    assert [default_uav_processes(n, cores=16) for n in (4, 5, 8, 64)] == [4, 5, 8, 16]
 
 
 def test_a_fleet_has_one_clock_subscription_and_every_uav_node_follows_it(ros_env):

@@ -3,12 +3,25 @@
 from __future__ import annotations
 
 import math
+import os
 
 
-def default_uav_processes(n_uavs: int) -> int:
-    """One process per UAV for small teams; beyond 4 UAVs, fleet processes of up to 32 UAVs each
-    (every process is a DDS participant: start-up, memory and the lockstep chain grow with their count)."""
-    return n_uavs if n_uavs <= 4 else math.ceil(n_uavs / 32)
+def usable_cores() -> int:
+    """The CPUs this process may run on (its affinity mask; ``os.cpu_count`` where there is none)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def default_uav_processes(n_uavs: int, cores: int | None = None) -> int:
+    """One process per UAV for teams of up to 4; beyond, one fleet process per usable core (``cores``,
+    default ``usable_cores()``) and at least one per 32 UAVs, at most N: the UAVs of a lockstep step fly in
+    parallel on every core, while every further process is one more DDS participant for start-up, memory and
+    the lockstep chain to pay for (2 cores, N = 64: 31 steps/s with 2 fleet processes, 17 with 1)."""
+    if n_uavs <= 4:
+        return n_uavs
+    return min(n_uavs, max(usable_cores() if cores is None else cores, math.ceil(n_uavs / 32)))
 
 
 def uav_groups(n_uavs: int, processes: int) -> list[list[int]]:

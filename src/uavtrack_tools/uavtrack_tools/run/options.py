@@ -58,8 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--uav-processes", type=int, default=None, metavar="K",
                    help="host the N UAV nodes in K processes (each UAV still its own node /uavN/uav): K = N is "
                         "one process per UAV (uavtrack-uav), K < N spreads them over K fleet processes "
-                        "(uavtrack-fleet, one DDS participant each) (default: N for N <= 4, else "
-                        "ceil(N / 32))")
+                        "(uavtrack-fleet, one DDS participant each) (default: N for N <= 4, else one fleet "
+                        "process per usable core, at least ceil(N / 32), at most N: the faster layout on "
+                        "this machine)")
     p.add_argument("--discovery-range", choices=("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT"), default=None,
                    help="ROS_AUTOMATIC_DISCOVERY_RANGE for the run's nodes (default: LOCALHOST; SUBNET with "
                         "--secure, which refuses LOCALHOST: rmw_fastrtps then adds UDP and shared memory)")
