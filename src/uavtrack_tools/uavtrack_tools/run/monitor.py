@@ -27,6 +27,9 @@ from uavtrack_msgs_py import clouds, conversions, diagnostics, endpoints, qos, t
 from uavtrack_msgs_py.cdr import CdrError
 
 READER_DEPTH = 1000
+#: deferred messages read into the arrays once this many are waiting: the run's memory stays flat in its
+#: length (holding every message's bytes until the end grew the orchestrator by ~3.3 KB a step at N = 2)
+DEFER_LIMIT = 4096
 
 
 def _reader_qos(writer_qos: QoSProfile) -> QoSProfile:
@@ -96,8 +99,10 @@ class RunCollector:
     def defer(self, topic: str, data: bytes) -> None:
         """Take one serialized message of ``topic`` (one of ``raw_handlers``') now and read it only when the
         arrays are read (``sync``): the run's loop needs the estimate and diagnostics live, the rest only
-        at the end."""
+        at the end; read in batches of ``DEFER_LIMIT``)."""
         self._deferred.append((topic, data))
+        if len(self._deferred) >= DEFER_LIMIT:
+            self.sync()
 
     def sync(self) -> None:
         """Read every deferred message into the arrays (in arrival order); bytes that are not a message
