@@ -36,8 +36,9 @@ def build(args):
     from visualization_msgs.msg import MarkerArray
 
     from uavtrack_msgs_py import conversions, diagnostics, endpoints, markers, qos, topics
+    from uavtrack_msgs_py.cdr import CdrReader
     from uavtrack_msgs_py.runtime import wait_for_acknowledgements
-    from uavtrack_msgs_py.stamps import stamp_step
+    from uavtrack_msgs_py.stamps import nanoseconds_step, stamp_step
 
     n, steps, dt = args.uavs, args.steps, 1.0
     state = np.array([1000.0, -1000.0, -15.0, 15.0])
@@ -50,7 +51,8 @@ def build(args):
             self.clock = endpoints.publisher(self, Clock, topics.CLOCK, qos.CLOCK)
             self.truth = endpoints.publisher(self, Odometry, topics.TARGET_TRUTH, qos.CONTROL)
             self.viz = endpoints.publisher(self, MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
-            endpoints.subscription(self, Odometry, topics.TARGET_ESTIMATE, self.on_estimate, qos.CONTROL)
+            # raw, its header's stamp only, as the real sim reads it
+            endpoints.subscription(self, Odometry, topics.TARGET_ESTIMATE, self.on_estimate, qos.CONTROL, raw=True)
             self.k = 0
             self.publish_step()
 
@@ -59,8 +61,8 @@ def build(args):
             self.truth.publish(conversions.truth_cdr(state, self.k, dt))
             self.viz.publish(markers.target_markers_cdr(state, self.k, dt))
 
-        def on_estimate(self, msg):
-            if stamp_step(msg.header.stamp, dt) != self.k:
+        def on_estimate(self, data):
+            if nanoseconds_step(CdrReader(data).header()[0], dt) != self.k:
                 return
             if self.k >= steps:
                 self.done.set_result(0)

@@ -199,6 +199,10 @@ def test_the_base_reads_the_serialized_messages_as_the_message_objects(index, x,
     state, k = conversions.truth_from_cdr(serialize_message(truth), dt)
     expected = conversions.truth_from_message(truth, dt)
     assert repr((state.tolist(), k)) == repr((expected[0].tolist(), expected[1]))
+    estimate = conversions.estimate_message(np.array([x, y, y, x]), np.arange(16.0).reshape(4, 4) * x, step, dt)
+    state, cov, k = conversions.estimate_from_cdr(serialize_message(estimate), dt)
+    expected = conversions.estimate_from_message(estimate, dt)
+    assert repr((state.tolist(), cov.tolist(), k)) == repr((expected[0].tolist(), expected[1].tolist(), expected[2]))
     command = conversions.command_message(heading, step, dt)
     assert repr(conversions.command_from_cdr(serialize_message(command), dt)) == \
         repr(conversions.command_from_message(command, dt))

@@ -117,6 +117,18 @@ def estimate_from_message(msg: Odometry, dt: float) -> tuple[np.ndarray, np.ndar
     return _point_state(msg), cov, stamp_step(msg.header.stamp, dt)
 
 
+def estimate_from_cdr(data: bytes, dt: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """``estimate_from_message`` of the serialized message (raises ``cdr.CdrError`` if it is not one)."""
+    r = CdrReader(data)
+    stamp, _frame = r.header()
+    r.string()                               # child_frame_id
+    v = r.float64s(85)                       # pose (7), its covariance (36), twist (6), its covariance (36)
+    cov = np.zeros((4, 4))
+    cov[:2, :2] = ((v[7], v[8]), (v[13], v[14]))
+    cov[2:4, 2:4] = ((v[49], v[50]), (v[55], v[56]))
+    return np.array([v[0], v[1], v[43], v[44]]), cov, nanoseconds_step(stamp, dt)
+
+
 def uav_odometry_cdr(index: int, position, heading: float, speed: float, step: int, dt: float) -> bytes:
     """UAV ``index``'s state after step k, serialized nav_msgs/Odometry (REP-105: twist in the body frame)."""
     return _odometry_cdr(step, dt, topics.uav_frame(index), float(position[0]), float(position[1]),

@@ -33,7 +33,7 @@ from uavtrack_msgs_py.cdr import CdrError, CdrReader
 from uavtrack_msgs_py.lifecycle import MANAGED_PARAMETERS, ManagedNode
 from uavtrack_msgs_py.parameters import declare_scenario_parameters
 from uavtrack_msgs_py.runtime import kill_if_past, run_node
-from uavtrack_msgs_py.stamps import nanoseconds_step, stamp_step
+from uavtrack_msgs_py.stamps import nanoseconds_step
 
 
 class SimNode(ManagedNode):
@@ -53,10 +53,9 @@ class SimNode(ManagedNode):
         self.truth_pub = endpoints.publisher(self, PointCloud2 if self.multi else Odometry,
                                              topics.truth_topic(self.multi), qos.CONTROL)
         self.viz_pub = endpoints.publisher(self, MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
-        if self.multi:      # only the stamp is needed: the raw bytes' header
-            endpoints.subscription(self, PointCloud2, topics.TARGETS_TRACKS, self.on_tracks, qos.CONTROL, raw=True)
-        else:
-            endpoints.subscription(self, Odometry, topics.TARGET_ESTIMATE, self.on_estimate, qos.CONTROL)
+        # only the stamp is needed: the raw bytes' header (an rclpy Odometry cost 72 covariance floats a step)
+        closing = (PointCloud2, topics.TARGETS_TRACKS) if self.multi else (Odometry, topics.TARGET_ESTIMATE)
+        endpoints.subscription(self, *closing, self.on_closing, qos.CONTROL, raw=True)
         self.started = False
         self.timer = None
         self.get_logger().info(
@@ -93,17 +92,16 @@ class SimNode(ManagedNode):
         self.truth.step()
         self.publish_step()
 
-    def on_tracks(self, data: bytes) -> None:
-        """Many targets: the base's serialized /targets/tracks of step k closes it (its header's stamp)."""
+    def on_closing(self, data: bytes) -> None:
+        """The base's serialized message that closes step k (the estimate, or with many targets
+        /targets/tracks): its header's stamp."""
         try:
             stamp, _frame = CdrReader(data).header()
         except CdrError as exc:
-            self.get_logger().warn(f"dropped a malformed /targets/tracks message ({exc})", throttle_duration_sec=5.0)
+            name = topics.TARGETS_TRACKS if self.multi else topics.TARGET_ESTIMATE
+            self.get_logger().warn(f"dropped a malformed {name} message ({exc})", throttle_duration_sec=5.0)
             return
         self.on_step_closed(nanoseconds_step(stamp, self.dt))
-
-    def on_estimate(self, msg: Odometry) -> None:
-        self.on_step_closed(stamp_step(msg.header.stamp, self.dt))
 
     def on_step_closed(self, k: int) -> None:
         if not self.active:          # the clock is held: act on the newest estimate once active again

@@ -131,7 +131,16 @@ class RunCollector:
             self.truth[k] = state
 
     def on_estimate(self, msg):
-        state, _blocks, k = conversions.estimate_from_message(msg, self.dt)
+        self._store_estimate(*conversions.estimate_from_message(msg, self.dt))
+
+    def on_estimate_data(self, data: bytes):
+        """A serialized /target/estimate (it closes its step); malformed bytes are skipped."""
+        try:
+            self._store_estimate(*conversions.estimate_from_cdr(data, self.dt))
+        except CdrError:
+            pass
+
+    def _store_estimate(self, state, _blocks, k):
         if self._valid(k):
             self.estimate[k] = state
             self._step_closed(k)
@@ -340,7 +349,8 @@ class RunMonitor:
                 raw=True)
         elif self.estimate_subscription is None:
             self.estimate_subscription = endpoints.subscription(
-                self.node, Odometry, topics.TARGET_ESTIMATE, self.collector.on_estimate, _reader_qos(qos.CONTROL))
+                self.node, Odometry, topics.TARGET_ESTIMATE, self.collector.on_estimate_data, _reader_qos(qos.CONTROL),
+                raw=True)
 
 
 def multi_run(collector: RunCollector, steps: int, bank_states):
