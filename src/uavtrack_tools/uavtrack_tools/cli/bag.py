@@ -165,7 +165,8 @@ def _record(args, parser) -> int:
 
 def _poll_recorder(session, recorder, seconds: float) -> None:
     """Record for ``seconds`` or until a stop is requested: every poll takes and writes each queued message
-    (the clock's too, with sim time), the executor runs only the timers and services (``ros.polling``)."""
+    (the clock's too, with sim time); the executor runs only the timers and services (``ros.polling``), once
+    per discovery period: its one timer fires no oftener, and a round cost 390 us of CPU here."""
     from uavtrack_tools.ros.polling import (
         EXECUTOR_PERIOD_S,
         POLL_PERIOD_S,
@@ -182,7 +183,7 @@ def _poll_recorder(session, recorder, seconds: float) -> None:
             take_messages(session.node.subscriptions)
             recorder.write_pending()
             if time.monotonic() >= executor_due:
-                executor_due = time.monotonic() + EXECUTOR_PERIOD_S
+                executor_due = time.monotonic() + max(EXECUTOR_PERIOD_S, recorder.discovery_period)
                 handle_ready(executor, budget_s=0.01)
             time.sleep(min(POLL_PERIOD_S, max(0.0, deadline - time.monotonic())))
     finally:
