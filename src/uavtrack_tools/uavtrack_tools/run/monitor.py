@@ -27,6 +27,9 @@ from uavtrack_msgs_py import clouds, conversions, diagnostics, endpoints, qos, t
 from uavtrack_msgs_py.cdr import CdrError
 
 READER_DEPTH = 1000
+#: deferred messages read into the arrays once this many are waiting: the run's memory stays flat in its
+#: length (holding every message's bytes until the end grew the orchestrator by ~3.3 KB a step at N = 2)
+DEFER_LIMIT = 4096
 
 
 def _reader_qos(writer_qos: QoSProfile) -> QoSProfile:
@@ -96,8 +99,10 @@ class RunCollector:
     def defer(self, topic: str, data: bytes) -> None:
         """Take one serialized message of ``topic`` (one of ``raw_handlers``') now and read it only when the
         arrays are read (``sync``): the run's loop needs the estimate and diagnostics live, the rest only
-        at the end."""
+        at the end; read in batches of ``DEFER_LIMIT``)."""
         self._deferred.append((topic, data))
+        if len(self._deferred) >= DEFER_LIMIT:
+            self.sync()
 
     def sync(self) -> None:
         """Read every deferred message into the arrays (in arrival order); bytes that are not a message
@@ -126,7 +131,16 @@ class RunCollector:
             self.truth[k] = state
 
     def on_estimate(self, msg):
-        state, _blocks, k = conversions.estimate_from_message(msg, self.dt)
+        self._store_estimate(*conversions.estimate_from_message(msg, self.dt))
+
+    def on_estimate_data(self, data: bytes):
+        """A serialized /target/estimate (it closes its step); malformed bytes are skipped."""
+        try:
+            self._store_estimate(*conversions.estimate_from_cdr(data, self.dt))
+        except CdrError:
+            pass
+
+    def _store_estimate(self, state, _blocks, k):
         if self._valid(k):
             self.estimate[k] = state
             self._step_closed(k)
@@ -335,7 +349,8 @@ class RunMonitor:
                 raw=True)
         elif self.estimate_subscription is None:
             self.estimate_subscription = endpoints.subscription(
-                self.node, Odometry, topics.TARGET_ESTIMATE, self.collector.on_estimate, _reader_qos(qos.CONTROL))
+                self.node, Odometry, topics.TARGET_ESTIMATE, self.collector.on_estimate_data, _reader_qos(qos.CONTROL),
+                raw=True)
 
 
 def multi_run(collector: RunCollector, steps: int, bank_states):
