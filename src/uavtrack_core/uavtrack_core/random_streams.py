@@ -14,6 +14,7 @@ INITIAL_ESTIMATE = 1   #: error of the filter's initial estimate
 MEASUREMENT = 2        #: UAV i's measurement noise (index i)
 FAULTS = 3             #: UAV i's injected faults (index i), apart so faults leave the noise unchanged
 DETECTION = 4          #: UAV i's missed echoes, false echoes and the order of its echoes (index i)
+LINKS = 5              #: UAV i's incoming peer links lost in the decentralized team (index i)
 
 
 def stream(seed: int, kind: int, index: int = 0) -> np.random.Generator:

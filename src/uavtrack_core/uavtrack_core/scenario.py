@@ -81,6 +81,10 @@ _LENGTH_WORDS = {"uavs": "one entry per UAV", "targets": "one entry per target",
                  "states": "4 entries (x, y, vx, vy) per target, at least one target",
                  "shared_or_targets": "4 entries (shared by every target) or 4 per target"}
 ASSOCIATIONS = ("gnn", "jpda")
+ARCHITECTURES = ("centralized", "decentralized")
+LINKS = ("full", "ring", "range")
+#: Controllers the decentralized team flies by best response (each UAV's own objective, one heading each)
+DECENTRALIZED_CONTROLLERS = ("none", "osa", "mem")
 INITIATIONS = ("prior", "echoes")
 
 PARAMETERS: tuple[ParamSpec, ...] = (
@@ -155,6 +159,18 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("filter.divergence_probability", "double", "the filter is diverging when the windowed NIS sum exceeds this chi-square quantile", 0.0, 1.0, low_open=True, high_open=True),
     ParamSpec("measurement.max_target_speed", "double", "speed bound of the target [m/s]: |f| <= 2 max_target_speed + V", 0.0, None, low_open=True),
     ParamSpec("uav.failsafe_steps", "integer", "realtime: steps flown without a command after which a UAV orbits (command-loss failsafe)", 1, 100000),
+    ParamSpec("team.architecture", "string", "centralized (one base station fuses and steers) or decentralized "
+              "(each UAV its own EKF, peer links, best-response headings; no base station)", choices=ARCHITECTURES),
+    ParamSpec("team.links", "string", "decentralized: who hears whom; full (everyone), ring (UAV i and i +- 1), "
+              "range (UAVs within team.comm_range)", choices=LINKS),
+    ParamSpec("team.comm_range", "double", "decentralized, range links: largest distance of a peer link [m]",
+              0.0, None, low_open=True),
+    ParamSpec("team.best_response_rounds", "integer", "decentralized: best-response rounds per step on the "
+              "neighbours' announced intents", 1, 100),
+    ParamSpec("team.history_steps", "integer", "decentralized: steps a UAV keeps to fuse a late measurement "
+              "by re-filtering (older ones are dropped and counted)", 1, 10000),
+    ParamSpec("faults.link_loss_probability", "double", "injected, decentralized: probability per step that a "
+              "directed peer link loses the step's messages (stream LINKS, receiver i)", 0.0, 1.0),
     ParamSpec("faults.outlier_probability", "double", "injected: probability per step that a UAV's (tau, f) is an outlier", 0.0, 1.0),
     ParamSpec("faults.outlier_sigmas", "double", "injected: outlier size in standard deviations (each of tau and f, random sign)", 0.0, None),
     ParamSpec("faults.dropout_probability", "double", "injected: probability per step that a UAV does not publish its measurement", 0.0, 1.0),
@@ -207,6 +223,22 @@ class Targets:
 
 
 @dataclass(frozen=True)
+class Team:
+    """How the UAVs are organised (``team.*``, ``faults.link_loss_probability``)."""
+
+    architecture: str = "centralized"
+    links: str = "full"
+    comm_range: float = 1000.0
+    best_response_rounds: int = 2
+    history_steps: int = 10
+    link_loss_probability: float = 0.0
+
+    @property
+    def decentralized(self) -> bool:
+        return self.architecture == "decentralized"
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Every number a run needs. Arrays are float64; positions are (N, 2)."""
 
@@ -246,6 +278,7 @@ class Scenario:
     receding_rates: int = 5
     faults: dict = field(default_factory=dict, compare=False)  # "outlier_probability", ... (faults.* without the prefix)
     targets: Targets | None = field(default=None, compare=False)
+    team: Team = field(default_factory=Team, compare=False)
     parameters: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -409,6 +442,19 @@ def _check_many_targets(v: dict, n_uavs: int) -> None:
                             "each UAV to its nearest track); this scenario has one target", "controller")
     else:
         _check_controller(name)
+    _check_team(v)
+
+
+def _check_team(v: dict) -> None:
+    """The decentralized team flies the paper's one target with a built-in objective."""
+    if v["team.architecture"] != "decentralized":
+        return
+    if is_multi_target(v):
+        raise ScenarioError("parameter 'team.architecture' is 'decentralized', which flies the paper's one "
+                            "target only (no many targets, misses, clutter or births)", "team.architecture")
+    if v["controller"] not in DECENTRALIZED_CONTROLLERS:
+        raise ScenarioError(f"parameter 'controller' is {v['controller']!r}: a decentralized team flies one of "
+                            f"{', '.join(DECENTRALIZED_CONTROLLERS)} by best response", "controller")
 
 
 def is_multi_target(v: Mapping[str, Any]) -> bool:
@@ -475,6 +521,8 @@ def scenario_from_parameters(params: Mapping[str, Any]) -> Scenario:
         receding_rates=v["receding.rates"],
         faults={k[len("faults."):]: val for k, val in v.items() if k.startswith("faults.")},
         targets=_targets_of(v),
+        team=Team(v["team.architecture"], v["team.links"], v["team.comm_range"], v["team.best_response_rounds"],
+                  v["team.history_steps"], v["faults.link_loss_probability"]),
         parameters=canonical,
     )
 

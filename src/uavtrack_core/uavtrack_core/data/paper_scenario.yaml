@@ -69,6 +69,12 @@
       deadline_fraction: 0.5     # realtime: the base updates at this fraction of a step with what has arrived
       step_timeout: 5.0          # lockstep: wall seconds the base waits for a live UAV, then closes the step without it
       future_steps: 1            # the base drops measurements stamped beyond the collected step + 1
+    team:                        # who fuses and who steers
+      architecture: centralized  # centralized: the base station | decentralized: no base, each UAV its own EKF (docs/decentralized.md)
+      links: full                # decentralized: full | ring (UAV i hears i - 1 and i + 1) | range (within comm_range)
+      comm_range: 1000.0         # range links: largest peer distance [m] (choice)
+      best_response_rounds: 2    # headings: rounds per step, each UAV's best response to its neighbours' intents (choice)
+      history_steps: 10          # a measurement later than this many steps is dropped, counted (choice)
     faults:                      # fault injection by every UAV node (stream FAULTS, index i); all off by default
       outlier_probability: 0.0
       outlier_sigmas: 50.0
@@ -76,3 +82,4 @@
       nan_probability: 0.0
       delay_bias: 0.0            # [m]
       doppler_bias: 0.0          # [m/s]
+      link_loss_probability: 0.0 # decentralized: a directed peer link loses a step's messages (stream LINKS)

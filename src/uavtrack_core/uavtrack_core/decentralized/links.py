@@ -1,0 +1,52 @@
+"""Who hears whom in a step: the topology of ``team.links`` and the losses of ``faults.link_loss_probability``.
+
+``adjacency[i, j]`` is True when UAV i hears UAV j (never itself): ``full`` every pair, ``ring`` the
+pairs ``j = i +- 1 (mod N)``, ``range`` the pairs at most ``team.comm_range`` apart at the UAVs'
+positions at the start of the step. A link is directed as far as losses go: the receiver i draws
+one uniform number per sender j and step from its own stream (LINKS, i), all N of them whatever the
+topology, and the step's messages from j are lost when it is below the loss probability. One draw
+covers every message of the step on that link (records and intents): a link is up or down for a step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import random_streams
+
+
+def adjacency(links: str, positions: np.ndarray, comm_range: float) -> np.ndarray:
+    """(N, N) bool, ``[i, j]``: i hears j (the diagonal is False)."""
+    positions = np.asarray(positions, dtype=float)
+    n = positions.shape[0]
+    if links == "full":
+        out = np.ones((n, n), dtype=bool)
+    elif links == "ring":
+        index = np.arange(n)
+        gap = np.abs(index[:, None] - index[None, :])
+        out = (gap == 1) | (gap == n - 1)
+    elif links == "range":
+        d = positions[:, None, :] - positions[None, :, :]
+        out = np.hypot(d[..., 0], d[..., 1]) <= comm_range
+    else:
+        raise ValueError(f"unknown team.links {links!r}: full, ring or range")
+    np.fill_diagonal(out, False)
+    return out
+
+
+class LinkLoss:
+    """Receiver ``index``'s losses: ``lost()`` draws the step's (N,) losses of its incoming links."""
+
+    def __init__(self, probability: float, seed: int, index: int, n_uavs: int):
+        self.probability = float(probability)
+        self.n = int(n_uavs)
+        self.rng = random_streams.stream(seed, random_streams.LINKS, index)
+
+    def lost(self) -> np.ndarray:
+        """(N,) bool, ``[j]``: the link from j loses this step's messages."""
+        return self.rng.random(self.n) < self.probability
+
+
+def heard(adjacent: np.ndarray, losses: list) -> np.ndarray:
+    """The step's ``[i, j]`` = i hears j and the link did not lose it (one ``LinkLoss.lost()`` per receiver)."""
+    return adjacent & ~np.stack([loss.lost() for loss in losses])
