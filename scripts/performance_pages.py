@@ -325,6 +325,30 @@ def stonesoup(doc: dict) -> Figures:
                            "Stone Soup ms/step", "Stone Soup / uavtrack time"], rows, "; ".join(parts), labels=2)
 
 
+def decentralized(doc: dict) -> Figures:
+    """benchmark_decentralized: a row per team size and configuration (centralized first), ratios paired per seed."""
+    rows = []
+    for n, configs in doc.get("sizes", {}).items():
+        for config, e in configs.items():
+            rows.append([n, config, e.get("runs"), e.get("position_rmse_mean"), e.get("rmse_ratio_mean"),
+                         e.get("rmse_ratio_median"), e.get("rmse_ratio_max"), e.get("nees_uav_min"),
+                         e.get("nees_uav_max"), e.get("diverged"), e.get("spread_mean"), e.get("late_mean"),
+                         e.get("messages_mean"), e.get("bytes_mean"), e.get("wall_s_per_run")])
+    setup = (f"controller osa, {doc.get('seeds')} seeds × {doc.get('steps')} steps per row, {doc.get('workers')} "
+             f"worker processes, {fmt(doc.get('wall_s'))} s wall in all (load average at the end "
+             f"{fmt(dig(doc, 'load_average', 0))} on {doc.get('cpu_count')} cores: a shared machine, so the wall "
+             f"times are not the code's alone)")
+    parts = []
+    for n, config in (("4", "full"), ("8", "ring"), ("8", "ring-loss30")):
+        e = dig(doc, "sizes", n, config)
+        if e:
+            parts.append(f"N = {n} {config}: RMSE × {fmt(e.get('rmse_ratio_mean'))}, {e.get('diverged')} diverged")
+    return Figures(setup, ["N", "configuration", "runs", "worst UAV RMSE (m, mean)", "RMSE / centralized (mean)",
+                           "(median)", "(worst seed)", "NEES, lowest UAV", "NEES, highest UAV", "diverged runs",
+                           "spread between UAVs (m)", "late records per UAV-step", "messages per step",
+                           "bytes per step", "wall s per run"], rows, "; ".join(parts) or DASH, labels=2)
+
+
 BENCHMARKS = (
     Benchmark("benchmark_tracking", "Monte-Carlo tracking: the controllers on the paper scenario",
               "The offline Monte-Carlo comparison of the heading controllers: each controller flies the same seeds; "
@@ -388,6 +412,14 @@ BENCHMARKS = (
               "the same priors) on the very same echoes, replayed from the run's streams: GOSPA of both, the "
               "known-association bank's (the best on these echoes), the worst target's tracked fraction, swaps "
               "and the time per step. Stone Soup tracks open loop: the UAVs fly for uavtrack's tracks.", stonesoup),
+    Benchmark("benchmark_decentralized", "No base station: the decentralized team against the centralized one",
+              "The offline decentralized team (`simulate_team`: each UAV its own EKF over relayed raw measurements, "
+              "OSA by best response, [decentralized.md](../decentralized.md)) against the centralized base station "
+              "on the same seeds, per team size: full, ring and range links, a ring losing 10% and 30% of its "
+              "links' steps. The worst UAV's time-averaged position RMSE and its ratio to the centralized run's of "
+              "the same seed, each UAV's mean NEES (a consistent filter averages 4), diverged runs, the spread "
+              "between the UAVs' estimates, records fused late, and the payload on the peer links per step "
+              "(float64 fields, one copy per broadcast).", decentralized),
 )
 BY_NAME = {b.name: b for b in BENCHMARKS}
 

@@ -232,6 +232,10 @@ BAD_CONFIGS = [
     ("uav:\n  initial_x: []\n  initial_y: []\n  initial_heading: []", "uav.initial_x"),
     ("filter:\n  gate_probability: 1.5", "filter.gate_probability"),
     ("system:\n  step_timeout: 0.0", "system.step_timeout"),
+    ("team:\n  links: star", "team.links"),
+    ("team:\n  comm_range: -5.0", "team.comm_range"),
+    ("faults:\n  link_loss_probability: 1.5", "faults.link_loss_probability"),
+    ("team:\n  architecture: decentralized", "team.architecture"),   # the graph has no decentralized team
 ]
 
 

@@ -90,6 +90,9 @@ class BaseStationNode(ManagedNode):
 
     def configure_node(self) -> None:
         self.scenario = sc = declare_scenario_parameters(self, extra_known=NODE_PARAMETERS)
+        if sc.team.decentralized:
+            raise ScenarioError("parameter 'team.architecture' is 'decentralized': a decentralized team has no base "
+                                "station", "team.architecture")
         self.min_estimate_subscribers = declare_checked(
             self, "min_estimate_subscribers", 1, ParameterDescriptor(
                 name="min_estimate_subscribers", read_only=True,

@@ -110,6 +110,10 @@ def configure(args):
     """The validated scenario of the command line (raises ScenarioError)."""
     scenario = run_scenario(args.config, args.seed, args.steps, args.mode, args.rate, args.uavs, args.targets,
                             args.detection_probability, args.clutter_rate, args.controller)
+    if scenario.team.decentralized:
+        raise ScenarioError("parameter 'team.architecture' is 'decentralized': the ROS graph runs the base station's "
+                            "centralized team only; the decentralized team runs offline (scripts/simulate.py "
+                            "--architecture decentralized)", "team.architecture")
     if scenario.multi_target and args.respawn:
         raise ScenarioError("--respawn is not supported with many targets (the base keeps no checkpoint of its "
                             "tracks)", "respawn")
