@@ -20,5 +20,6 @@ setup(
     description="The uavtrack UAV node (one per UAV, namespace /uavN): flies its commanded heading under the turn limit and reports its noisy bistatic delay and Doppler; fleet processes that host many UAV nodes.",
     license="Apache-2.0",
     extras_require={"test": ["pytest"]},
-    entry_points={"console_scripts": ["uav = uavtrack_uav.node:main", "fleet = uavtrack_uav.fleet:main"]},
+    entry_points={"console_scripts": ["uav = uavtrack_uav.node:main", "fleet = uavtrack_uav.fleet:main",
+                                      "member = uavtrack_uav.member:main"]},
 )

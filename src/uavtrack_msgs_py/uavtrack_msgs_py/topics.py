@@ -19,6 +19,10 @@ UAV_ODOM = "odom"                     # nav_msgs/Odometry, UAV -> base (relative
 UAV_MEASUREMENT = "measurement"       # geometry_msgs/Vector3Stamped: x = tau [m], y = f [m/s], z = 0
 UAV_CMD_HEADING = "cmd_heading"       # geometry_msgs/QuaternionStamped: commanded yaw, stamp = the step it is for
 UAV_ECHOES = "echoes"                 # sensor_msgs/PointCloud2 (tau, doppler): the step's echoes, no identity
+# the decentralized team (no base station; uavtrack_msgs_py.peers)
+UAV_ESTIMATE = "estimate"             # nav_msgs/Odometry with covariance blocks: the UAV's own estimate; closes its step
+UAV_PEER = "peer"                     # sensor_msgs/PointCloud2 (sender, step, tau, doppler, x, y, heading): records
+UAV_INTENT = "intent"                 # sensor_msgs/PointCloud2 (sender, step, round, x, y, heading): one intent
 
 MAP_FRAME = "map"
 TARGET_FRAME = "target"
@@ -35,6 +39,9 @@ TYPES = {
     TARGETS_TRUTH: "sensor_msgs/msg/PointCloud2",
     TARGETS_TRACKS: "sensor_msgs/msg/PointCloud2",
     UAV_ECHOES: "sensor_msgs/msg/PointCloud2",
+    UAV_ESTIMATE: "nav_msgs/msg/Odometry",
+    UAV_PEER: "sensor_msgs/msg/PointCloud2",
+    UAV_INTENT: "sensor_msgs/msg/PointCloud2",
 }
 
 #: the topics of one graph only: the single target's, the many targets' (``clouds``)
@@ -88,6 +95,15 @@ def step_topic(multi_target: bool) -> str:
 def measurement_topic(multi_target: bool) -> str:
     """A UAV's measurement topic (relative): ``echoes`` in a many-targets graph, else ``measurement``."""
     return UAV_ECHOES if multi_target else UAV_MEASUREMENT
+
+
+def team_topics(n_uavs: int) -> dict[str, str]:
+    """Every topic of an N-UAV decentralized graph (no base station: no estimate, command or measurement)."""
+    topics = {name: TYPES[name] for name in (CLOCK, TARGET_TRUTH, DIAGNOSTICS, VISUALIZATION)}
+    for i in range(n_uavs):
+        for rel in (UAV_ODOM, UAV_ESTIMATE, UAV_PEER, UAV_INTENT):
+            topics[uav_topic(i, rel)] = TYPES[rel]
+    return topics
 
 
 def all_topics(n_uavs: int, multi_target: bool = False) -> dict[str, str]:

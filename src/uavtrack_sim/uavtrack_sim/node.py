@@ -4,6 +4,9 @@ Many targets (``Scenario.multi_target``): every present target's truth (``Target
 ``/targets/truth`` and a sphere per target on /visualization; the base's ``/targets/tracks`` closes a
 step in place of its estimate (``topics.step_topic``).
 
+Decentralized (``team.architecture``): there is no base; step k closes when every UAV's own
+``/uavN/estimate`` of step k has arrived.
+
 Lockstep: publishes step 0, then advances to step k+1 as soon as the base's
 estimate of step k arrives (the step's loop has closed). Realtime: once the base
 has published its initial estimate, advances every ``dt / rate`` wall seconds
@@ -53,7 +56,12 @@ class SimNode(ManagedNode):
         self.truth_pub = endpoints.publisher(self, PointCloud2 if self.multi else Odometry,
                                              topics.truth_topic(self.multi), qos.CONTROL)
         self.viz_pub = endpoints.publisher(self, MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
-        if self.multi:      # only the stamp is needed: the raw bytes' header
+        self.team_estimates: dict[int, set] = {}   # decentralized: step -> the UAVs whose estimate is in
+        if sc.team.decentralized:
+            for i in range(sc.n_uavs):
+                endpoints.subscription(self, Odometry, topics.uav_topic(i, topics.UAV_ESTIMATE),
+                                       lambda msg, i=i: self.on_team_estimate(i, msg), qos.CONTROL)
+        elif self.multi:      # only the stamp is needed: the raw bytes' header
             endpoints.subscription(self, PointCloud2, topics.TARGETS_TRACKS, self.on_tracks, qos.CONTROL, raw=True)
         else:
             endpoints.subscription(self, Odometry, topics.TARGET_ESTIMATE, self.on_estimate, qos.CONTROL)
@@ -101,6 +109,15 @@ class SimNode(ManagedNode):
             self.get_logger().warn(f"dropped a malformed /targets/tracks message ({exc})", throttle_duration_sec=5.0)
             return
         self.on_step_closed(nanoseconds_step(stamp, self.dt))
+
+    def on_team_estimate(self, index: int, msg: Odometry) -> None:
+        """Decentralized: the step closes with the last UAV's estimate of it."""
+        k = stamp_step(msg.header.stamp, self.dt)
+        heard = self.team_estimates.setdefault(k, set())
+        heard.add(index)
+        if len(heard) == self.scenario.n_uavs:
+            del self.team_estimates[k]
+            self.on_step_closed(k)
 
     def on_estimate(self, msg: Odometry) -> None:
         self.on_step_closed(stamp_step(msg.header.stamp, self.dt))

@@ -75,3 +75,12 @@ class Planner:
                                                self.pair_variances)
         flown, _ = limit_headings(headings, np.asarray(decision.headings, dtype=float)[:, 0], self.turn_limit)
         return flown, np.asarray(decision.cost, dtype=float)
+
+
+def respond(planner: Planner, state_pred, cov_pred, position, held: float, known: dict) -> float:
+    """One UAV's best response (a UAV node's round): ``Planner.best_responses`` of one, given the
+    intents ``known`` (sender -> Intent) of the peers it heard; the offline team stacks every UAV's."""
+    folded = planner.folded_covariance(state_pred, cov_pred, [known[j] for j in sorted(known)])
+    headings, _ = planner.best_responses(np.asarray(state_pred, dtype=float)[None], folded[None],
+                                         np.asarray(position, dtype=float)[None], np.array([float(held)]))
+    return float(headings[0])

@@ -1,0 +1,229 @@
+"""The ``uav`` node of UAV N in a decentralized team (namespace ``/uavN``; no base station).
+
+Each UAV runs its own EKF over the target (``decentralized.fusion.Fusion``) and chooses its own
+heading (``decentralized.planning``), the code the offline ``simulate_team`` runs. Lockstep step k,
+once the truth of step k is in:
+
+1. the step's links: the topology (``team.links``; range links at the peers' odometry of step k - 1)
+   and this UAV's losses of its incoming links (its own stream), the peers it hears;
+2. ``team.best_response_rounds`` rounds: round 1 on the peers' records of step k - 1, round r > 1 once
+   the intents of round r - 1 of every peer it hears are in; each round's intent goes out on
+   ``/uavN/intent``;
+3. it flies the last round's heading, measures, publishes its odometry and its packet on
+   ``/uavN/peer`` (its own record of step k and its relays);
+4. once the packets of step k of every peer it hears are in, it closes the step and publishes its
+   estimate (``/uavN/estimate``, which the sim waits for) and a ``uavN: team`` status on /diagnostics
+   (peers heard, records fused, late, duplicates, stale).
+
+Messages from a peer whose link is lost this step are dropped on arrival. Realtime is not supported:
+configure refuses it (``system.mode``), as it refuses a centralized scenario (``team.architecture``).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from sensor_msgs.msg import PointCloud2
+
+from uavtrack_core.agents import UavAgent
+from uavtrack_core.angles import yaw_through_quaternion
+from uavtrack_core.decentralized.fusion import Fusion, Record
+from uavtrack_core.decentralized.links import LinkLoss, adjacency
+from uavtrack_core.decentralized.planning import Intent, Planner, respond
+from uavtrack_core.decentralized.simulation import initial_knowledge, known_neighbours
+from uavtrack_core.scenario import ScenarioError
+from uavtrack_msgs_py import conversions, diagnostics, endpoints, peers, qos, topics
+from uavtrack_msgs_py.cdr import CdrError
+from uavtrack_msgs_py.lifecycle import MANAGED_PARAMETERS, ManagedNode
+from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
+from uavtrack_msgs_py.runtime import kill_if_past, run_node
+
+
+class MemberNode(ManagedNode):
+    def __init__(self):
+        super().__init__("uav")
+
+    def configure_node(self) -> None:
+        self.scenario = sc = declare_scenario_parameters(self, extra_known=("uav_id",) + MANAGED_PARAMETERS)
+        if not sc.team.decentralized:
+            raise ScenarioError("parameter 'team.architecture' is 'centralized': this node is a member of a "
+                                "decentralized team (uavtrack_uav.node flies for a base station)", "team.architecture")
+        if sc.mode != "lockstep":
+            raise ScenarioError("parameter 'system.mode' is 'realtime': a decentralized team runs in lockstep only",
+                                "system.mode")
+        from_ns = topics.uav_index_from_namespace(self.get_namespace())
+        uav_id = declare_checked(self, "uav_id", (from_ns + 1) if from_ns is not None else 1, ParameterDescriptor(
+            name="uav_id", description="which UAV of the scenario this node flies (1..N); defaults to K of /uavK",
+            additional_constraints=f"integer in [1, {sc.n_uavs}]", read_only=True,
+            integer_range=[IntegerRange(from_value=1, to_value=max(sc.n_uavs, 1), step=1)]))
+        if not 1 <= uav_id <= sc.n_uavs:
+            raise ScenarioError(f"parameter 'uav_id' is {uav_id}; allowed: integer in [1, {sc.n_uavs}]", "uav_id")
+        self.index, self.dt, team = uav_id - 1, sc.dt, sc.team
+        self.agent = UavAgent(sc, self.index, sc.seed)
+        self.fusion = Fusion(sc, sc.seed, self.index)
+        self.planner = Planner(sc)
+        self.loss = LinkLoss(team.link_loss_probability, sc.seed, self.index, sc.n_uavs)
+        self.relaying = team.links != "full" or team.link_loss_probability > 0.0
+        start = adjacency(team.links, sc.uav_initial_positions, team.comm_range)
+        self.initial = initial_knowledge(sc, start)[self.index]
+        self.truths: dict[int, np.ndarray] = {}
+        self.odometry: dict[int, dict[int, np.ndarray]] = {0: {j: p for j, p in enumerate(sc.uav_initial_positions)}}
+        self.intents: dict[tuple[int, int], dict[int, Intent]] = {}
+        self.packets: dict[int, dict[int, list[Record]]] = {}
+        self.relay: list[Record] = []
+        self.step: tuple | None = None      # (k, round, hears, known, prediction) of the step under way
+        self.malformed = 0
+        self.diag_pub = endpoints.publisher(self, DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
+        self.odom_pub = endpoints.publisher(self, Odometry, topics.UAV_ODOM, qos.CONTROL)
+        self.estimate_pub = endpoints.publisher(self, Odometry, topics.UAV_ESTIMATE, qos.CONTROL)
+        self.peer_pub = endpoints.publisher(self, PointCloud2, topics.UAV_PEER, qos.CONTROL)
+        self.intent_pub = endpoints.publisher(self, PointCloud2, topics.UAV_INTENT, qos.CONTROL)
+        endpoints.subscription(self, Odometry, topics.TARGET_TRUTH, self.on_truth, qos.CONTROL, raw=True)
+        for j in range(sc.n_uavs):
+            if j != self.index:
+                endpoints.subscription(self, PointCloud2, topics.uav_topic(j, topics.UAV_PEER),
+                                       lambda data, j=j: self.on_packet(j, data), qos.CONTROL, raw=True)
+                endpoints.subscription(self, PointCloud2, topics.uav_topic(j, topics.UAV_INTENT),
+                                       lambda data, j=j: self.on_intent(j, data), qos.CONTROL, raw=True)
+                endpoints.subscription(self, Odometry, topics.uav_topic(j, topics.UAV_ODOM),
+                                       lambda data, j=j: self.on_odometry(j, data), qos.CONTROL, raw=True)
+        self.get_logger().info(f"UAV {uav_id} of a decentralized team of {sc.n_uavs}: links {team.links}, "
+                               f"{team.best_response_rounds} best-response rounds, controller {sc.controller}")
+
+    def activate_node(self) -> None:
+        if self.fusion.step == 0 and self.step is None:
+            a = self.agent
+            self.odom_pub.publish(conversions.uav_odometry_cdr(self.index, a.position, a.heading, a.speed, 0, self.dt))
+            self.publish_estimate(0)
+        self.progress()
+
+    def on_truth(self, data: bytes) -> None:
+        try:
+            state, k = conversions.truth_from_cdr(data, self.dt)
+        except CdrError:
+            self.malformed += 1
+            return
+        if k > self.fusion.step:
+            self.truths[k] = state
+            self.progress()
+
+    def on_odometry(self, j: int, data: bytes) -> None:
+        try:
+            position, _heading, k = conversions.uav_state_from_cdr(data, self.dt)
+        except CdrError:
+            self.malformed += 1
+            return
+        self.odometry.setdefault(k, {})[j] = position
+        self.progress()
+
+    def on_intent(self, j: int, data: bytes) -> None:
+        try:
+            intent = peers.intent_from_cdr(data)
+        except CdrError:
+            self.malformed += 1
+            return
+        if intent.sender == j and intent.step > self.fusion.step:
+            self.intents.setdefault((intent.step, intent.round), {})[j] = intent
+            self.progress()
+
+    def on_packet(self, j: int, data: bytes) -> None:
+        try:
+            records, k = peers.records_from_cdr(data, self.dt)
+        except CdrError:
+            self.malformed += 1
+            return
+        if k > self.fusion.step:
+            self.packets.setdefault(k, {})[j] = records
+            self.progress()
+
+    def progress(self) -> None:
+        """Take every phase of the step under way whose inputs are in."""
+        while self.active and not self.done.done() and self.advance_phase():
+            pass
+
+    def advance_phase(self) -> bool:
+        """One phase of the protocol (the module docstring); False when it waits for a message."""
+        k = self.fusion.step + 1
+        if self.step is None:
+            return k <= self.scenario.steps and self.begin_step(k)
+        _, r, hears, known, prediction = self.step
+        if r <= self.scenario.team.best_response_rounds:
+            if r > 1:
+                heard = self.intents.get((k, r - 1), {})
+                if not all(j in heard for j in hears):
+                    return False
+                known.update({j: heard[j] for j in hears})
+            heading = respond(self.planner, *prediction, self.agent.position, self.agent.heading, known)
+            self.step = (k, r + 1, hears, known, prediction)
+            a = self.agent
+            self.intent_pub.publish(peers.intent_cdr(Intent(self.index, k, r, float(a.position[0]),
+                                                            float(a.position[1]), yaw_through_quaternion(heading)),
+                                                     self.dt))
+            if r == self.scenario.team.best_response_rounds:
+                self.fly_step(k, heading)
+            return True
+        packets = self.packets.get(k, {})
+        if not all(j in packets for j in hears):
+            return False
+        self.close_step(k, hears, packets)
+        return True
+
+    def begin_step(self, k: int) -> bool:
+        """Step k's links and round-1 knowledge, once its truth (and, with range links, every peer's
+        odometry of step k - 1) is in."""
+        team = self.scenario.team
+        positions = self.odometry.get(k - 1, {})
+        if k not in self.truths or (team.links == "range" and len(positions) < self.scenario.n_uavs - 1):
+            return False
+        kill_if_past(self, k)
+        everyone = np.array([positions.get(j, self.agent.position) if j != self.index else self.agent.position
+                             for j in range(self.scenario.n_uavs)], dtype=float)
+        adjacent = adjacency(team.links, everyone, team.comm_range)[self.index]
+        hears = np.flatnonzero(adjacent & ~self.loss.lost()).tolist()
+        known = known_neighbours(self.fusion, k, self.initial)
+        self.step = (k, 1, hears, known, self.fusion.predicted())
+        return True
+
+    def fly_step(self, k: int, heading: float) -> None:
+        a = self.agent
+        a.fly(heading)
+        tau, doppler = a.measure(self.truths.pop(k))
+        self.own = Record(self.index, k, float(tau), float(doppler), float(a.position[0]), float(a.position[1]),
+                          yaw_through_quaternion(a.heading))
+        self.odom_pub.publish(conversions.uav_odometry_cdr(self.index, a.position, a.heading, a.speed, k, self.dt))
+        self.peer_pub.publish(peers.records_cdr(self.index, [self.own] + self.relay, k, self.dt))
+
+    def close_step(self, k: int, hears: list, packets: dict) -> None:
+        received = [self.own] + [r for j in hears for r in packets[j]]
+        new = self.fusion.advance(k, received)
+        self.relay = [r for r in new if r.sender != self.index] if self.relaying else []
+        self.step = None
+        self.packets = {s: p for s, p in self.packets.items() if s > k}
+        self.intents = {key: v for key, v in self.intents.items() if key[0] > k}
+        self.odometry = {s: p for s, p in self.odometry.items() if s >= k - 1}
+        self.publish_estimate(k)
+        c = self.fusion.counts
+        self.diag_pub.publish(diagnostics.diagnostics_cdr(k, self.dt, [diagnostics.status(
+            f"uav{self.index + 1}: team", diagnostics.OK, "fusing", {
+                "step": k, "peers_heard": len(hears), "fused_this_step": len(new), "fused": c.fused,
+                "fused_late": c.late, "duplicates": c.duplicates, "stale": c.stale, "early": c.early,
+                "malformed": self.malformed}, hardware_id=f"uav{self.index + 1}")]))
+        if k >= self.scenario.steps:
+            self.get_logger().info(f"UAV {self.index + 1} finished: {k} steps, {c.fused} records fused "
+                                   f"({c.late} late), {c.duplicates} duplicates, {c.stale} stale")
+            self.finish_node()
+
+    def publish_estimate(self, k: int) -> None:
+        self.estimate_pub.publish(conversions.estimate_cdr(self.fusion.state, self.fusion.covariance, k, self.dt))
+
+
+def main(args=None) -> int:
+    return run_node(MemberNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
