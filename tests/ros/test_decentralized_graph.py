@@ -1,5 +1,5 @@
 """The decentralized team as a graph: the sim and one member node per UAV, no base station; lockstep
-equals the offline ``simulate_team`` of the same seed bit for bit."""
+equals the offline ``simulate_team`` of the same seed bit for bit, and a killed UAV stops nobody."""
 
 from __future__ import annotations
 
@@ -16,43 +16,45 @@ from rclpy.executors import SingleThreadedExecutor
 from uavtrack_core.decentralized.simulation import simulate_team
 from uavtrack_core.scenario import load_scenario, with_formation, write_params_file
 from uavtrack_msgs_py import conversions, qos, topics
+from uavtrack_msgs_py.runtime import KILL_AFTER_STEP_VARIABLE
 
 STEPS = 25
 
 
-def start(ros_env, module: str, params, log, *arguments) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", module, "--ros-args", "--params-file", str(params), *arguments,
-                             "-p", "autostart:=true"], env=ros_env, stdout=log.open("w"), stderr=subprocess.STDOUT)
-
-
-@pytest.mark.parametrize("keys", [{"team.links": "ring", "faults.link_loss_probability": 0.2},
-                                  {"team.links": "range", "team.comm_range": 500.0, "controller": "mem"}],
-                         ids=["lossy-ring-osa", "range-mem"])
-def test_a_team_of_four_in_lockstep_equals_the_offline_team(ros_env, tmp_path, keys):
-    scenario = with_formation(load_scenario(**{"team.architecture": "decentralized", "steps": STEPS, **keys}), 4)
-    offline = simulate_team(scenario)
-    # what the run exercises: links that drop, records fused late by re-filtering
-    assert sum(c.late for c in offline.counts) > 0 and offline.heard[1:].sum(axis=2).min() < 3
+def run_team(ros_env, tmp_path, scenario, killed: dict | None = None):
+    """Run the sim and N members (``killed``: UAV index -> the step after which it SIGKILLs itself) to
+    their end; (exit codes sim first, estimates {(step, uav): (state, P, step)}, logs)."""
+    n = scenario.n_uavs
     params = write_params_file(scenario, tmp_path / "team.yaml")
-    logs = {name: tmp_path / f"{name}.log" for name in ["sim"] + [f"uav{i + 1}" for i in range(4)]}
-    children = [start(ros_env, "uavtrack_sim.node", params, logs["sim"])]
-    children += [start(ros_env, "uavtrack_uav.member", params, logs[f"uav{i + 1}"], "-r", f"__ns:=/uav{i + 1}")
-                 for i in range(4)]
+    logs = {name: tmp_path / f"{name}.log" for name in ["sim"] + [f"uav{i + 1}" for i in range(n)]}
+    killed = killed or {}
+
+    def start(module, log, arguments=(), env=ros_env):
+        return subprocess.Popen([sys.executable, "-m", module, "--ros-args", "--params-file", str(params), *arguments,
+                                 "-p", "autostart:=true"], env=env, stdout=log.open("w"), stderr=subprocess.STDOUT)
+
+    children = [start("uavtrack_sim.node", logs["sim"])]
+    children += [start("uavtrack_uav.member", logs[f"uav{i + 1}"], ("-r", f"__ns:=/uav{i + 1}"),
+                       {**ros_env, KILL_AFTER_STEP_VARIABLE: str(killed[i])} if i in killed else ros_env)
+                 for i in range(n)]
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("team_reader", context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     estimates: dict[tuple[int, int], tuple] = {}
+
+    def take(i, msg):
+        state, covariance, k = conversions.estimate_from_message(msg, scenario.dt)
+        estimates[(k, i)] = (state, covariance, k)
+
     try:
-        for i in range(4):
-            node.create_subscription(
-                Odometry, topics.uav_topic(i, topics.UAV_ESTIMATE),
-                lambda m, i=i: estimates.__setitem__((conversions.estimate_from_message(m, scenario.dt)[2], i),
-                                                     conversions.estimate_from_message(m, scenario.dt)), qos.CONTROL)
+        for i in range(n):
+            node.create_subscription(Odometry, topics.uav_topic(i, topics.UAV_ESTIMATE),
+                                     lambda m, i=i: take(i, m), qos.CONTROL)
         deadline = time.monotonic() + 300.0
         while any(c.poll() is None for c in children):
-            assert time.monotonic() < deadline, {n: p.read_text()[-2000:] for n, p in logs.items()}
+            assert time.monotonic() < deadline, {name: p.read_text()[-2000:] for name, p in logs.items()}
             executor.spin_once(timeout_sec=0.1)
         for _ in range(20):
             executor.spin_once(timeout_sec=0.05)
@@ -64,9 +66,43 @@ def test_a_team_of_four_in_lockstep_equals_the_offline_team(ros_env, tmp_path, k
             if c.poll() is None:
                 c.kill()
             c.wait(10)
-    assert [c.returncode for c in children] == [0] * 5, {n: p.read_text()[-2000:] for n, p in logs.items()}
+    return [c.returncode for c in children], estimates, logs
+
+
+@pytest.mark.parametrize("keys", [{"team.links": "ring", "faults.link_loss_probability": 0.2},
+                                  {"team.links": "range", "team.comm_range": 500.0, "controller": "mem"}],
+                         ids=["lossy-ring-osa", "range-mem"])
+def test_a_team_of_four_in_lockstep_equals_the_offline_team(ros_env, tmp_path, keys):
+    scenario = with_formation(load_scenario(**{"team.architecture": "decentralized", "steps": STEPS, **keys}), 4)
+    offline = simulate_team(scenario)
+    # what the run exercises: links that drop, records fused late by re-filtering
+    assert sum(c.late for c in offline.counts) > 0 and offline.heard[1:].sum(axis=2).min() < 3
+    codes, estimates, logs = run_team(ros_env, tmp_path, scenario)
+    assert codes == [0] * 5, {n: p.read_text()[-2000:] for n, p in logs.items()}
     assert sorted(estimates) == [(k, i) for k in range(STEPS + 1) for i in range(4)]
     for (k, i), (state, covariance, _) in estimates.items():
         assert np.array_equal(state, offline.estimates[k, i]), (k, i, state - offline.estimates[k, i])
         assert np.array_equal(covariance[:2, :2], offline.covariances[k, i, :2, :2]), (k, i)
     assert "records fused" in logs["uav1"].read_text()
+
+
+def test_a_uav_killed_mid_run_leaves_the_others_tracking(ros_env, tmp_path):
+    steps, kill_after = 40, 15
+    scenario = with_formation(load_scenario(**{"team.architecture": "decentralized", "steps": steps,
+                                               "system.step_timeout": 2.0}), 3)
+    offline = simulate_team(scenario)
+    codes, estimates, logs = run_team(ros_env, tmp_path, scenario, killed={1: kill_after})
+    assert codes[0] == 0 and codes[1] == 0 and codes[3] == 0, {n: p.read_text()[-2000:] for n, p in logs.items()}
+    assert codes[2] == -9                                  # UAV 2 SIGKILLed itself before step 16
+    assert {k for k, i in estimates if i == 1} == set(range(kill_after + 1))
+    for i in (0, 2):
+        assert {k for k, j in estimates if j == i} == set(range(steps + 1))
+        for k in range(kill_after + 1):                    # the same run up to the fault
+            assert np.array_equal(estimates[(k, i)][0], offline.estimates[k, i])
+    errors = {i: np.hypot(*(offline.truth[1:, :2] - np.array([estimates[(k, i)][0][:2]
+                                                              for k in range(1, steps + 1)])).T) for i in (0, 2)}
+    worst = max(np.sqrt(np.mean(e ** 2)) for e in errors.values())
+    fault_free = np.sqrt(np.mean(offline.position_errors()[1:] ** 2, axis=0)).max()
+    assert worst < 2.0 * fault_free, (worst, fault_free)
+    assert "nothing from UAV(s) 2" in logs["uav1"].read_text()
+    assert "no estimate from UAV(s) 2" in logs["sim"].read_text()

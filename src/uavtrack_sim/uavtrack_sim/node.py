@@ -5,7 +5,8 @@ Many targets (``Scenario.multi_target``): every present target's truth (``Target
 step in place of its estimate (``topics.step_topic``).
 
 Decentralized (``team.architecture``): there is no base; step k closes when every UAV's own
-``/uavN/estimate`` of step k has arrived.
+``/uavN/estimate`` of step k has arrived, or after twice ``system.step_timeout`` wall seconds without
+the missing ones: those are silent (dead, say) and awaited again only once an estimate of theirs arrives.
 
 Lockstep: publishes step 0, then advances to step k+1 as soon as the base's
 estimate of step k arrives (the step's loop has closed). Realtime: once the base
@@ -21,6 +22,7 @@ estimate that arrives meanwhile is acted on at the next activate; realtime ticks
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 from nav_msgs.msg import Odometry
@@ -57,7 +59,10 @@ class SimNode(ManagedNode):
                                              topics.truth_topic(self.multi), qos.CONTROL)
         self.viz_pub = endpoints.publisher(self, MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
         self.team_estimates: dict[int, set] = {}   # decentralized: step -> the UAVs whose estimate is in
+        self.silent: set[int] = set()              # decentralized: UAVs no longer awaited
+        self.waiting_since = time.monotonic()
         if sc.team.decentralized:
+            self.create_timer(0.1, self.check_team, clock=Clock(clock_type=ClockType.STEADY_TIME))
             for i in range(sc.n_uavs):
                 endpoints.subscription(self, Odometry, topics.uav_topic(i, topics.UAV_ESTIMATE),
                                        lambda msg, i=i: self.on_team_estimate(i, msg), qos.CONTROL)
@@ -111,13 +116,31 @@ class SimNode(ManagedNode):
         self.on_step_closed(nanoseconds_step(stamp, self.dt))
 
     def on_team_estimate(self, index: int, msg: Odometry) -> None:
-        """Decentralized: the step closes with the last UAV's estimate of it."""
+        """Decentralized: the step closes with the last awaited UAV's estimate of it."""
         k = stamp_step(msg.header.stamp, self.dt)
-        heard = self.team_estimates.setdefault(k, set())
-        heard.add(index)
-        if len(heard) == self.scenario.n_uavs:
-            del self.team_estimates[k]
-            self.on_step_closed(k)
+        self.silent.discard(index)
+        self.team_estimates.setdefault(k, set()).add(index)
+        self.check_team()
+
+    def check_team(self) -> None:
+        """Close the current step once every UAV not silent has sent its estimate, or after the timeout."""
+        if self.done.done():
+            return
+        k = self.truth.step_index
+        heard = self.team_estimates.get(k, set())
+        missing = set(range(self.scenario.n_uavs)) - heard - self.silent
+        # step 0 waits for the whole team (start-up); a later step twice the step timeout at most: the live
+        # UAVs wait one step timeout for a dead peer before they close the step themselves
+        patience = 2.0 * self.scenario.step_timeout
+        if missing and (k == 0 or time.monotonic() - self.waiting_since < patience):
+            return
+        if missing:
+            self.silent |= missing
+            self.get_logger().warn(f"step {k}: no estimate from UAV(s) {', '.join(str(i + 1) for i in sorted(missing))} "
+                                   f"for {patience:g} s: going on without them")
+        self.team_estimates = {s: h for s, h in self.team_estimates.items() if s > k}
+        self.waiting_since = time.monotonic()
+        self.on_step_closed(k)
 
     def on_estimate(self, msg: Odometry) -> None:
         self.on_step_closed(stamp_step(msg.header.stamp, self.dt))

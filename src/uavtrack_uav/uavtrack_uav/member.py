@@ -15,18 +15,24 @@ once the truth of step k is in:
    estimate (``/uavN/estimate``, which the sim waits for) and a ``uavN: team`` status on /diagnostics
    (peers heard, records fused, late, duplicates, stale).
 
-Messages from a peer whose link is lost this step are dropped on arrival. Realtime is not supported:
+Messages from a peer whose link is lost this step are dropped on arrival. A peer that has sent nothing
+for ``system.step_timeout`` wall seconds while awaited (it died, or its process stalls) is left out of
+the step and counted silent: it is no longer awaited until a message from it arrives again (a UAV that
+hears nobody goes on with its own measurements). Without faults no timeout fires and the run equals
+the offline one. Realtime is not supported:
 configure refuses it (``system.mode``), as it refuses a centralized scenario (``team.architecture``).
 """
 
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import PointCloud2
 
 from uavtrack_core.agents import UavAgent
@@ -77,6 +83,11 @@ class MemberNode(ManagedNode):
         self.relay: list[Record] = []
         self.step: tuple | None = None      # (k, round, hears, known, prediction) of the step under way
         self.malformed = 0
+        self.last_positions: dict[int, np.ndarray] = {}
+        self.silent: set[int] = set()       # peers not awaited since they timed out (until they are heard again)
+        self.timeouts = 0
+        self.waiting_since = time.monotonic()
+        self.create_timer(0.1, self.progress, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.diag_pub = endpoints.publisher(self, DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
         self.odom_pub = endpoints.publisher(self, Odometry, topics.UAV_ODOM, qos.CONTROL)
         self.estimate_pub = endpoints.publisher(self, Odometry, topics.UAV_ESTIMATE, qos.CONTROL)
@@ -118,6 +129,7 @@ class MemberNode(ManagedNode):
             self.malformed += 1
             return
         self.odometry.setdefault(k, {})[j] = position
+        self.last_positions[j] = position
         self.progress()
 
     def on_intent(self, j: int, data: bytes) -> None:
@@ -126,6 +138,7 @@ class MemberNode(ManagedNode):
         except CdrError:
             self.malformed += 1
             return
+        self.silent.discard(j)
         if intent.sender == j and intent.step > self.fusion.step:
             self.intents.setdefault((intent.step, intent.round), {})[j] = intent
             self.progress()
@@ -136,6 +149,7 @@ class MemberNode(ManagedNode):
         except CdrError:
             self.malformed += 1
             return
+        self.silent.discard(j)
         if k > self.fusion.step:
             self.packets.setdefault(k, {})[j] = records
             self.progress()
@@ -143,7 +157,22 @@ class MemberNode(ManagedNode):
     def progress(self) -> None:
         """Take every phase of the step under way whose inputs are in."""
         while self.active and not self.done.done() and self.advance_phase():
-            pass
+            self.waiting_since = time.monotonic()
+
+    def awaited(self, hears: list, arrived: dict) -> list | None:
+        """The peers of ``hears`` to go on with: all of them once each has ``arrived``; without those that
+        have kept the step waiting ``system.step_timeout`` seconds (now silent); None to wait on."""
+        missing = [j for j in hears if j not in arrived]
+        if not missing:
+            return hears
+        if time.monotonic() - self.waiting_since < self.scenario.step_timeout:
+            return None
+        self.silent.update(missing)
+        self.timeouts += 1
+        self.get_logger().warn(f"step {self.fusion.step + 1}: nothing from UAV(s) "
+                               f"{', '.join(str(j + 1) for j in missing)} for {self.scenario.step_timeout:g} s: "
+                               f"going on without them")
+        return [j for j in hears if j not in missing]
 
     def advance_phase(self) -> bool:
         """One phase of the protocol (the module docstring); False when it waits for a message."""
@@ -154,7 +183,8 @@ class MemberNode(ManagedNode):
         if r <= self.scenario.team.best_response_rounds:
             if r > 1:
                 heard = self.intents.get((k, r - 1), {})
-                if not all(j in heard for j in hears):
+                hears = self.awaited(hears, heard)
+                if hears is None:
                     return False
                 known.update({j: heard[j] for j in hears})
             heading = respond(self.planner, *prediction, self.agent.position, self.agent.heading, known)
@@ -167,7 +197,8 @@ class MemberNode(ManagedNode):
                 self.fly_step(k, heading)
             return True
         packets = self.packets.get(k, {})
-        if not all(j in packets for j in hears):
+        hears = self.awaited(hears, packets)
+        if hears is None:
             return False
         self.close_step(k, hears, packets)
         return True
@@ -175,15 +206,18 @@ class MemberNode(ManagedNode):
     def begin_step(self, k: int) -> bool:
         """Step k's links and round-1 knowledge, once its truth (and, with range links, every peer's
         odometry of step k - 1) is in."""
-        team = self.scenario.team
+        team, n = self.scenario.team, self.scenario.n_uavs
         positions = self.odometry.get(k - 1, {})
-        if k not in self.truths or (team.links == "range" and len(positions) < self.scenario.n_uavs - 1):
+        if k not in self.truths:
+            return False
+        if team.links == "range" and self.awaited([j for j in range(n) if j != self.index and j not in self.silent],
+                                                  positions) is None:
             return False
         kill_if_past(self, k)
-        everyone = np.array([positions.get(j, self.agent.position) if j != self.index else self.agent.position
-                             for j in range(self.scenario.n_uavs)], dtype=float)
+        everyone = np.array([positions.get(j, self.last_positions.get(j, self.agent.position)) if j != self.index
+                             else self.agent.position for j in range(n)], dtype=float)
         adjacent = adjacency(team.links, everyone, team.comm_range)[self.index]
-        hears = np.flatnonzero(adjacent & ~self.loss.lost()).tolist()
+        hears = [j for j in np.flatnonzero(adjacent & ~self.loss.lost()).tolist() if j not in self.silent]
         known = known_neighbours(self.fusion, k, self.initial)
         self.step = (k, 1, hears, known, self.fusion.predicted())
         return True
@@ -211,7 +245,8 @@ class MemberNode(ManagedNode):
             f"uav{self.index + 1}: team", diagnostics.OK, "fusing", {
                 "step": k, "peers_heard": len(hears), "fused_this_step": len(new), "fused": c.fused,
                 "fused_late": c.late, "duplicates": c.duplicates, "stale": c.stale, "early": c.early,
-                "malformed": self.malformed}, hardware_id=f"uav{self.index + 1}")]))
+                "malformed": self.malformed, "silent_peers": len(self.silent), "timeouts": self.timeouts},
+            hardware_id=f"uav{self.index + 1}")]))
         if k >= self.scenario.steps:
             self.get_logger().info(f"UAV {self.index + 1} finished: {k} steps, {c.fused} records fused "
                                    f"({c.late} late), {c.duplicates} duplicates, {c.stale} stale")
