@@ -106,3 +106,23 @@ def test_a_uav_killed_mid_run_leaves_the_others_tracking(ros_env, tmp_path):
     assert worst < 2.0 * fault_free, (worst, fault_free)
     assert "nothing from UAV(s) 2" in logs["uav1"].read_text()
     assert "no estimate from UAV(s) 2" in logs["sim"].read_text()
+
+
+def test_peer_messages_cross_bit_for_bit_and_refuse_other_bytes():
+    from uavtrack_core.decentralized.fusion import Record
+    from uavtrack_core.decentralized.planning import Intent
+    from uavtrack_msgs_py import clouds, peers
+    from uavtrack_msgs_py.cdr import CdrError
+
+    records = [Record(2, 7, 1234.5678901234, -3.000000000000001, 250.1, -0.3, 2.9), Record(0, 6, 1.0, 2.0, 3.0, 4.0, -1.5)]
+    data = peers.records_cdr(2, records, 7, 1.0)
+    assert peers.records_from_cdr(data, 1.0) == (records, 7)
+    message = clouds.cloud_message(data)              # rclpy reads it as a PointCloud2
+    assert message.width == 2 and message.header.frame_id == "uav3/base_link"
+    assert peers.records_from_cdr(peers.records_cdr(0, [], 3, 1.0), 1.0) == ([], 3)
+    intent = Intent(1, 9, 2, 10.0, -20.0, 0.1234567890123)
+    assert peers.intent_from_cdr(peers.intent_cdr(intent, 1.0)) == intent
+    with pytest.raises(CdrError):
+        peers.intent_from_cdr(data)                   # a packet is not an intent
+    with pytest.raises(CdrError):
+        peers.records_from_cdr(peers.intent_cdr(intent, 1.0), 1.0)
