@@ -228,6 +228,8 @@ def test_keys_parameters_aliases_and_a_special_key_hooked_in_with_a_line(monkeyp
     assert (scenario.n_uavs, scenario.turn_limit, scenario.doppler_variance) == (4, 0.2, 3.0)
     monkeypatch.setitem(keys.SPECIAL_KEYS, "fast", lambda s, v: s.with_parameters(**{"uav.speed": 2.0 * v}))
     assert keys.apply_keys(load_scenario(), {"fast": 10.0}).uav_speed == 20.0
+    with pytest.raises(keys.StudyError, match="'team.architecture' = 'decentralized': a study flies the centralized"):
+        keys.apply_keys(load_scenario(), {"team.architecture": "decentralized"})
 
 
 def test_a_grid_of_many_targets_flies_simulate_multi(tmp_path):
