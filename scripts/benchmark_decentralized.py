@@ -7,7 +7,8 @@
 Per team size N (the paper's pair at N = 2, the default formation beyond) and seed: centralized OSA
 (``simulation.simulate``) and the decentralized team flying OSA by best response (``simulate_team``)
 with full, ring and range links, and a ring losing 10% and 30% of its links' steps
-(``faults.link_loss_probability``). Per configuration: the paired per-seed ratio of the worst UAV's
+(``faults.link_loss_probability``); on request the alternatives of the design (``ALTERNATIVES``). Per
+configuration: the paired per-seed ratio of the worst UAV's
 time-averaged position RMSE to the centralized run's (mean, median, worst), each UAV's mean NEES (the
 lowest and highest UAV's, averaged over seeds), diverged runs (any UAV's final error above
 ``metrics.divergence_threshold``), the spread between the UAVs' estimates, records fused late, and
@@ -40,6 +41,15 @@ CONFIGS = {
     "ring-loss10": {"team.links": "ring", "faults.link_loss_probability": 0.1},
     "ring-loss30": {"team.links": "ring", "faults.link_loss_probability": 0.3},
 }
+#: the design's alternatives, measured on request (--configs): late records fused only one step late (a
+#: ring then never hears beyond its second neighbours), and one or three best-response rounds
+ALTERNATIVES = {
+    "ring-history1": {"team.links": "ring", "team.history_steps": 1},
+    "full-rounds1": {"team.links": "full", "team.best_response_rounds": 1},
+    "full-rounds3": {"team.links": "full", "team.best_response_rounds": 3},
+}
+MAIN = tuple(CONFIGS)
+CONFIGS.update(ALTERNATIVES)
 
 
 def scenario_of(n: int, config: str):
@@ -96,11 +106,12 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, default=50)
     p.add_argument("--steps", type=int, default=900)
     p.add_argument("--uavs", default="2,4,8", help="comma-separated team sizes")
-    p.add_argument("--configs", default="all", help=f"comma-separated, of {', '.join(CONFIGS)} (centralized always)")
+    p.add_argument("--configs", default="all", help=f"comma-separated, of {', '.join(CONFIGS)} (centralized always; "
+                   f"all: {', '.join(MAIN)})")
     p.add_argument("--workers", type=int, default=os.cpu_count())
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)
-    configs = list(CONFIGS) if args.configs == "all" else ["centralized", *args.configs.split(",")]
+    configs = list(MAIN) if args.configs == "all" else ["centralized", *args.configs.split(",")]
     unknown = [c for c in configs if c not in CONFIGS]
     if unknown:
         p.error(f"unknown configuration {unknown[0]!r} (known: {', '.join(CONFIGS)})")

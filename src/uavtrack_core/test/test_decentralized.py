@@ -209,3 +209,20 @@ def test_centralized_runs_ignore_the_team_keys():
                                       "faults.link_loss_probability": 0.5}), "osa", steps=50)
     np.testing.assert_array_equal(plain.estimate, keyed.estimate)
     np.testing.assert_array_equal(plain.uav_headings, keyed.uav_headings)
+
+
+def test_simulate_py_runs_the_team_and_refuses_bad_values(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[3] / "scripts" / "simulate.py"
+    out = tmp_path / "figures.json"
+    ok = subprocess.run([sys.executable, str(script), "--architecture", "decentralized", "--links", "ring",
+                         "--uavs", "4", "--steps", "30", "--json", str(out)], capture_output=True, text=True, timeout=120)
+    assert ok.returncode == 0, ok.stderr
+    scenario = team(4, steps=30, **{"team.links": "ring"})
+    assert json.loads(out.read_text()) == json.loads(json.dumps(team_summary(simulate_team(scenario), scenario)))
+    bad = subprocess.run([sys.executable, str(script), "--links", "star"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "'team.links'" in bad.stderr
