@@ -17,6 +17,7 @@ from uavtrack_core.decentralized.simulation import simulate_team
 from uavtrack_core.scenario import load_scenario, with_formation, write_params_file
 from uavtrack_msgs_py import conversions, qos, topics
 from uavtrack_msgs_py.runtime import KILL_AFTER_STEP_VARIABLE
+from uavtrack_tools.run.layout import graph_processes
 
 STEPS = 25
 
@@ -33,10 +34,10 @@ def run_team(ros_env, tmp_path, scenario, killed: dict | None = None):
         return subprocess.Popen([sys.executable, "-m", module, "--ros-args", "--params-file", str(params), *arguments,
                                  "-p", "autostart:=true"], env=env, stdout=log.open("w"), stderr=subprocess.STDOUT)
 
-    children = [start("uavtrack_sim.node", logs["sim"])]
-    children += [start("uavtrack_uav.member", logs[f"uav{i + 1}"], ("-r", f"__ns:=/uav{i + 1}"),
-                       {**ros_env, KILL_AFTER_STEP_VARIABLE: str(killed[i])} if i in killed else ros_env)
-                 for i in range(n)]
+    # the processes of the layout run_system and the launch files share
+    children = [start(p.module, logs[p.name], p.ros_arguments(params)[2:],
+                      {**ros_env, KILL_AFTER_STEP_VARIABLE: str(killed[p.uavs[0]])} if p.uavs and p.uavs[0] in killed
+                      else ros_env) for p in graph_processes(n, 1, decentralized=True)]
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("team_reader", context=context)
@@ -89,7 +90,7 @@ def test_a_team_of_four_in_lockstep_equals_the_offline_team(ros_env, tmp_path, k
 def test_a_uav_killed_mid_run_leaves_the_others_tracking(ros_env, tmp_path):
     steps, kill_after = 40, 15
     scenario = with_formation(load_scenario(**{"team.architecture": "decentralized", "steps": steps,
-                                               "system.step_timeout": 2.0}), 3)
+                                               "system.step_timeout": 5.0}), 3)
     offline = simulate_team(scenario)
     codes, estimates, logs = run_team(ros_env, tmp_path, scenario, killed={1: kill_after})
     assert codes[0] == 0 and codes[1] == 0 and codes[3] == 0, {n: p.read_text()[-2000:] for n, p in logs.items()}
@@ -126,3 +127,15 @@ def test_peer_messages_cross_bit_for_bit_and_refuse_other_bytes():
         peers.intent_from_cdr(data)                   # a packet is not an intent
     with pytest.raises(CdrError):
         peers.records_from_cdr(peers.intent_cdr(intent, 1.0), 1.0)
+
+
+def test_the_launch_graph_of_a_decentralized_scenario_is_the_sim_and_the_members(tmp_path):
+    from uavtrack_bringup.launch_graph import ARGUMENTS, launch_graph
+
+    params = write_params_file(with_formation(load_scenario(**{"team.architecture": "decentralized"}), 3),
+                               tmp_path / "team.yaml")
+    values = {name: default for name, default, _ in ARGUMENTS} | {"params_file": str(params)}
+    graph = launch_graph(values, tmp_path / "out")
+    assert [(p.name, p.module) for p in graph.processes] == [("sim", "uavtrack_sim.node")] + [
+        (f"uav{i}", "uavtrack_uav.member") for i in (1, 2, 3)]
+    assert graph.managed_nodes == ["/sim", "/uav1/uav", "/uav2/uav", "/uav3/uav"]

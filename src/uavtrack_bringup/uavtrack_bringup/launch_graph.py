@@ -79,7 +79,8 @@ def launch_graph(values: dict[str, str], out_dir: Path) -> LaunchGraph:
         raise ScenarioError(f"launch argument 'startup_timeout' must be positive, got '{values.get('startup_timeout')}'",
                             "startup_timeout")
     # the base's estimate waits for its one subscriber here, the sim (no recorder or monitor in a launch)
-    processes = graph_processes(scenario.n_uavs, 1, uav_processes, use_sim_time=_flag(values, "use_sim_time"))
+    processes = graph_processes(scenario.n_uavs, 1, uav_processes, use_sim_time=_flag(values, "use_sim_time"),
+                                decentralized=scenario.team.decentralized)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = write_params_file(scenario, out_dir / "params.yaml")
     nodes = [node for process in processes for node in process.nodes]

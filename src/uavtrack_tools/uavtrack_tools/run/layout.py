@@ -49,11 +49,23 @@ def managed_node_names(process_name: str, uavs) -> list[str]:
     return [f"/{process_name}"] if process_name in ("sim", "base_station") else []
 
 
+def team_processes(n_uavs: int, use_sim_time: bool = True) -> list[GraphProcess]:
+    """A decentralized team's graph: the sim and a member process per UAV (``uavtrack_uav.member``), no base."""
+    sim_time = ("use_sim_time", "true" if use_sim_time else "false")
+    return [GraphProcess("sim", "uavtrack_sim", "sim", "uavtrack_sim.node", ("/sim",), "sim")] + [
+        GraphProcess(f"uav{i + 1}", "uavtrack_uav", "member", "uavtrack_uav.member", (f"/uav{i + 1}/uav",), "uav",
+                     f"/uav{i + 1}", (f"__ns:=/uav{i + 1}",), (sim_time,), (i,)) for i in range(n_uavs)]
+
+
 def graph_processes(n_uavs: int, expected_estimate_subscribers: int, uav_processes: int | None = None,
-                    checkpoint: Path | None = None, use_sim_time: bool = True) -> list[GraphProcess]:
+                    checkpoint: Path | None = None, use_sim_time: bool = True,
+                    decentralized: bool = False) -> list[GraphProcess]:
     """The sim, ``uav_processes`` UAV processes (default: ``default_uav_processes``; N means one per UAV),
     the base station (waiting for ``expected_estimate_subscribers`` on its estimate before step 0, writing
-    its checkpoint to ``checkpoint`` if given: a respawned base resumes from it)."""
+    its checkpoint to ``checkpoint`` if given: a respawned base resumes from it). ``decentralized``: the
+    team's graph instead (``team_processes``)."""
+    if decentralized:
+        return team_processes(n_uavs, use_sim_time)
     sim_time = ("use_sim_time", "true" if use_sim_time else "false")
     k = default_uav_processes(n_uavs) if uav_processes is None else uav_processes
     processes = [GraphProcess("sim", "uavtrack_sim", "sim", "uavtrack_sim.node", ("/sim",), "sim")]
