@@ -6,8 +6,9 @@
 
 Per team size N (the paper's pair at N = 2, the default formation beyond) and seed: centralized OSA
 (``simulation.simulate``) and the decentralized team flying OSA by best response (``simulate_team``)
-with full, ring and range links, and a ring losing 10% and 30% of its links' steps
-(``faults.link_loss_probability``); on request the alternatives of the design (``ALTERNATIVES``). Per
+with full, ring and range links, a ring losing 10% and 30% of its links' steps
+(``faults.link_loss_probability``), and a ring relaying 4 hops per step (``team.relay_rounds``), without
+and with 30% loss; on request the alternatives of the design (``ALTERNATIVES``). Per
 configuration: the paired per-seed ratio of the worst UAV's
 time-averaged position RMSE to the centralized run's (mean, median, worst), each UAV's mean NEES (the
 lowest and highest UAV's, averaged over seeds), diverged runs (any UAV's final error above
@@ -40,6 +41,8 @@ CONFIGS = {
     "range": {"team.links": "range"},
     "ring-loss10": {"team.links": "ring", "faults.link_loss_probability": 0.1},
     "ring-loss30": {"team.links": "ring", "faults.link_loss_probability": 0.3},
+    "ring-relay4": {"team.links": "ring", "team.relay_rounds": 4},
+    "ring-relay4-loss30": {"team.links": "ring", "team.relay_rounds": 4, "faults.link_loss_probability": 0.3},
 }
 #: the design's alternatives, measured on request (--configs): late records fused only one step late (a
 #: ring then never hears beyond its second neighbours), and one or three best-response rounds

@@ -71,8 +71,9 @@ def run_team(ros_env, tmp_path, scenario, killed: dict | None = None):
 
 
 @pytest.mark.parametrize("keys", [{"team.links": "ring", "faults.link_loss_probability": 0.2},
-                                  {"team.links": "range", "team.comm_range": 500.0, "controller": "mem"}],
-                         ids=["lossy-ring-osa", "range-mem"])
+                                  {"team.links": "range", "team.comm_range": 500.0, "controller": "mem"},
+                                  {"team.links": "ring", "faults.link_loss_probability": 0.3, "team.relay_rounds": 2}],
+                         ids=["lossy-ring-osa", "range-mem", "lossy-ring-two-relay-rounds"])
 def test_a_team_of_four_in_lockstep_equals_the_offline_team(ros_env, tmp_path, keys):
     scenario = with_formation(load_scenario(**{"team.architecture": "decentralized", "steps": STEPS, **keys}), 4)
     offline = simulate_team(scenario)

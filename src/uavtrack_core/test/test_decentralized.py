@@ -115,6 +115,18 @@ def test_a_ring_relays_every_record_and_its_settled_estimates_equal_the_centrali
     assert np.all(run.heard[1:, 0] == [False, True, False, True])
 
 
+def test_relay_rounds_bring_a_rings_step_to_everyone_within_the_step():
+    scenario = team(8, controller="none", **{"team.links": "ring", "team.relay_rounds": 4})
+    central = simulate(scenario, steps=40)
+    run = simulate_team(scenario, steps=40)
+    for i in range(8):
+        np.testing.assert_allclose(run.estimates[:, i], central.estimate, rtol=0, atol=1e-9)
+    assert all(c.late == 0 and c.fused == 8 * 40 for c in run.counts)
+    assert np.all(run.messages[1:] == 8 * 4 + 8 * 2)
+    one_hop = simulate_team(scenario.with_parameters(**{"team.relay_rounds": 1}), steps=40)
+    assert all(c.late > 0 for c in one_hop.counts)       # the same records, a step per hop
+
+
 def test_links_full_ring_and_range():
     positions = np.array([[0.0, 0.0], [500.0, 0.0], [1400.0, 0.0], [0.0, 1000.0], [0.0, 1000.5]])
     np.testing.assert_array_equal(adjacency("full", positions, 1.0), ~np.eye(5, dtype=bool))
@@ -187,7 +199,8 @@ def test_the_best_response_at_the_folded_covariance_is_the_team_objective(object
 
 @pytest.mark.parametrize("key, value", [("team.architecture", "star"), ("team.links", "mesh"),
                                         ("team.comm_range", 0.0), ("team.best_response_rounds", 0),
-                                        ("team.history_steps", 0), ("faults.link_loss_probability", 1.5)])
+                                        ("team.history_steps", 0), ("team.relay_rounds", 0),
+                                        ("faults.link_loss_probability", 1.5)])
 def test_bad_team_values_name_the_key(key, value):
     with pytest.raises(ScenarioError) as caught:
         load_scenario(**{key: value})

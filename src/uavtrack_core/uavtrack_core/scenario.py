@@ -167,6 +167,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               0.0, None, low_open=True),
     ParamSpec("team.best_response_rounds", "integer", "decentralized: best-response rounds per step on the "
               "neighbours' announced intents", 1, 100),
+    ParamSpec("team.relay_rounds", "integer", "decentralized: packet rounds per step; each relays one hop "
+              "further within the step (a ring of N hears everyone's step in N // 2)", 1, 100),
     ParamSpec("team.history_steps", "integer", "decentralized: steps a UAV keeps to fuse a late measurement "
               "by re-filtering (older ones are dropped and counted)", 1, 10000),
     ParamSpec("faults.link_loss_probability", "double", "injected, decentralized: probability per step that a "
@@ -231,6 +233,7 @@ class Team:
     comm_range: float = 1000.0
     best_response_rounds: int = 2
     history_steps: int = 10
+    relay_rounds: int = 1
     link_loss_probability: float = 0.0
 
     @property
@@ -521,8 +524,9 @@ def scenario_from_parameters(params: Mapping[str, Any]) -> Scenario:
         receding_rates=v["receding.rates"],
         faults={k[len("faults."):]: val for k, val in v.items() if k.startswith("faults.")},
         targets=_targets_of(v),
-        team=Team(v["team.architecture"], v["team.links"], v["team.comm_range"], v["team.best_response_rounds"],
-                  v["team.history_steps"], v["faults.link_loss_probability"]),
+        team=Team(architecture=v["team.architecture"], links=v["team.links"], comm_range=v["team.comm_range"],
+                  best_response_rounds=v["team.best_response_rounds"], history_steps=v["team.history_steps"],
+                  relay_rounds=v["team.relay_rounds"], link_loss_probability=v["faults.link_loss_probability"]),
         parameters=canonical,
     )
 

@@ -9,9 +9,11 @@ once the truth of step k is in:
 2. ``team.best_response_rounds`` rounds: round 1 on the peers' records of step k - 1, round r > 1 once
    the intents of round r - 1 of every peer it hears are in; each round's intent goes out on
    ``/uavN/intent``;
-3. it flies the last round's heading, measures, publishes its odometry and its packet on
-   ``/uavN/peer`` (its own record of step k and its relays);
-4. once the packets of step k of every peer it hears are in, it closes the step and publishes its
+3. it flies the last round's heading, measures, publishes its odometry and its first packet on
+   ``/uavN/peer`` (its own record of step k and its relays); ``team.relay_rounds`` - 1 more packets
+   follow, each once the peers' packets of the round before are in, with the records first seen there
+   (a peer's packets arrive in the order it sent them: the n-th of a step is round n);
+4. once the last round's packets of every peer it hears are in, it closes the step and publishes its
    estimate (``/uavN/estimate``, which the sim waits for) and a ``uavN: team`` status on /diagnostics
    (peers heard, records fused, late, duplicates, stale).
 
@@ -40,7 +42,7 @@ from uavtrack_core.angles import yaw_through_quaternion
 from uavtrack_core.decentralized.fusion import Fusion, Record
 from uavtrack_core.decentralized.links import LinkLoss, adjacency
 from uavtrack_core.decentralized.planning import Intent, Planner, respond
-from uavtrack_core.decentralized.simulation import initial_knowledge, known_neighbours
+from uavtrack_core.decentralized.simulation import fresh_records, initial_knowledge, known_neighbours
 from uavtrack_core.scenario import ScenarioError
 from uavtrack_msgs_py import conversions, diagnostics, endpoints, peers, qos, topics
 from uavtrack_msgs_py.cdr import CdrError
@@ -150,8 +152,8 @@ class MemberNode(ManagedNode):
             self.malformed += 1
             return
         self.silent.discard(j)
-        if k > self.fusion.step:
-            self.packets.setdefault(k, {})[j] = records
+        if k > self.fusion.step:     # one writer's packets arrive in order: the n-th of a step is round n
+            self.packets.setdefault(k, {}).setdefault(j, []).append(records)
             self.progress()
 
     def progress(self) -> None:
@@ -196,11 +198,20 @@ class MemberNode(ManagedNode):
             if r == self.scenario.team.best_response_rounds:
                 self.fly_step(k, heading)
             return True
+        h = self.relay_round
         packets = self.packets.get(k, {})
-        hears = self.awaited(hears, packets)
+        hears = self.awaited(hears, {j: p for j, p in packets.items() if len(p) >= h})
         if hears is None:
             return False
-        self.close_step(k, hears, packets)
+        self.step = (k, r, hears, known, prediction)
+        received = [record for j in hears for record in packets[j][h - 1]]
+        self.got += received
+        fresh = fresh_records(self.fusion, k, received, self.seen) if self.relaying else []
+        if h < self.scenario.team.relay_rounds:
+            self.relay_round = h + 1
+            self.peer_pub.publish(peers.records_cdr(self.index, fresh, k, self.dt))
+        else:
+            self.close_step(k, hears, fresh)
         return True
 
     def begin_step(self, k: int) -> bool:
@@ -230,11 +241,11 @@ class MemberNode(ManagedNode):
                           yaw_through_quaternion(a.heading))
         self.odom_pub.publish(conversions.uav_odometry_cdr(self.index, a.position, a.heading, a.speed, k, self.dt))
         self.peer_pub.publish(peers.records_cdr(self.index, [self.own] + self.relay, k, self.dt))
+        self.relay_round, self.got, self.seen = 1, [self.own], {self.own.key}
 
-    def close_step(self, k: int, hears: list, packets: dict) -> None:
-        received = [self.own] + [r for j in hears for r in packets[j]]
-        new = self.fusion.advance(k, received)
-        self.relay = [r for r in new if r.sender != self.index] if self.relaying else []
+    def close_step(self, k: int, hears: list, fresh: list) -> None:
+        new = self.fusion.advance(k, self.got)
+        self.relay = fresh
         self.step = None
         self.packets = {s: p for s, p in self.packets.items() if s > k}
         self.intents = {key: v for key, v in self.intents.items() if key[0] > k}

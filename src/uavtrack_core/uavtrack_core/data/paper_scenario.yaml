@@ -75,6 +75,7 @@
       comm_range: 1000.0         # range links: largest peer distance [m] (choice)
       best_response_rounds: 2    # headings: rounds per step, each UAV's best response to its neighbours' intents (choice)
       history_steps: 10          # a measurement later than this many steps is dropped, counted (choice)
+      relay_rounds: 1            # packet rounds per step, each relaying one hop further (choice)
     faults:                      # fault injection by every UAV node (stream FAULTS, index i); all off by default
       outlier_probability: 0.0
       outlier_sigmas: 50.0

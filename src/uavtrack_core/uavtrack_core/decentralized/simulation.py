@@ -3,10 +3,11 @@
 Step k = 1..T: the truth moves; the step's links are drawn (``links``: topology at the positions the
 step starts from, each receiver's losses); every UAV predicts its own filter and the team runs
 ``team.best_response_rounds`` rounds of best responses (``planning``) on what each has heard; each
-flies its heading (the UAV's own turn limit), measures, and broadcasts one packet: its own record of
-step k and the records it first fused in step k - 1 (relayed: one hop per step; with full links and
-no loss nothing needs relaying and nothing is). Each UAV closes step k with its own record and the
-packets it heard (``fusion.Fusion.advance``). The UAV nodes call the same objects.
+flies its heading (the UAV's own turn limit), measures, and broadcasts ``team.relay_rounds`` packets:
+the first with its own record of step k and the records it first saw in the last round of step k - 1,
+each later one with the records it first saw in the round before (relays: one hop per round; with
+full links and no loss nothing needs relaying and nothing is). Each UAV closes step k with its own
+record and the packets it heard (``fusion.Fusion.advance``). The UAV nodes call the same objects.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ class TeamRun:
     heard: np.ndarray         # (T+1, N, N) bool, [k, i, j]: i heard j in step k
     fused: np.ndarray         # (T+1, N) records each UAV fused for the first time in the step
     records_sent: np.ndarray  # (T+1,) records broadcast (own and relayed)
-    messages: np.ndarray      # (T+1,) messages broadcast (one packet per UAV, one intent per UAV and round)
+    messages: np.ndarray      # (T+1,) messages broadcast (a packet per UAV and relay round, an intent per UAV and round)
     bytes: np.ndarray         # (T+1,) payload bytes broadcast (float64 fields; one copy per broadcast)
     settled: np.ndarray       # (T+1, N, 4) each UAV's estimate of step k after the W steps that may still
                               # bring its late records (NaN for the last W steps)
@@ -106,17 +107,37 @@ def _empty_run(scenario, seed: int, steps: int) -> TeamRun:
         settled=np.full((steps + 1, n, 4), np.nan))
 
 
-def exchange(fusions, own: list, relay: list, hear: np.ndarray, k: int, relaying: bool):
-    """Step k's packets: each UAV's own record and its relays to whoever heard it; every UAV closes the
-    step. Returns the next step's relays, the records fused per UAV and the records broadcast."""
-    outbox = [[own[i]] + relay[i] for i in range(len(fusions))]
-    next_relay, fused = [], []
-    for i, fusion in enumerate(fusions):
-        received = [own[i]] + [r for j in np.flatnonzero(hear[i]).tolist() for r in outbox[j]]
-        new = fusion.advance(k, received)
-        fused.append(len(new))
-        next_relay.append([r for r in new if r.sender != i] if relaying else [])
-    return next_relay, fused, sum(len(box) for box in outbox)
+def fresh_records(fusion: Fusion, k: int, received, seen: set) -> list[Record]:
+    """The records of ``received`` that UAV ``fusion`` sees for the first time in step k and will fuse
+    (not held, not seen earlier in the step, not stale, not early): what it forwards next; ``seen`` grows."""
+    out = []
+    for r in received:
+        if r.key not in seen and not fusion.holds(r.key) and k - fusion.window <= r.step <= k:
+            seen.add(r.key)
+            out.append(r)
+    return out
+
+
+def exchange(fusions, own: list, relay: list, hear: np.ndarray, k: int, relaying: bool, rounds: int = 1):
+    """Step k's ``team.relay_rounds`` packet rounds: round 1 carries each UAV's own record and its relays,
+    round h > 1 the records it first saw in round h - 1; every UAV then closes the step with all it received.
+    Returns the next step's relays (first seen in the last round), the records fused per UAV and the
+    records broadcast."""
+    n = len(fusions)
+    got = [[own[i]] for i in range(n)]
+    seen = [{own[i].key} for i in range(n)]
+    outbox = [[own[i]] + relay[i] for i in range(n)]
+    sent = 0
+    for _ in range(rounds):
+        sent += sum(len(box) for box in outbox)
+        fresh = []
+        for i in range(n):
+            received = [r for j in np.flatnonzero(hear[i]).tolist() for r in outbox[j]]
+            got[i] += received
+            fresh.append(fresh_records(fusions[i], k, received, seen[i]) if relaying else [])
+        outbox = fresh
+    fused = [len(fusion.advance(k, got[i])) for i, fusion in enumerate(fusions)]
+    return outbox, fused, sent
 
 
 def simulate_team(scenario, seed: int | None = None, steps: int | None = None) -> TeamRun:
@@ -148,7 +169,7 @@ def simulate_team(scenario, seed: int | None = None, steps: int | None = None) -
             tau, doppler = uav.measure(target)
             own.append(Record(i, k, float(tau), float(doppler), float(uav.position[0]), float(uav.position[1]),
                               yaw_through_quaternion(uav.heading)))
-        relay, fused, sent = exchange(fusions, own, relay, hear, k, relaying)
+        relay, fused, sent = exchange(fusions, own, relay, hear, k, relaying, team.relay_rounds)
         run.truth[k] = target
         run.estimates[k] = [f.state for f in fusions]
         run.covariances[k] = [f.covariance for f in fusions]
@@ -157,7 +178,7 @@ def simulate_team(scenario, seed: int | None = None, steps: int | None = None) -
         run.heard[k], run.fused[k], run.records_sent[k] = hear, fused, sent
         if k >= team.history_steps:
             run.settled[k - team.history_steps] = [f.posteriors[k - team.history_steps][0] for f in fusions]
-        run.messages[k] = n + n * team.best_response_rounds
+        run.messages[k] = n * team.relay_rounds + n * team.best_response_rounds
         run.bytes[k] = sent * RECORD_BYTES + n * team.best_response_rounds * INTENT_BYTES
     run.counts = [Counts(**vars(f.counts)) for f in fusions]
     return run
