@@ -23,8 +23,10 @@ from uavtrack_tools.run.layout import graph_processes
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = sorted(manifest.parent.name for manifest in (ROOT / "src").glob("*/package.xml"))
 COLCON = Path(sys.executable).with_name("colcon")
+#: every process kind of a graph: one per UAV, fleets, a decentralized team
+GRAPH_PROCESSES = graph_processes(2, 1, 2) + graph_processes(3, 1, 1) + graph_processes(2, 1, decentralized=True)
 #: every executable of the install space, as ``ros2 run PACKAGE EXECUTABLE`` names it
-EXECUTABLES = sorted({(p.package, p.executable) for p in graph_processes(3, 1, 1) + graph_processes(2, 1, 2)}
+EXECUTABLES = sorted({(p.package, p.executable) for p in GRAPH_PROCESSES}
                      | {("uavtrack_bringup", "run_system"), ("uavtrack_tools", "uavtrack"),
                         ("uavtrack_tools", "lifecycle_manager")})
 
@@ -96,7 +98,7 @@ def test_the_install_space_has_what_ros2_run_and_ros2_launch_look_for(built):
 
 def test_each_executable_runs_the_module_the_graph_description_names(built):
     """The console scripts (``PACKAGE/lib/PACKAGE/EXECUTABLE``) are the modules run_system starts."""
-    modules = {(p.package, p.executable): p.module for p in graph_processes(3, 1, 1) + graph_processes(2, 1, 2)}
+    modules = {(p.package, p.executable): p.module for p in GRAPH_PROCESSES}
     for (package, executable), module in modules.items():
         entry_points = next((built / "install" / package / "lib").glob("python3*/site-packages/*/entry_points.txt"))
         assert f"{executable} = {module}:main" in entry_points.read_text(), (package, executable)
