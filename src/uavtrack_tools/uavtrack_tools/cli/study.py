@@ -41,9 +41,10 @@ def register(group, common) -> None:
 
 
 def _run(args, parser) -> int:
+    from uavtrack_tools.study import store
     from uavtrack_tools.study.engine import run_study
     from uavtrack_tools.study.errors import StudyError
-    from uavtrack_tools.study.runner import StudyFailed
+    from uavtrack_tools.study.runner import SchedulerLost, StudyFailed
     from uavtrack_tools.study.spec import load_spec
 
     if args.workers is not None and args.workers < 1:
@@ -57,6 +58,11 @@ def _run(args, parser) -> int:
     except StudyError as exc:
         print(f"uavtrack study run: {exc}", file=sys.stderr)
         return 2
+    except SchedulerLost as exc:
+        print(f"uavtrack study run: {exc}; {exc.tasks_done} of {exc.tasks_total} tasks done and written to "
+              f"{args.out / store.RESULTS}; finish with: uavtrack study run {args.spec} --out {args.out} --resume "
+              f"(with --scheduler ADDRESS of a running one, or none for a local cluster)", file=sys.stderr)
+        return 1
     except StudyFailed as exc:
         print(f"uavtrack study run: {exc}; the finished tasks are in {args.out} (--resume)", file=sys.stderr)
         return 1

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from . import store
 from .progress import StudyProgress
-from .runner import Cluster, run_tasks, wait_for_workers
+from .runner import Cluster, SchedulerLost, run_tasks, wait_for_workers
 from .summary import summarize
 from .tasks import auto_chunk, plan_tasks, task_groups
 
@@ -46,6 +46,9 @@ def run_study(spec, out, scheduler: str | None = None, workers: int | None = Non
         done = store.done_tasks(out) & {t.key for t in tasks}
         todo = [t for t in tasks if t.key not in done]
         store.write_study(out, spec, chunk, sessions)
+        if resume:
+            print(f"resuming {out}: {len(done)} of {len(tasks)} tasks done already, skipped; {len(todo)} to fly",
+                  file=stream)
         rows = {t.key: len(t.seeds) * len(t.controllers) for t in tasks}
         count = {"tasks": len(done), "runs": sum(rows[k] for k in done)}
         bar = StudyProgress(sum(rows.values()), len(tasks), count["runs"], count["tasks"], progress, stream)
@@ -68,6 +71,9 @@ def run_study(spec, out, scheduler: str | None = None, workers: int | None = Non
         try:
             run_tasks(cluster, todo, on_result, tick)
             finished = True
+        except SchedulerLost as exc:
+            exc.tasks_done, exc.tasks_total = count["tasks"], len(tasks)     # each written as it finished
+            raise
         finally:
             bar.close()
             sessions.append({"wall_s": round(time.perf_counter() - started, 3), "tasks": count["tasks"] - len(done),

@@ -5,7 +5,10 @@ thread each (a task is numpy-bound; Dask's workers start with one BLAS thread), 
 profiler; ``Cluster(ADDRESS)``
 connects to a running scheduler (``dask scheduler`` and ``dask worker ADDRESS`` on the hosts), refused
 within ``connect_timeout`` seconds if it does not answer. A worker that dies loses its tasks to the others
-(the scheduler runs them again: Dask's ``allowed-failures``); a task's own error stops the study.
+(the scheduler runs them again: Dask's ``allowed-failures``); a task's own error stops the study. A scheduler
+that dies takes every task it held with it (Dask keeps no state outside the scheduler): ``SchedulerLost``,
+which the study turns into one line naming the scheduler, the tasks done and the ``--resume`` command
+(Dask's own connection errors are not logged: the client's logger is quiet below CRITICAL).
 """
 
 from __future__ import annotations
@@ -20,6 +23,14 @@ from .fly import fly_task
 
 class StudyFailed(RuntimeError):
     """A task failed (its own error, or its workers died too often): the study stops, exit status 1."""
+
+
+class SchedulerLost(StudyFailed):
+    """The client lost the connection to its scheduler: the tasks not yet finished are gone with it."""
+
+    def __init__(self, scheduler: str):
+        super().__init__(f"lost the Dask scheduler {scheduler}")
+        self.scheduler = scheduler
 
 
 class Cluster:
@@ -40,6 +51,7 @@ class Cluster:
                                                        silence_logs=logging.ERROR)
             self.client = distributed.Client(self._local)
             return
+        logging.getLogger("distributed.client").setLevel(logging.CRITICAL)   # a lost scheduler: SchedulerLost
         try:
             self.client = distributed.Client(scheduler, timeout=f"{connect_timeout}s")
         except (OSError, TimeoutError, ValueError, TypeError) as exc:
@@ -53,10 +65,17 @@ class Cluster:
         except (OSError, TimeoutError):
             return 0
 
+    def lost(self, error: BaseException | None = None) -> bool:
+        """Whether the client has lost its scheduler (its status, or ``error`` says so)."""
+        return self.client.status != "running" or "scheduler-connection-lost" in str(error or "")
+
     def close(self) -> None:
         """Close the client (and the embedded cluster, whose worker processes end with it)."""
         try:
-            self.client.close(timeout=10)
+            self.client.close(timeout=2 if self.lost() else 10)
+        except (OSError, TimeoutError):
+            if not self.lost():
+                raise
         finally:
             if self._local is not None:
                 self._local.close(timeout=10)
@@ -84,11 +103,19 @@ def run_tasks(cluster: Cluster, tasks: list, on_result, on_tick=None, poll: floa
                 done, pending = wait(pending, timeout=poll, return_when="FIRST_COMPLETED")
             except TimeoutError:
                 done = ()
+            except Exception as exc:
+                if cluster.lost(exc):
+                    pending = set()
+                    raise SchedulerLost(cluster.scheduler or "of the local cluster") from exc
+                raise
             for future in done:
                 task = futures[future]
                 try:
                     result = future.result()
                 except Exception as exc:
+                    if cluster.lost(exc):
+                        pending = set()
+                        raise SchedulerLost(cluster.scheduler or "of the local cluster") from exc
                     raise StudyFailed(f"task {task.key} ({'+'.join(task.controllers)}, seeds {task.seeds[0]}.."
                                       f"{task.seeds[-1]}) failed: {type(exc).__name__}: {exc}") from exc
                 on_result(task, result)
