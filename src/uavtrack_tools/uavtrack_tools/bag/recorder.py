@@ -136,6 +136,13 @@ class BagRecorder:
         return not (self.exclude and self.exclude.search(topic))
 
     def _tick(self) -> None:
+        if self.writer.stopped is not None:       # once: the writer stopped itself (a full file system)
+            if self._timer is not None:
+                self.node.destroy_timer(self._timer)
+                self._timer = None
+            self.node.get_logger().error(f"recording stopped: {self.writer.stopped}; the bag keeps what was "
+                                         f"written (uavtrack bag reindex {self.output_dir})")
+            return
         self.discover()
         now = time.monotonic()
         if now - self._last_flush >= self.flush_period:

@@ -12,6 +12,11 @@ their counts, and at ``close()``, describing every file; always atomically. So n
 file still being written, and a bag whose writer was killed is one with an unfinished file on disk
 (``bag info`` says so; ``reindex`` rebuilds the metadata from the files).
 
+A full file system stops the writer (``stopped``: ``"no space left on device"``): what is on disk stays as
+a killed writer leaves it (its complete chunks recoverable with ``reindex``), nothing more is written, and
+``close()`` writes neither footer nor metadata (there is no room for them, and a bag that looks closed
+must be one).
+
 ``custom_data`` (string keys and values, e.g. the scenario a run was recorded with) goes into
 metadata.yaml's rosbag2 ``custom_data`` field and into an MCAP Metadata record named
 ``CUSTOM_DATA_RECORD``, written right after the header of every file so that even a cut file keeps it.
@@ -19,6 +24,8 @@ metadata.yaml's rosbag2 ``custom_data`` field and into an MCAP Metadata record n
 
 from __future__ import annotations
 
+import errno
+import os
 import threading
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -97,6 +104,8 @@ class BagWriter:
         self._files: list[FileRecord] = []
         self._file_last_ns = 0
         self.closed = False
+        #: why the writer stopped before it was closed (None: it did not)
+        self.stopped: str | None = None
         self._open_file()
 
     @property
@@ -155,29 +164,42 @@ class BagWriter:
                                              serialization_format=serialization_format)
             self._sequence[name] = 0
 
+    def _stop_if_full(self, error: OSError) -> None:
+        """Stop writing for good on a full file system (or quota); any other error is raised."""
+        if error.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise error
+        self.stopped, self.closed = os.strerror(errno.ENOSPC).lower(), True
+        try:
+            self._stream.close()
+        except OSError:
+            pass
+
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Append one serialized message of a registered topic (to a new file if the current one is full)."""
         with self._lock:
             if self.closed:
                 return
-            current = self._files[-1]
-            if current.message_count and self._full(current, log_time_ns):
-                self._split()
+            try:
                 current = self._files[-1]
-            sequence = self._sequence[topic]
-            self._mcap.add_message(self._channels[topic].id, log_time_ns, bytes(data),
-                                   log_time_ns if publish_time_ns is None else publish_time_ns,
-                                   sequence & 0xFFFFFFFF)
-            self._sequence[topic] = sequence + 1
-            self._topics[topic].message_count += 1
-            if current.message_count == 0:
-                current.starting_time_ns = self._file_last_ns = log_time_ns
-            elif log_time_ns < current.starting_time_ns:
-                current.starting_time_ns = log_time_ns
-            elif log_time_ns > self._file_last_ns:
-                self._file_last_ns = log_time_ns
-            current.message_count += 1
-            current.duration_ns = self._file_last_ns - current.starting_time_ns
+                if current.message_count and self._full(current, log_time_ns):
+                    self._split()
+                    current = self._files[-1]
+                sequence = self._sequence[topic]
+                self._mcap.add_message(self._channels[topic].id, log_time_ns, bytes(data),
+                                       log_time_ns if publish_time_ns is None else publish_time_ns,
+                                       sequence & 0xFFFFFFFF)
+                self._sequence[topic] = sequence + 1
+                self._topics[topic].message_count += 1
+                if current.message_count == 0:
+                    current.starting_time_ns = self._file_last_ns = log_time_ns
+                elif log_time_ns < current.starting_time_ns:
+                    current.starting_time_ns = log_time_ns
+                elif log_time_ns > self._file_last_ns:
+                    self._file_last_ns = log_time_ns
+                current.message_count += 1
+                current.duration_ns = self._file_last_ns - current.starting_time_ns
+            except OSError as error:        # a full file system stops the recording; what is written stays
+                self._stop_if_full(error)
 
     def _full(self, current: FileRecord, log_time_ns: int) -> bool:
         limit_size, limit_ns = self.storage.max_bagfile_size, self.storage.max_bagfile_duration_ns
@@ -203,7 +225,10 @@ class BagWriter:
         """Close the chunk in progress and push it to the OS (survives a kill of this process)."""
         with self._lock:
             if not self.closed:
-                self._mcap.flush()
+                try:
+                    self._mcap.flush()
+                except OSError as error:
+                    self._stop_if_full(error)
 
     def _summary_locked(self) -> BagSummary:
         """The bag's summary: every topic and file with its counts so far."""
@@ -222,7 +247,11 @@ class BagWriter:
             summary = self._summary_locked()
             if self.closed:
                 return summary
-            self._finish_file()
+            try:
+                self._finish_file()
+            except OSError as error:
+                self._stop_if_full(error)
+                return summary
             self.closed = True
         write_metadata(self.bag_dir, summary)
         return summary

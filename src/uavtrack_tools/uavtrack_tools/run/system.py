@@ -13,6 +13,7 @@ up; ``report`` rebuilds the run from its messages for summary.json and the plots
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sys
@@ -397,10 +398,22 @@ class SystemRun:
             summary["live"] = live_summary(self.live, self.args.live)
         summary["timings"] = self.timings
         summary["transport"] = plan.secure.summary() if plan.secure is not None else {"transport": "default"}
-        write_json_atomic(plan.run_dir / "summary.json", summary)
+        if (stopped := self.recording_stopped()) is not None:
+            summary["recording_stopped"] = stopped
+        try:
+            write_json_atomic(plan.run_dir / "summary.json", summary)
+        except OSError as exc:          # a full disk: the summary goes to stdout instead
+            print(f"run_system: error: cannot write {plan.run_dir / 'summary.json'} ({exc.strerror}); "
+                  f"the summary:\n{json.dumps(summary, indent=1, default=str)}", file=sys.stderr)
         print_summary(summary, plan.run_dir)
         if code == EXIT_FAILED:
             print(f"run_system: error: {self.outcome.reason}", file=sys.stderr)
+
+    def recording_stopped(self) -> str | None:
+        """Why the recorder stopped before the run's end (``no space left on device``), or None."""
+        recorder = self.watch.recorder if self.watch is not None else None
+        writer = getattr(recorder, "writer", None)
+        return None if writer is None or writer.stopped is None else writer.stopped
 
     # ---------------------------------------------------------------- all of it
     def execute(self) -> int:
@@ -428,6 +441,8 @@ class SystemRun:
             finally:
                 for sig, handler in old_handlers.items():
                     signal.signal(sig, handler)
+        if code == EXIT_OK and (stopped := self.recording_stopped()) is not None:
+            code, self.outcome.reason = EXIT_FAILED, f"recording stopped: {stopped}"   # tracking went on to the end
         self.report(code)
         return code
 

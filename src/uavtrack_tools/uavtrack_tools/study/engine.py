@@ -8,13 +8,14 @@ the end ``summary.json``. ``--resume`` flies only the tasks without a part (cut 
 
 from __future__ import annotations
 
+import errno
 import sys
 import time
 from pathlib import Path
 
 from . import store
 from .progress import StudyProgress
-from .runner import Cluster, SchedulerLost, run_tasks, wait_for_workers
+from .runner import Cluster, SchedulerLost, StudyFailed, run_tasks, wait_for_workers
 from .summary import summarize
 from .tasks import auto_chunk, plan_tasks, task_groups
 
@@ -55,7 +56,13 @@ def run_study(spec, out, scheduler: str | None = None, workers: int | None = Non
         last = [0.0]
 
         def on_result(task, result) -> None:
-            store.write_part(out, store.task_table(spec, task, result))
+            try:
+                store.write_part(out, store.task_table(spec, task, result))     # whole or not at all
+            except OSError as exc:
+                if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+                    raise
+                raise StudyFailed(f"results directory {out / store.RESULTS}: no space left on device; "
+                                  f"{count['tasks']} of {len(tasks)} tasks written") from exc
             count["tasks"] += 1
             count["runs"] += rows[task.key]
             tick(force=True)
@@ -79,5 +86,9 @@ def run_study(spec, out, scheduler: str | None = None, workers: int | None = Non
             sessions.append({"wall_s": round(time.perf_counter() - started, 3), "tasks": count["tasks"] - len(done),
                              "workers": alive, "scheduler": scheduler or "local", "chunk": chunk,
                              "finished": finished})
-            store.write_study(out, spec, chunk, sessions)
+            try:
+                store.write_study(out, spec, chunk, sessions)
+            except OSError:
+                if finished:        # a stopped study keeps the study.json it started with
+                    raise
     return summarize(out, spec, sum(s["wall_s"] for s in sessions))
