@@ -39,7 +39,8 @@ step is closed as above, its echoes checked at the boundary as a whole (frame, s
 echo drops the UAV's list); a UAV that did not report contributes no echoes (dead-reckoned receiver).
 The base publishes ``/targets/tracks`` in place of the estimate (it closes the step), a covariance
 ellipse and an id per track on /visualization, and the ``base_station: filter`` status with the
-track counts and its plan and update times (``plan_ms``, ``update_ms``, ``step_ms``). No checkpoint.
+track counts and its plan and update times (``plan_ms``, ``update_ms``, ``step_ms``). Its checkpoint is the
+track table (``checkpoint``).
 
 A managed node (``uavtrack_msgs_py.lifecycle``): configure reads the scenario and creates the filter,
 the controller and the endpoints; activate starts the run (or resumes it). While inactive it sends
@@ -65,7 +66,14 @@ from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import MarkerArray
 
 from uavtrack_base import validation
-from uavtrack_base.checkpoint import Checkpoint, CheckpointError, read_checkpoint, write_checkpoint
+from uavtrack_base.checkpoint import (
+    Checkpoint,
+    CheckpointError,
+    read_checkpoint,
+    restore_table,
+    table_document,
+    write_checkpoint,
+)
 from uavtrack_base.fleet import FleetView
 from uavtrack_base.health import NisWindow
 from uavtrack_core import ekf
@@ -100,9 +108,6 @@ class BaseStationNode(ManagedNode):
         self.dt, self.n = sc.dt, sc.n_uavs
         self.checkpoint_path, self.resume = self.declare_checkpoint()
         self.multi = sc.multi_target
-        if self.multi and self.checkpoint_path is not None:
-            raise ScenarioError("parameter 'checkpoint_file': the base of many targets keeps no checkpoint "
-                                "(leave it empty)", "checkpoint_file")
         self.tracker = MultiTargetTracker(sc, sc.controller, sc.seed) if self.multi else \
             Tracker(sc, sc.controller, sc.seed)
         self.last_tracks = self.tracker.snapshot() if self.multi else None
@@ -201,14 +206,28 @@ class BaseStationNode(ManagedNode):
         if self.checkpoint_path is None:
             return
         tr = self.tracker
+        if self.multi:
+            write_checkpoint(self.checkpoint_path, Checkpoint(
+                step=k, state=[], covariance=[], counts=dict(self.counts), rejected=dict(self.rejected),
+                covariance_repairs=tr.covariance_repairs, stale=list(self.stale),
+                tracks=table_document(tr.table), next_id=tr.table.next_id))
+            return
         write_checkpoint(self.checkpoint_path, Checkpoint(
             step=k, state=tr.state.tolist(), covariance=tr.covariance.tolist(), counts=dict(self.counts),
             rejected=dict(self.rejected), gated_total=tr.gated_total, covariance_repairs=tr.covariance_repairs,
             nis_window=list(self.nis_window.entries), diverging=self.diverging, stale=list(self.stale)))
 
     def restore(self, cp: Checkpoint) -> None:
-        """The filter as it was after step ``cp.step``."""
+        """The filter (many targets: the track table) as it was after step ``cp.step``."""
         tr = self.tracker
+        if self.multi:
+            restore_table(tr.table, cp.tracks or [], cp.next_id)
+            tr.step_index, tr.covariance_repairs, tr.predicted = cp.step, cp.covariance_repairs, False
+            self.counts.update(cp.counts)
+            self.rejected.update(cp.rejected)
+            self.stale = list(cp.stale) or self.stale
+            self.last_tracks = tr.snapshot()
+            return
         tr.state, tr.covariance, tr.step_index = cp.state_array, cp.covariance_array, cp.step
         tr.gated_total, tr.covariance_repairs = cp.gated_total, cp.covariance_repairs
         self.counts.update(cp.counts)

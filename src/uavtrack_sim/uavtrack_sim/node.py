@@ -81,7 +81,7 @@ class SimNode(ManagedNode):
 
     def declare_checkpoint(self) -> tuple[Path | None, SimCheckpoint | None]:
         """``checkpoint_file``: where to write the truth after every step, and the checkpoint found there
-        (None: a fresh start); ScenarioError for one that cannot be read, or with many targets."""
+        (None: a fresh start); ScenarioError for one that cannot be read. Ignored with many targets."""
         text = declare_checked(self, "checkpoint_file", "", ParameterDescriptor(
             name="checkpoint_file", type=ParameterType.PARAMETER_STRING, read_only=True,
             description="write the truth here after every step, and resume from it if it exists at configure "
@@ -89,9 +89,9 @@ class SimNode(ManagedNode):
             additional_constraints="a file path, or empty"))
         if not text:
             return None, None
-        if self.multi:
-            raise ScenarioError("parameter 'checkpoint_file': the sim of many targets keeps no checkpoint "
-                                "(leave it empty)", "checkpoint_file")
+        if self.multi:      # its truth streams are one per target: not checkpointed (it is not respawned)
+            self.get_logger().warn("checkpoint_file ignored: the sim of many targets keeps no checkpoint")
+            return None, None
         try:
             return Path(text), read_sim_checkpoint(Path(text))
         except SimCheckpointError as exc:

@@ -110,9 +110,6 @@ def configure(args):
     """The validated scenario of the command line (raises ScenarioError)."""
     scenario = run_scenario(args.config, args.seed, args.steps, args.mode, args.rate, args.uavs, args.targets,
                             args.detection_probability, args.clutter_rate, args.controller)
-    if scenario.multi_target and args.respawn:
-        raise ScenarioError("--respawn is not supported with many targets (the base keeps no checkpoint of its "
-                            "tracks)", "respawn")
     if args.uav_processes is not None and not 1 <= args.uav_processes <= scenario.n_uavs:
         raise ScenarioError(f"--uav-processes must be in [1, N = {scenario.n_uavs}], got {args.uav_processes}",
                             "uav-processes")

@@ -1,0 +1,42 @@
+"""Many targets come back: a base killed mid-run with ``--respawn`` resumes from its checkpoint of the track
+table (ids, states, covariances, hit and miss histories, the next id), and the lockstep run's tracks equal
+the fault-free offline ``simulate_multi`` bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+from tests.ros.helpers import run_system, summary
+
+from uavtrack_msgs_py import clouds, topics
+
+STEPS = 60
+
+
+def test_a_many_targets_base_killed_mid_run_resumes_and_equals_offline(ros_env, tmp_path):
+    from uavtrack_core.multitarget.simulation import simulate_multi
+    from uavtrack_core.scenario import load_scenario
+    from uavtrack_tools.bag import iter_raw_messages
+
+    out = tmp_path / "run"
+    proc = run_system(ros_env, out, "--targets", "3", "--uavs", "4", "--detection-probability", "0.9",
+                      "--clutter-rate", "2", "--steps", str(STEPS), "--seed", "2", "--respawn",
+                      "--kill", "base_station@30", timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    s = summary(out)
+    assert s["complete"] and s["nodes"]["base_station"]["restarts"] == 1, s["nodes"]
+    (outage,) = s["base_outages"]
+    assert outage["died_after_step"] >= 30 and outage["steps_without_commands"] == 0, outage
+    recorded = {}
+    for m in iter_raw_messages(out / "bag", topics=[topics.TARGETS_TRACKS]):
+        t = clouds.tracks_from_cdr(m.message, 1.0)
+        recorded[t.step] = t                     # step 30 twice (the resumed base publishes it again): the later
+    assert sorted(recorded) == list(range(STEPS + 1))
+    offline = simulate_multi(load_scenario(out / "params.yaml"))
+    upper = np.triu_indices(4)                   # the message carries the upper triangle
+    for k, expected in enumerate(offline.tracks):
+        got = recorded[k]
+        assert np.array_equal(got.ids, expected.ids), k
+        assert np.array_equal(got.states, expected.states), k
+        assert np.array_equal(got.confirmed, expected.confirmed), k
+        assert np.array_equal(got.covariances[:, upper[0], upper[1]], expected.covariances[:, upper[0], upper[1]]), k
+    assert any(k > 30 and len(t.ids) for k, t in recorded.items())
