@@ -126,6 +126,32 @@ def test_fault_injection_draws_a_fixed_block_per_step_and_spares_the_noise_strea
     assert not inactive.active and inactive.apply(1.0, 2.0) == (1.0, 2.0, None)
 
 
+def test_echo_faults_follow_the_same_draws_and_rules_as_a_measurement():
+    faults = {"outlier_probability": 0.2, "outlier_sigmas": 50.0, "nan_probability": 0.1, "dropout_probability": 0.1,
+              "delay_bias": 3.0, "doppler_bias": -1.0}
+    std = (math.sqrt(80.0), math.sqrt(10.0))
+    plan = planned_faults(faults, std, seed=7, index=1, steps=300)
+    injector = FaultInjector(faults, std, 7, 1)
+    echoes = np.array([[1000.0, 5.0], [2000.0, -7.0], [1500.0, 0.5]])
+    seen = {}
+    for k in range(1, 301):
+        values, kind = injector.apply_echoes(echoes)
+        if kind:
+            seen[k] = kind
+        if kind == "dropout":
+            assert values is None
+        elif kind == "nan":
+            assert values.shape == (1, 2) and np.all(np.isnan(values))
+        else:
+            shift = values - echoes - (3.0, -1.0)
+            expected = (50 * std[0], 50 * std[1]) if kind == "outlier" else (0.0, 0.0)
+            assert np.allclose(np.abs(shift), expected, rtol=0, atol=1e-9)
+            assert np.allclose(shift, shift[0], rtol=0, atol=1e-9)     # every echo shifted alike
+    assert seen == plan and {"outlier", "nan", "dropout"} == set(seen.values())
+    empty = {kind: values for values, kind in (injector.apply_echoes(np.zeros((0, 2))) for _ in range(200))}
+    assert empty[None].shape == (0, 2) and empty["nan"].shape == (1, 2) and empty["dropout"] is None
+
+
 def test_skipping_the_noise_stream_resumes_it_exactly():
     a = random_streams.stream(3, random_streams.MEASUREMENT, 0)
     per_step = [a.standard_normal(2) for _ in range(50)]

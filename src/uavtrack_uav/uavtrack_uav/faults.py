@@ -10,7 +10,8 @@ resume at step R); the measurement-noise stream is never touched. In order:
   s = ``faults.outlier_sigmas``, the signs from u3 and u4;
 * ``faults.delay_bias`` / ``faults.doppler_bias`` are added to every published value.
 
-The first of dropout, nan, outlier that fires is the step's fault.
+The first of dropout, nan, outlier that fires is the step's fault. Many targets: the same draws and rules
+apply to the step's echo list as a whole (``apply_echoes``).
 """
 
 from __future__ import annotations
@@ -43,21 +44,46 @@ class FaultInjector:
         if steps > 0:
             self.rng.random(DRAWS_PER_STEP * steps)
 
-    def apply(self, tau: float, doppler: float) -> tuple[float, float, str | None]:
-        """``(tau, f, kind)`` to publish this step; kind ``"dropout"`` means publish nothing."""
+    def _draw(self) -> tuple[str | None, float, float]:
+        """This step's fault kind (counted) and its outlier shift of tau and f (0 unless an outlier)."""
         u = self.rng.random(DRAWS_PER_STEP)
-        kind = None
+        kind, shift = None, (0.0, 0.0)
         if u[0] < self.p_drop:
             kind = "dropout"
         elif u[1] < self.p_nan:
-            kind, tau, doppler = "nan", math.nan, math.nan
+            kind = "nan"
         elif u[2] < self.p_out:
             kind = "outlier"
-            tau += math.copysign(self.sigmas * self.std[0], u[3] - 0.5)
-            doppler += math.copysign(self.sigmas * self.std[1], u[4] - 0.5)
+            shift = (math.copysign(self.sigmas * self.std[0], u[3] - 0.5),
+                     math.copysign(self.sigmas * self.std[1], u[4] - 0.5))
         if kind is not None:
             self.counts[kind] += 1
-        return tau + self.bias[0], doppler + self.bias[1], kind
+        return kind, *shift
+
+    def apply(self, tau: float, doppler: float) -> tuple[float, float, str | None]:
+        """``(tau, f, kind)`` to publish this step; kind ``"dropout"`` means publish nothing."""
+        kind, d_tau, d_f = self._draw()
+        if kind == "nan":
+            tau, doppler = math.nan, math.nan
+        return tau + d_tau + self.bias[0], doppler + d_f + self.bias[1], kind
+
+    def apply_echoes(self, values):
+        """Many targets: ``(echoes, kind)`` to publish this step, by the same draws and rules as ``apply``
+        applied to the step's echo list ((E, 2): tau, f): None for a dropout (nothing published); one NaN
+        echo for ``nan`` (the base drops the list whole); an outlier shifts every echo by the same +-s sigma;
+        the biases are added to every echo."""
+        import numpy as np
+
+        kind, d_tau, d_f = self._draw()
+        if kind == "dropout":
+            return None, kind
+        if kind == "nan":
+            return np.full((1, 2), math.nan), kind
+        if kind is None and not (self.bias[0] or self.bias[1]):
+            return values, None                      # untouched: a fault-free run's echoes exactly
+        echoes = np.array(values, dtype=float).reshape(-1, 2)
+        echoes += (d_tau + self.bias[0], d_f + self.bias[1])
+        return echoes, kind
 
 
 def planned_faults(faults: dict, noise_std, seed: int, index: int, steps: int) -> dict[int, str]:

@@ -29,8 +29,8 @@ when they change, as status ``uavN: flight`` on /diagnostics.
 
 Many targets (``Scenario.multi_target``): the truth is every present target's (``/targets/truth``) and
 the UAV publishes its ``EchoSensor``'s echoes of the step (``/uavN/echoes``, an empty cloud when it
-detected nothing) in place of its measurement; measurement faults are not injected then (their stream
-is consumed, so their counts stay 0). A respawned UAV replays its echo streams over steps 1..R.
+detected nothing) in place of its measurement, with the measurement faults applied to the list as a
+whole (``FaultInjector.apply_echoes``). A respawned UAV replays its echo streams over steps 1..R.
 
 A managed node (``uavtrack_msgs_py.lifecycle``): configure reads the scenario and creates its
 endpoints; activate publishes its odometry (the initial state, or where it resumes); while inactive
@@ -309,9 +309,10 @@ class UavNode(ManagedNode):
             self.publish_odometry()
         elif self.multi:
             echoes = self.sensor.measure(self.agent.position, self.agent.velocity, *truth)
-            self.faults.skip(1)
+            values, fault = self.faults.apply_echoes(echoes.values)
             self.publish_odometry()
-            self.meas_pub.publish(clouds.echoes_cdr(self.index, echoes.values, k, self.dt))
+            if fault != "dropout":
+                self.meas_pub.publish(clouds.echoes_cdr(self.index, values, k, self.dt))
         else:
             tau, doppler = self.agent.measure(truth)
             tau, doppler, fault = self.faults.apply(tau, doppler)

@@ -1,6 +1,6 @@
-"""Many targets come back: a base killed mid-run with ``--respawn`` resumes from its checkpoint of the track
-table (ids, states, covariances, hit and miss histories, the next id), and the lockstep run's tracks equal
-the fault-free offline ``simulate_multi`` bit for bit."""
+"""Many targets under faults: a base killed mid-run with ``--respawn`` resumes from its checkpoint of the track
+table (ids, states, covariances, hit and miss histories, the next id) and the lockstep run's tracks equal the
+fault-free offline ``simulate_multi`` bit for bit; ``faults.*`` apply to a UAV's echo list as to a measurement."""
 
 from __future__ import annotations
 
@@ -40,3 +40,27 @@ def test_a_many_targets_base_killed_mid_run_resumes_and_equals_offline(ros_env, 
         assert np.array_equal(got.confirmed, expected.confirmed), k
         assert np.array_equal(got.covariances[:, upper[0], upper[1]], expected.covariances[:, upper[0], upper[1]]), k
     assert any(k > 30 and len(t.ids) for k, t in recorded.items())
+
+
+def test_faults_apply_to_echoes_as_to_a_measurement(ros_env, tmp_path):
+    from uavtrack_core.scenario import load_scenario
+    from uavtrack_uav.faults import planned_faults
+
+    config = tmp_path / "faults.yaml"
+    config.write_text("/**:\n  ros__parameters:\n    faults:\n      nan_probability: 0.1\n"
+                      "      dropout_probability: 0.05\n    system:\n      step_timeout: 0.5\n")
+    out = tmp_path / "run"
+    proc = run_system(ros_env, out, "--config", str(config), "--targets", "2", "--uavs", "3", "--steps", "60",
+                      timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    s = summary(out)
+    sc = load_scenario(out / "params.yaml")
+    std = np.sqrt([sc.delay_variance, sc.doppler_variance])
+    planned = [planned_faults(sc.faults, std, sc.seed, i, 60) for i in range(sc.n_uavs)]
+    nans = sum(kind == "nan" for plan in planned for kind in plan.values())
+    dropouts = sum(kind == "dropout" for plan in planned for kind in plan.values())
+    assert nans >= 5 and dropouts >= 2
+    counts = s["fault_counts"]
+    assert counts["injected_nan"] == nans and counts["injected_dropout"] == dropouts, counts
+    assert counts["nonfinite_input"] == nans, counts           # each NaN list dropped whole at the boundary
+    assert s["complete"]
