@@ -83,6 +83,42 @@ class _Channel:
         self.type_name, self.encoding, self.metadata, self.schema, self.id = type_name, encoding, metadata, schema, 0
 
 
+class SpaceGuard:
+    """An MCAP file's stream that stops at a full file system: the first write or flush that meets ENOSPC
+    (or EDQUOT) sets ``full`` and drops what it could not write, and every later one is dropped too; what
+    reached the file before stays (its complete chunks are what ``reindex`` recovers). Any other error is
+    raised."""
+
+    def __init__(self, raw):
+        self.raw, self.full = raw, False
+
+    def fail(self, error: OSError) -> None:
+        if error.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise error
+        self.full = True
+
+    def write(self, data) -> int:
+        if not self.full:
+            try:
+                return self.raw.write(data)
+            except OSError as error:
+                self.fail(error)
+        return len(data)
+
+    def flush(self) -> None:
+        if not self.full:
+            try:
+                self.raw.flush()
+            except OSError as error:
+                self.fail(error)
+
+    def close(self) -> None:
+        try:
+            self.raw.close()
+        except OSError as error:
+            self.fail(error)
+
+
 class BagWriter:
     """Writes serialized (CDR) messages of named topics into ``<dir>/<stem>_<k>.mcap`` (stem: the directory's
     name, as rosbag2 names them; a conversion writing into a temporary directory names the final one)."""
@@ -123,7 +159,7 @@ class BagWriter:
         holds: growing with every file, it would make small split files ever fuller), and every schema and
         channel registered so far."""
         self._files.append(FileRecord(f"{self.stem}_{len(self._files)}.mcap"))
-        self._stream = open(self.path, "wb")
+        self._stream = SpaceGuard(open(self.path, "wb"))
         self._mcap = McapFileWriter(self._stream, self.storage.writer)
         self._mcap.start(profile="ros2", library=self._library)
         if self.custom_data:
@@ -164,42 +200,36 @@ class BagWriter:
                                              serialization_format=serialization_format)
             self._sequence[name] = 0
 
-    def _stop_if_full(self, error: OSError) -> None:
-        """Stop writing for good on a full file system (or quota); any other error is raised."""
-        if error.errno not in (errno.ENOSPC, errno.EDQUOT):
-            raise error
-        self.stopped, self.closed = os.strerror(errno.ENOSPC).lower(), True
-        try:
+    def _stop_if_full(self) -> bool:
+        """Stop writing for good once the file system was found full (``SpaceGuard.full``); whether it was."""
+        if self._stream.full and self.stopped is None:
+            self.stopped, self.closed = os.strerror(errno.ENOSPC).lower(), True
             self._stream.close()
-        except OSError:
-            pass
+        return self.stopped is not None
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Append one serialized message of a registered topic (to a new file if the current one is full)."""
         with self._lock:
             if self.closed:
                 return
-            try:
+            current = self._files[-1]
+            if current.message_count and self._full(current, log_time_ns):
+                self._split()
                 current = self._files[-1]
-                if current.message_count and self._full(current, log_time_ns):
-                    self._split()
-                    current = self._files[-1]
-                sequence = self._sequence[topic]
-                self._mcap.add_message(self._channels[topic].id, log_time_ns, bytes(data),
-                                       log_time_ns if publish_time_ns is None else publish_time_ns,
-                                       sequence & 0xFFFFFFFF)
-                self._sequence[topic] = sequence + 1
-                self._topics[topic].message_count += 1
-                if current.message_count == 0:
-                    current.starting_time_ns = self._file_last_ns = log_time_ns
-                elif log_time_ns < current.starting_time_ns:
-                    current.starting_time_ns = log_time_ns
-                elif log_time_ns > self._file_last_ns:
-                    self._file_last_ns = log_time_ns
-                current.message_count += 1
-                current.duration_ns = self._file_last_ns - current.starting_time_ns
-            except OSError as error:        # a full file system stops the recording; what is written stays
-                self._stop_if_full(error)
+            sequence = self._sequence[topic]
+            self._mcap.add_message(self._channels[topic].id, log_time_ns, bytes(data),
+                                   log_time_ns if publish_time_ns is None else publish_time_ns,
+                                   sequence & 0xFFFFFFFF)
+            self._sequence[topic] = sequence + 1
+            self._topics[topic].message_count += 1
+            if current.message_count == 0:
+                current.starting_time_ns = self._file_last_ns = log_time_ns
+            elif log_time_ns < current.starting_time_ns:
+                current.starting_time_ns = log_time_ns
+            elif log_time_ns > self._file_last_ns:
+                self._file_last_ns = log_time_ns
+            current.message_count += 1
+            current.duration_ns = self._file_last_ns - current.starting_time_ns
 
     def _full(self, current: FileRecord, log_time_ns: int) -> bool:
         limit_size, limit_ns = self.storage.max_bagfile_size, self.storage.max_bagfile_duration_ns
@@ -209,9 +239,15 @@ class BagWriter:
     def _split(self) -> None:
         """Finish the current file, describe the finished files in metadata.yaml, start the next one."""
         self._finish_file()
+        if self._stop_if_full():
+            return
         finished = self._summary_locked()
         self._open_file()
-        write_metadata(self.bag_dir, finished)
+        try:
+            write_metadata(self.bag_dir, finished)
+        except OSError as error:
+            self._stream.fail(error)
+            self._stop_if_full()
 
     def _finish_file(self) -> None:
         """The current file's ``rosbag2`` record (the bag's metadata so far, as rosbag2 stores it), summary and
@@ -225,10 +261,8 @@ class BagWriter:
         """Close the chunk in progress and push it to the OS (survives a kill of this process)."""
         with self._lock:
             if not self.closed:
-                try:
-                    self._mcap.flush()
-                except OSError as error:
-                    self._stop_if_full(error)
+                self._mcap.flush()
+                self._stop_if_full()
 
     def _summary_locked(self) -> BagSummary:
         """The bag's summary: every topic and file with its counts so far."""
@@ -247,10 +281,8 @@ class BagWriter:
             summary = self._summary_locked()
             if self.closed:
                 return summary
-            try:
-                self._finish_file()
-            except OSError as error:
-                self._stop_if_full(error)
+            self._finish_file()
+            if self._stop_if_full():
                 return summary
             self.closed = True
         write_metadata(self.bag_dir, summary)
