@@ -12,6 +12,11 @@ their counts, and at ``close()``, describing every file; always atomically. So n
 file still being written, and a bag whose writer was killed is one with an unfinished file on disk
 (``bag info`` says so; ``reindex`` rebuilds the metadata from the files).
 
+A full file system stops the writer (``stopped``: ``"no space left on device"``): what is on disk stays as
+a killed writer leaves it (its complete chunks recoverable with ``reindex``), nothing more is written, and
+``close()`` writes neither footer nor metadata (there is no room for them, and a bag that looks closed
+must be one).
+
 ``custom_data`` (string keys and values, e.g. the scenario a run was recorded with) goes into
 metadata.yaml's rosbag2 ``custom_data`` field and into an MCAP Metadata record named
 ``CUSTOM_DATA_RECORD``, written right after the header of every file so that even a cut file keeps it.
@@ -19,6 +24,8 @@ metadata.yaml's rosbag2 ``custom_data`` field and into an MCAP Metadata record n
 
 from __future__ import annotations
 
+import errno
+import os
 import threading
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -76,6 +83,42 @@ class _Channel:
         self.type_name, self.encoding, self.metadata, self.schema, self.id = type_name, encoding, metadata, schema, 0
 
 
+class SpaceGuard:
+    """An MCAP file's stream that stops at a full file system: the first write or flush that meets ENOSPC
+    (or EDQUOT) sets ``full`` and drops what it could not write, and every later one is dropped too; what
+    reached the file before stays (its complete chunks are what ``reindex`` recovers). Any other error is
+    raised."""
+
+    def __init__(self, raw):
+        self.raw, self.full = raw, False
+
+    def fail(self, error: OSError) -> None:
+        if error.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise error
+        self.full = True
+
+    def write(self, data) -> int:
+        if not self.full:
+            try:
+                return self.raw.write(data)
+            except OSError as error:
+                self.fail(error)
+        return len(data)
+
+    def flush(self) -> None:
+        if not self.full:
+            try:
+                self.raw.flush()
+            except OSError as error:
+                self.fail(error)
+
+    def close(self) -> None:
+        try:
+            self.raw.close()
+        except OSError as error:
+            self.fail(error)
+
+
 class BagWriter:
     """Writes serialized (CDR) messages of named topics into ``<dir>/<stem>_<k>.mcap`` (stem: the directory's
     name, as rosbag2 names them; a conversion writing into a temporary directory names the final one)."""
@@ -97,6 +140,8 @@ class BagWriter:
         self._files: list[FileRecord] = []
         self._file_last_ns = 0
         self.closed = False
+        #: why the writer stopped before it was closed (None: it did not)
+        self.stopped: str | None = None
         self._open_file()
 
     @property
@@ -114,7 +159,7 @@ class BagWriter:
         holds: growing with every file, it would make small split files ever fuller), and every schema and
         channel registered so far."""
         self._files.append(FileRecord(f"{self.stem}_{len(self._files)}.mcap"))
-        self._stream = open(self.path, "wb")
+        self._stream = SpaceGuard(open(self.path, "wb"))
         self._mcap = McapFileWriter(self._stream, self.storage.writer)
         self._mcap.start(profile="ros2", library=self._library)
         if self.custom_data:
@@ -154,6 +199,13 @@ class BagWriter:
             self._topics[name] = TopicRecord(name, type_name, profiles, type_description_hash,
                                              serialization_format=serialization_format)
             self._sequence[name] = 0
+
+    def _stop_if_full(self) -> bool:
+        """Stop writing for good once the file system was found full (``SpaceGuard.full``); whether it was."""
+        if self._stream.full and self.stopped is None:
+            self.stopped, self.closed = os.strerror(errno.ENOSPC).lower(), True
+            self._stream.close()
+        return self.stopped is not None
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Append one serialized message of a registered topic (to a new file if the current one is full)."""
@@ -195,9 +247,15 @@ class BagWriter:
     def _split(self) -> None:
         """Finish the current file, describe the finished files in metadata.yaml, start the next one."""
         self._finish_file()
+        if self._stop_if_full():
+            return
         finished = self._summary_locked()
         self._open_file()
-        write_metadata(self.bag_dir, finished)
+        try:
+            write_metadata(self.bag_dir, finished)
+        except OSError as error:
+            self._stream.fail(error)
+            self._stop_if_full()
 
     def _finish_file(self) -> None:
         """The current file's ``rosbag2`` record (the bag's metadata so far, as rosbag2 stores it), summary and
@@ -212,6 +270,7 @@ class BagWriter:
         with self._lock:
             if not self.closed:
                 self._mcap.flush()
+                self._stop_if_full()
 
     def _summary_locked(self) -> BagSummary:
         """The bag's summary: every topic and file with its counts so far."""
@@ -231,6 +290,8 @@ class BagWriter:
             if self.closed:
                 return summary
             self._finish_file()
+            if self._stop_if_full():
+                return summary
             self.closed = True
         write_metadata(self.bag_dir, summary)
         return summary

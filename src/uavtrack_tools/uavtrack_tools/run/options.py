@@ -115,9 +115,6 @@ def configure(args):
         raise ScenarioError("parameter 'team.architecture' is 'decentralized': the ROS graph runs the base station's "
                             "centralized team only; the decentralized team runs offline (scripts/simulate.py "
                             "--architecture decentralized)", "team.architecture")
-    if scenario.multi_target and args.respawn:
-        raise ScenarioError("--respawn is not supported with many targets (the base keeps no checkpoint of its "
-                            "tracks)", "respawn")
     if args.uav_processes is not None and not 1 <= args.uav_processes <= scenario.n_uavs:
         raise ScenarioError(f"--uav-processes must be in [1, N = {scenario.n_uavs}], got {args.uav_processes}",
                             "uav-processes")

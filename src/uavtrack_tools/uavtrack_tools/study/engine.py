@@ -8,13 +8,14 @@ the end ``summary.json``. ``--resume`` flies only the tasks without a part (cut 
 
 from __future__ import annotations
 
+import errno
 import sys
 import time
 from pathlib import Path
 
 from . import store
 from .progress import StudyProgress
-from .runner import Cluster, run_tasks, wait_for_workers
+from .runner import Cluster, SchedulerLost, StudyFailed, run_tasks, wait_for_workers
 from .summary import summarize
 from .tasks import auto_chunk, plan_tasks, task_groups
 
@@ -46,13 +47,22 @@ def run_study(spec, out, scheduler: str | None = None, workers: int | None = Non
         done = store.done_tasks(out) & {t.key for t in tasks}
         todo = [t for t in tasks if t.key not in done]
         store.write_study(out, spec, chunk, sessions)
+        if resume:
+            print(f"resuming {out}: {len(done)} of {len(tasks)} tasks done already, skipped; {len(todo)} to fly",
+                  file=stream)
         rows = {t.key: len(t.seeds) * len(t.controllers) for t in tasks}
         count = {"tasks": len(done), "runs": sum(rows[k] for k in done)}
         bar = StudyProgress(sum(rows.values()), len(tasks), count["runs"], count["tasks"], progress, stream)
         last = [0.0]
 
         def on_result(task, result) -> None:
-            store.write_part(out, store.task_table(spec, task, result))
+            try:
+                store.write_part(out, store.task_table(spec, task, result))     # whole or not at all
+            except OSError as exc:
+                if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+                    raise
+                raise StudyFailed(f"results directory {out / store.RESULTS}: no space left on device; "
+                                  f"{count['tasks']} of {len(tasks)} tasks written") from exc
             count["tasks"] += 1
             count["runs"] += rows[task.key]
             tick(force=True)
@@ -68,10 +78,17 @@ def run_study(spec, out, scheduler: str | None = None, workers: int | None = Non
         try:
             run_tasks(cluster, todo, on_result, tick)
             finished = True
+        except SchedulerLost as exc:
+            exc.tasks_done, exc.tasks_total = count["tasks"], len(tasks)     # each written as it finished
+            raise
         finally:
             bar.close()
             sessions.append({"wall_s": round(time.perf_counter() - started, 3), "tasks": count["tasks"] - len(done),
                              "workers": alive, "scheduler": scheduler or "local", "chunk": chunk,
                              "finished": finished})
-            store.write_study(out, spec, chunk, sessions)
+            try:
+                store.write_study(out, spec, chunk, sessions)
+            except OSError:
+                if finished:        # a stopped study keeps the study.json it started with
+                    raise
     return summarize(out, spec, sum(s["wall_s"] for s in sessions))
