@@ -11,7 +11,7 @@ from uavtrack_core.controller_registry import TEAM_CONTROLLERS
 from uavtrack_core.decentralized.fusion import Fusion, Record
 from uavtrack_core.decentralized.links import LinkLoss, adjacency
 from uavtrack_core.decentralized.metrics import team_summary
-from uavtrack_core.decentralized.planning import Intent, Planner
+from uavtrack_core.decentralized.planning import Intent, Planner, respond
 from uavtrack_core.decentralized.simulation import simulate_team
 from uavtrack_core.objectives import PROBLEMS
 from uavtrack_core.scenario import ScenarioError, load_scenario, with_formation
@@ -195,6 +195,24 @@ def test_the_best_response_at_the_folded_covariance_is_the_team_objective(object
     headings, _ = planner.best_responses(state[None], folded[None], previous[:1], np.array([0.9]))
     assert abs(headings[0] - 0.9) <= scenario.turn_limit + 1e-12
     assert np.all(one.cost(headings[:, None]) <= one.cost(np.array([[0.9]])))
+
+
+@pytest.mark.parametrize("objective", ["osa", "mem"])
+def test_stacked_best_responses_equal_each_uavs_own(objective):
+    """The offline team plans every UAV in one stacked search, a member node its own: the same headings."""
+    scenario = team(4, controller=objective)
+    planner = Planner(scenario)
+    rng = np.random.default_rng(11)
+    states = np.array([900.0, -800.0, -14.0, 16.0]) + rng.normal(0.0, 20.0, (4, 4))
+    covariances = np.array([np.diag(rng.uniform(5.0, 80.0, 4)) for _ in range(4)])
+    positions, held = scenario.uav_initial_positions, scenario.uav_initial_headings
+    known = [{j: Intent(j, 1, 1, *positions[j], float(held[j]) + 0.2) for j in range(4) if j != i} for i in range(4)]
+    folded = np.array([planner.folded_covariance(states[i], covariances[i], [known[i][j] for j in sorted(known[i])])
+                       for i in range(4)])
+    stacked, _ = planner.best_responses(states, folded, positions, held)
+    alone = [respond(planner, states[i], covariances[i], positions[i], held[i], known[i]) for i in range(4)]
+    assert stacked.tolist() == alone
+    assert not np.array_equal(stacked, held)
 
 
 @pytest.mark.parametrize("key, value", [("team.architecture", "star"), ("team.links", "mesh"),
