@@ -339,7 +339,7 @@ def decentralized(doc: dict) -> Figures:
              f"{fmt(dig(doc, 'load_average', 0))} on {doc.get('cpu_count')} cores: a shared machine, so the wall "
              f"times are not the code's alone)")
     parts = []
-    for n, config in (("4", "full"), ("8", "ring"), ("8", "ring-loss30")):
+    for n, config in (("4", "full"), ("8", "ring"), ("8", "ring-relay4"), ("8", "ring-relay4-loss30")):
         e = dig(doc, "sizes", n, config)
         if e:
             parts.append(f"N = {n} {config}: RMSE × {fmt(e.get('rmse_ratio_mean'))}, {e.get('diverged')} diverged")
@@ -416,7 +416,8 @@ BENCHMARKS = (
               "The offline decentralized team (`simulate_team`: each UAV its own EKF over relayed raw measurements, "
               "OSA by best response, [decentralized.md](../decentralized.md)) against the centralized base station "
               "on the same seeds, per team size: full, ring and range links, a ring losing 10% and 30% of its "
-              "links' steps. The worst UAV's time-averaged position RMSE and its ratio to the centralized run's of "
+              "links' steps, a ring relaying four hops per step (`team.relay_rounds`) without and with 30% "
+              "loss. The worst UAV's time-averaged position RMSE and its ratio to the centralized run's of "
               "the same seed, each UAV's mean NEES (a consistent filter averages 4), diverged runs, the spread "
               "between the UAVs' estimates, records fused late, and the payload on the peer links per step "
               "(float64 fields, one copy per broadcast).", decentralized),
