@@ -34,6 +34,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import PointCloud2
 
@@ -158,8 +159,13 @@ class MemberNode(ManagedNode):
 
     def progress(self) -> None:
         """Take every phase of the step under way whose inputs are in."""
-        while self.active and not self.done.done() and self.advance_phase():
-            self.waiting_since = time.monotonic()
+        try:
+            while self.active and not self.done.done() and self.advance_phase():
+                self.waiting_since = time.monotonic()
+        except RCLError:
+            # SIGINT/SIGTERM shut the context down under a publish of a running team: the node is stopping
+            if self.context.ok():
+                raise
 
     def awaited(self, hears: list, arrived: dict) -> list | None:
         """The peers of ``hears`` to go on with: all of them once each has ``arrived``; without those that
