@@ -264,6 +264,22 @@ def system(doc: dict) -> Figures:
                            "first estimate (s)", "base CPU s/step", "peak RSS (MB)"], rows, headline, labels=2)
 
 
+def soak(doc: dict) -> Figures:
+    """benchmark_soak: one row per process, its RSS early and at the end of a long realtime run, their ratio."""
+    processes = doc.get("processes", {})
+    rows = [[name, p.get("rss_early_mb"), p.get("rss_end_mb"), p.get("end_over_early"),
+             p.get("growth_bytes_per_step")] for name, p in processes.items()]
+    setup = (f"one realtime run, N = {fmt(doc.get('uavs'))}, rate {fmt(doc.get('rate'))}, {fmt(doc.get('steps'))} "
+             f"steps ({fmt(doc.get('steps_completed'))} completed, {fmt(doc.get('missing_measurements'))} missing "
+             f"measurements), its bag recorded; RSS from /proc every {fmt(doc.get('sample_period_s'))} s, compared at "
+             f"step {fmt(doc.get('early_step'))} and step {fmt(doc.get('last_sampled_step'))}")
+    o = processes.get("orchestrator", {})
+    headline = (f"orchestrator {fmt(o.get('end_over_early'))} × its RSS at step {fmt(doc.get('early_step'))} after "
+                f"{fmt(doc.get('last_sampled_step'))} steps ({fmt(o.get('growth_bytes_per_step'))} B/step)")
+    return Figures(setup, ["process", f"RSS at step {fmt(doc.get('early_step'))} (MB)", "RSS at the end (MB)",
+                           "end / early", "growth (B/step)"], rows, headline)
+
+
 def multitarget(doc: dict) -> Figures:
     """benchmark_multitarget: a row per case and association (controller osa), then per controller (the
     separated case, GNN); the graph's run in the setup."""
@@ -377,6 +393,10 @@ BENCHMARKS = (
               "traffic and process layout with no tracking work) per team size and layout: loop rate, its ratio "
               "to the bare loop, command to first estimate, the base's CPU per step and the peak RSS of every "
               "process together.", system),
+    Benchmark("benchmark_soak", "Memory over a long realtime run",
+              "Every process's RSS over one long realtime `run_system` run with its bag: is memory flat in the "
+              "run's length? The RSS at an early step against the end, and the orchestrator's growth per step "
+              "(least squares over the samples between).", soak),
     Benchmark("benchmark_multitarget", "Many targets: clutter, missed echoes, births, a slow encounter",
               "The offline many-target runs (`simulate_multi`, M = 3, N = 4) of the issue's cases: separated "
               "targets in sparse clutter, dense clutter, tracks born from echoes, two targets passing within "

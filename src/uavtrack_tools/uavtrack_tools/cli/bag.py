@@ -163,10 +163,16 @@ def _record(args, parser) -> int:
     return 0
 
 
+#: how long ``bag record`` waits after a poll that found no message
+IDLE_POLL_PERIOD_S = 0.05
+
+
 def _poll_recorder(session, recorder, seconds: float) -> None:
     """Record for ``seconds`` or until a stop is requested: every poll takes and writes each queued message
     (the clock's too, with sim time); the executor runs only the timers and services (``ros.polling``), once
-    per discovery period: its one timer fires no oftener, and a round cost 390 us of CPU here."""
+    per discovery period: its one timer fires no oftener, and a round cost 390 us of CPU here. A poll that
+    found nothing waits ``IDLE_POLL_PERIOD_S`` for the next (a keep_last(1000) best-effort topic loses only
+    past 20,000 messages/s arriving after a lull), one that took messages ``POLL_PERIOD_S``."""
     from uavtrack_tools.ros.polling import (
         EXECUTOR_PERIOD_S,
         POLL_PERIOD_S,
@@ -180,12 +186,13 @@ def _poll_recorder(session, recorder, seconds: float) -> None:
     deadline, executor_due = time.monotonic() + seconds, 0.0
     try:
         while not session.stopping and time.monotonic() < deadline:
-            take_messages(session.node.subscriptions)
+            taken = take_messages(session.node.subscriptions)
             recorder.write_pending()
             if time.monotonic() >= executor_due:
                 executor_due = time.monotonic() + max(EXECUTOR_PERIOD_S, recorder.discovery_period)
                 handle_ready(executor, budget_s=0.01)
-            time.sleep(min(POLL_PERIOD_S, max(0.0, deadline - time.monotonic())))
+            period = POLL_PERIOD_S if taken else IDLE_POLL_PERIOD_S
+            time.sleep(min(period, max(0.0, deadline - time.monotonic())))
     finally:
         executor.shutdown(timeout_sec=1.0)
 
