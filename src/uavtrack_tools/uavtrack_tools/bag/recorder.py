@@ -15,8 +15,8 @@ registered with its first message, with the offers of the publishers discovered 
 
 The hot path is a take and an append: each message's bytes, log and publish time are queued and written in
 batches (``BagWriter.write_batch``: one lock, no per-message object) of ``PENDING_LIMIT`` messages, at every
-``poll()`` and before every flush, so a flushed bag holds every message taken before the flush. A
-process that owns the recorder takes its messages by polling (``poll``; ``ros.polling``), not through an
+``write_pending()`` and before every flush, so a flushed bag holds every message taken before the flush.
+``uavtrack bag record`` and ``run_system`` take the messages by polling (``ros.polling``), not through an
 executor that rebuilds its wait set for every message.
 """
 
@@ -162,15 +162,6 @@ class BagRecorder:
                 self.writer.write_batch(pending)
             finally:
                 pending.clear()
-
-    def poll(self, budget_s: float | None = None) -> int:
-        """Take every message queued on this recorder's subscriptions (for at most ``budget_s``; None:
-        ``polling.HANDLE_BUDGET_S``) and write them; the count taken."""
-        from uavtrack_tools.ros.polling import HANDLE_BUDGET_S, take_messages
-
-        taken = take_messages(self._subscriptions.values(), HANDLE_BUDGET_S if budget_s is None else budget_s)
-        self.write_pending()
-        return taken
 
     def discover(self) -> None:
         """Subscribe to every wanted topic that has appeared with a publisher since the last call."""
