@@ -202,8 +202,8 @@ def unfinished_files(bag_dir: Path) -> list[Path]:
 
 def storage_files(bag) -> list[Path]:
     """The bag's storage files in order: a lone file itself; those metadata.yaml lists (NotABag naming one that
-    is missing) and after them any unfinished file it does not list (the one a killed writer was writing: the
-    metadata of a split describes only the files finished); without metadata.yaml, every ``*.mcap`` in the
+    is missing) and after them any unfinished file it does not list that comes after them in split order (the
+    one a killed writer was writing: the metadata of a split describes only the files finished); without metadata.yaml, every ``*.mcap`` in the
     directory in split order."""
     bag = Path(bag)
     if bag.is_file():
@@ -219,4 +219,8 @@ def storage_files(bag) -> list[Path]:
             raise NotABag(f"'{path}', listed in {bag / METADATA_FILE}, is missing")
     if not listed:
         return split_order(bag.glob("*.mcap"))
-    return listed + [path for path in unfinished_files(bag) if path not in listed]
+    # only a file after the last listed one can be the split a killed writer was writing; one between them
+    # was left out on purpose (a reindex that found it unreadable)
+    last = split_order(listed)[-1]
+    return listed + [path for path in unfinished_files(bag)
+                     if path not in listed and split_order([last, path])[-1] == path]
