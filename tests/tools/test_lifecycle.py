@@ -5,6 +5,7 @@ refused at configure, and the errors of an unknown node or transition."""
 from __future__ import annotations
 
 import sys
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
@@ -34,6 +35,22 @@ def set_transition(env, node: str, transition: str) -> None:
                                                                                             result.stderr)
 
 
+def every_transition_of(env, name: str) -> None:
+    """One node through ``uavtrack lifecycle``: its offered and all transitions listed, then configure,
+    activate, deactivate, cleanup, configure, activate, each checked with ``get``."""
+    assert state_of(env, name) == "unconfigured [1]"
+    offered = run_uavtrack(["lifecycle", "list", name, *WAIT_ARGS], env).stdout
+    assert "- configure [1]\n\tStart: unconfigured\n\tGoal: configuring" in offered, offered
+    assert "- shutdown [5]" in offered
+    graph = run_uavtrack(["lifecycle", "list", name, "--all", *WAIT_ARGS], env).stdout
+    assert "- activate [3]" in graph and "- deactivate [4]" in graph
+    for transition, state in (("configure", "inactive [2]"), ("activate", "active [3]"),
+                              ("deactivate", "inactive [2]"), ("cleanup", "unconfigured [1]"),
+                              ("configure", "inactive [2]"), ("activate", "active [3]")):
+        set_transition(env, name, transition)
+        assert state_of(env, name) == state, (name, transition)
+
+
 def test_every_transition_of_each_node_through_the_command_line(ros_env, processes):
     started = {name: start_node(processes, ros_env, module) for name, module in NODES.items()}
     listed = run_uavtrack_until(["lifecycle", "nodes"], ros_env,
@@ -43,18 +60,11 @@ def test_every_transition_of_each_node_through_the_command_line(ros_env, process
     assert count.stdout.strip() == "3"
     every = run_uavtrack(["lifecycle", "get", *WAIT_ARGS], ros_env)
     assert every.returncode == 0 and all(f"{name}: unconfigured [1]" in every.stdout for name in NODES), every.stdout
-    for name in NODES:
-        assert state_of(ros_env, name) == "unconfigured [1]"
-        offered = run_uavtrack(["lifecycle", "list", name, *WAIT_ARGS], ros_env).stdout
-        assert "- configure [1]\n\tStart: unconfigured\n\tGoal: configuring" in offered, offered
-        assert "- shutdown [5]" in offered
-        graph = run_uavtrack(["lifecycle", "list", name, "--all", *WAIT_ARGS], ros_env).stdout
-        assert "- activate [3]" in graph and "- deactivate [4]" in graph
-        for transition, state in (("configure", "inactive [2]"), ("activate", "active [3]"),
-                                  ("deactivate", "inactive [2]"), ("cleanup", "unconfigured [1]"),
-                                  ("configure", "inactive [2]"), ("activate", "active [3]")):
-            set_transition(ros_env, name, transition)
-            assert state_of(ros_env, name) == state, (name, transition)
+    # the three nodes' sequences are independent: each in a thread of its own (the assertions come back
+    # through the futures' results)
+    with ThreadPoolExecutor(len(NODES)) as pool:
+        for future in [pool.submit(every_transition_of, ros_env, name) for name in NODES]:
+            future.result()
     info = run_uavtrack(["node", "info", "/base_station", "--spin-time", "10"], ros_env).stdout
     assert "/base_station/change_state: lifecycle_msgs/srv/ChangeState" in info, info
     assert "/base_station/get_state: lifecycle_msgs/srv/GetState" in info
