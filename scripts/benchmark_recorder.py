@@ -29,6 +29,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from uavtrack_tools.ros.procfs import process_stat
+
 
 def publish(count: int, rate: float, keep_all: bool) -> int:
     """Publisher process: wait for a subscriber, send ``count`` Odometry at ``rate`` (0: flat out)."""
@@ -106,8 +108,7 @@ def _stop(process: subprocess.Popen) -> None:
 
 def _cpu_seconds(pid: int) -> float:
     """User + system CPU time a running process has used so far (/proc/PID/stat, fields 14 and 15)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return process_stat(pid).cpu_s
 
 
 def _stop_recorder(process: subprocess.Popen) -> float:

@@ -25,38 +25,18 @@ from pathlib import Path
 import numpy as np
 
 from benchmark_system import RUN_SYSTEM, process_kind  # scripts/ is on sys.path (the script's own directory)
-
-PAGE = os.sysconf("SC_PAGE_SIZE")
+from uavtrack_tools.ros.procfs import command_line, descendants
 
 
 def _tree(root: int) -> dict[int, int]:
     """pid -> RSS (bytes) of every descendant of ``root``."""
-    parents, rss = {}, {}
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as handle:
-                fields = handle.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        parents[int(entry)], rss[int(entry)] = int(fields[1]), int(fields[21]) * PAGE
-    mine = {}
-    for pid, value in rss.items():
-        ancestor = parents.get(pid)
-        while ancestor not in (None, 0, 1, root):
-            ancestor = parents.get(ancestor)
-        if ancestor == root:
-            mine[pid] = value
-    return mine
+    return {pid: stat.rss for pid, stat in descendants(root).items()}
 
 
 def _name(pid: int) -> str | None:
     """The process's role: orchestrator, sim, base, or the UAV process's own name (uavK, fleetK)."""
-    try:
-        with open(f"/proc/{pid}/cmdline", "rb") as handle:
-            argv = handle.read().decode(errors="replace").split("\0")
-    except OSError:
+    argv = command_line(pid)
+    if argv is None:
         return None
     kind = process_kind(argv)
     if kind == "uav":

@@ -39,14 +39,13 @@ from pathlib import Path
 import numpy as np
 
 from uavtrack_core.files import write_json_atomic
+from uavtrack_tools.ros.procfs import command_line, descendants
 
 ROOT = Path(__file__).resolve().parents[1]
 
 RUN_SYSTEM = ROOT / "scripts" / "run_system.py"
 BARE_LOOP_TIMEOUT_S = 300.0
 BARE_LOOP = ROOT / "scripts" / "bare_loop.py"
-TICKS = os.sysconf("SC_CLK_TCK")
-PAGE = os.sysconf("SC_PAGE_SIZE")
 
 
 def process_kind(argv: list[str]) -> str | None:
@@ -85,37 +84,19 @@ class TreeSampler:
             self._stop.wait(self.period)
 
     def sample(self, root: int) -> None:
-        parents, stats = {}, {}
-        for entry in os.listdir("/proc"):
-            if not entry.isdigit():
-                continue
-            try:
-                with open(f"/proc/{entry}/stat") as handle:
-                    fields = handle.read().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            pid = int(entry)
-            parents[pid] = int(fields[1])
-            stats[pid] = ((int(fields[11]) + int(fields[12])) / TICKS, int(fields[21]) * PAGE)
         total_rss = 0
-        for pid, (cpu, rss) in stats.items():
-            ancestor = parents.get(pid)
-            while ancestor not in (None, 0, 1, root):
-                ancestor = parents.get(ancestor)
-            if ancestor != root:
-                continue
+        for pid, stat in descendants(root).items():
             if pid not in self.kinds:
-                try:
-                    with open(f"/proc/{pid}/cmdline", "rb") as handle:
-                        kind = process_kind(handle.read().decode(errors="replace").split("\0"))
-                except OSError:
+                argv = command_line(pid)
+                if argv is None:
                     continue
+                kind = process_kind(argv)
                 # None: not ours; a run_system not started by us: a child forked but not yet exec'd
-                if kind is None or (kind == "orchestrator" and parents[pid] != root):
+                if kind is None or (kind == "orchestrator" and stat.ppid != root):
                     continue
                 self.kinds[pid] = kind
-            self.cpu[pid] = cpu
-            total_rss += rss
+            self.cpu[pid] = stat.cpu_s
+            total_rss += stat.rss
         self.peak_rss = max(self.peak_rss, total_rss)
 
     def cpu_by_kind(self) -> dict[str, dict]:

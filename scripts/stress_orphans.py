@@ -23,6 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from uavtrack_tools.ros.procfs import live_children, process_stat
 from uavtrack_tools.ros.shm import STALE_AFTER_S, fastdds_files
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,27 +32,10 @@ ROOT = Path(__file__).resolve().parents[1]
 GRACE_S = 2.0
 
 
-def children_of(pid: int) -> list[int]:
-    """The live processes whose parent is ``pid``."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid and fields[0] != "Z":
-            found.append(int(entry.name))
-    return found
-
-
 def alive(pid: int) -> bool:
     """Whether ``pid`` runs (a zombie, dead but not yet reaped by init, does not)."""
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
+    stat = process_stat(pid)
+    return stat is not None and stat.state != "Z"
 
 
 def running(run_dir: Path, orchestrator: subprocess.Popen, expected: int, timeout: float) -> list[int]:
@@ -61,7 +45,7 @@ def running(run_dir: Path, orchestrator: subprocess.Popen, expected: int, timeou
     while time.monotonic() < deadline:
         if orchestrator.poll() is not None:
             raise RuntimeError(f"run_system exited with {orchestrator.returncode} before the run began")
-        pids = children_of(orchestrator.pid)
+        pids = live_children(orchestrator.pid)
         bag = list(run_dir.glob("bag/*.mcap"))
         if len(pids) >= expected and bag and bag[0].stat().st_size > 64 * 1024:
             return pids

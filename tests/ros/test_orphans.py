@@ -15,6 +15,7 @@ import pytest
 from tests.ros.helpers import FIRST_PROGRESS, pid_alive, start_run_system, summary, wait_for_line
 
 from uavtrack_msgs_py.parent import PARENT_VARIABLE
+from uavtrack_tools.ros.procfs import live_children
 
 #: a generous deadline for a loaded machine (the goal, 2 s, is measured by scripts/stress_orphans.py)
 GONE_DEADLINE_S = 30.0
@@ -22,18 +23,7 @@ GONE_DEADLINE_S = 30.0
 
 def children_of(pid: int) -> list[int]:
     """The live processes whose parent is ``pid``."""
-    found = []
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as handle:
-                fields = handle.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid and fields[0] != "Z":
-            found.append(int(entry))
-    return found
+    return live_children(pid)
 
 
 def wait_gone(pids: list[int], deadline_s: float = GONE_DEADLINE_S) -> list[int]:
