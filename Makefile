@@ -3,10 +3,10 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-# test processes at most (pytest-xdist; fewer on a machine with fewer cores)
-TEST_PROCESSES ?= 2
+# test processes (pytest-xdist): the ROS tests mostly wait on other processes, so 3 keep 2 cores busy
+TEST_PROCESSES ?= 3
 
-.PHONY: run test lint benchmark clean
+.PHONY: run test test-workspace lint benchmark clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -18,7 +18,11 @@ run: $(STAMP)
 	$(PY) scripts/run_system.py $(ARGS)
 
 test: $(STAMP)
-	$(PY) -m pytest --numprocesses=auto --maxprocesses=$(TEST_PROCESSES) $(PYTEST_ARGS)
+	$(PY) -m pytest --numprocesses=$(TEST_PROCESSES) -m "not workspace" $(PYTEST_ARGS)
+
+# the repository as a ROS 2 workspace: colcon list, build (plain and --symlink-install), test, the install space
+test-workspace: $(STAMP)
+	$(PY) -m pytest -m workspace tests/tools/test_workspace.py $(PYTEST_ARGS)
 
 # ruff (pyflakes, bugbear, import order), the layer contracts (import-linter), no function over 80 lines,
 # no import cycle inside a room

@@ -30,8 +30,11 @@ EXECUTABLES = sorted({(p.package, p.executable) for p in GRAPH_PROCESSES}
                      | {("uavtrack_bringup", "run_system"), ("uavtrack_tools", "uavtrack"),
                         ("uavtrack_tools", "lifecycle_manager")})
 
-pytestmark = pytest.mark.skipif(not COLCON.is_file(), reason=f"colcon is not installed beside {sys.executable} "
-                                                               "(pip install colcon-common-extensions)")
+# ``make test-workspace`` (which .ci/run calls after ``make test``) runs these: three colcon builds and two
+# graph runs, a minute of CPU, kept out of the suite's ten minutes
+pytestmark = [pytest.mark.workspace,
+              pytest.mark.skipif(not COLCON.is_file(), reason=f"colcon is not installed beside {sys.executable} "
+                                                               "(pip install colcon-common-extensions)")]
 
 
 def workspace(where: Path) -> Path:
