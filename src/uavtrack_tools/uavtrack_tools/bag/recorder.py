@@ -75,6 +75,7 @@ class BagRecorder:
         self._last_flush = 0.0
         self._expected: dict[str, tuple[str, object]] = {}
         self._pending: list[tuple[str, bytes, int, int | None]] = []   # (topic, data, log ns, publish ns)
+        self._stop_reported = False
 
     def _absolute(self, topic: str) -> str:
         return topic if topic.startswith("/") else f"/{topic}"
@@ -146,13 +147,21 @@ class BagRecorder:
             return False
         return not (self.exclude and self.exclude.search(topic))
 
+    def _report_stop(self) -> bool:
+        """Whether the writer has stopped itself (a full file system); logged once, with the recovery."""
+        if self.writer is None or self.writer.stopped is None:
+            return False
+        if not self._stop_reported:
+            self._stop_reported = True
+            self.node.get_logger().error(f"recording stopped: {self.writer.stopped}; the bag keeps what was "
+                                         f"written (uavtrack bag reindex {self.output_dir})")
+        return True
+
     def _tick(self) -> None:
-        if self.writer.stopped is not None:       # once: the writer stopped itself (a full file system)
+        if self._report_stop():
             if self._timer is not None:
                 self.node.destroy_timer(self._timer)
                 self._timer = None
-            self.node.get_logger().error(f"recording stopped: {self.writer.stopped}; the bag keeps what was "
-                                         f"written (uavtrack bag reindex {self.output_dir})")
             return
         self.discover()
         now = time.monotonic()
@@ -234,4 +243,6 @@ class BagRecorder:
         for subscription in self._subscriptions.values():
             self.node.destroy_subscription(subscription)
         self._subscriptions.clear()
-        return None if self.writer is None else self.writer.close()
+        summary = None if self.writer is None else self.writer.close()
+        self._report_stop()          # the last batches, written here, can be the ones that met the full disk
+        return summary
