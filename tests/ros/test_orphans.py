@@ -68,7 +68,10 @@ def test_the_nodes_end_with_their_orchestrator(ros_env, tmp_path, sig):
     assert code == 130                               # stopped as by SIGTERM: the summary written, the bag closed
     result = summary(out)
     assert result["reason"] == "interrupted by SIGHUP"
-    assert result["steps_completed"] >= 1
+    # the first progress line can come with 0 steps done: what is checked is the closing, not the count
+    info = subprocess.run([sys.executable, "-m", "uavtrack_tools.cli", "bag", "info", str(out / "bag")],
+                          capture_output=True, text=True, timeout=120)
+    assert info.returncode == 0 and "never closed" not in info.stdout + info.stderr, info.stdout + info.stderr
 
 
 BOUND_CHILD = """
