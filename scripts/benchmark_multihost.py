@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The graph across hosts against one host, measured in one run (issue 11); prints and writes JSON.
+"""The graph across hosts against one host, measured in one run; prints and writes JSON.
 
 Configurations, interleaved in each repetition (each run on a domain id of its own):
 

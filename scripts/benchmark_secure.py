@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The cost of the secure transport (issue 11): lockstep ``run_system`` plain vs ``--secure``, in the
+"""The cost of the secure transport: lockstep ``run_system`` plain vs ``--secure``, in the
 same run, interleaved (figures, not assertions).
 
 For each layout, ``--repeat`` rounds of a plain run (the default transport: shared memory on one

@@ -183,7 +183,7 @@ def _rounding_bound(kind, problem, headings, cost, textbook=False):
     return 2 * gamma * total
 
 
-#: found by hypothesis in a fresh clone (issue 9): target 1 m from the base, both receivers at (1, 0),
+#: a geometry hypothesis found: target 1 m from the base, both receivers at (1, 0),
 #: cond(B) ~ 1e6; the kernels differ by 1.1e-11 relative, inside the rounding bound (2.8e-10 there)
 NEAR_BASE = (np.array([-0.35854022, 0.93351428, 30.25, 0.0]), np.array([[1.0, 0.0], [1.0, 0.0]]), np.zeros((2, 2)))
 
