@@ -235,7 +235,8 @@ BAD_CONFIGS = [
     ("team:\n  links: star", "team.links"),
     ("team:\n  comm_range: -5.0", "team.comm_range"),
     ("faults:\n  link_loss_probability: 1.5", "faults.link_loss_probability"),
-    ("team:\n  architecture: decentralized", "team.architecture"),   # the graph has no decentralized team
+    ("team:\n  architecture: mesh", "team.architecture"),
+    ("team:\n  architecture: decentralized\nsystem:\n  mode: realtime", "system.mode"),   # a team is lockstep
 ]
 
 

@@ -312,8 +312,15 @@ def test_the_foxglove_layout_shows_the_graph_topics():
     for key in ("step", "nis", "nis_dof", "trace_p", "state_covariance"):
         assert f'values.get("{key}")' in source
     fields = set(re.findall(r"^  (\w+): number;", source, re.M))
-    plotted = [path["value"] for name, panel in panels.items() if name.startswith("Plot!") for path in panel["paths"]]
+    plotted = [path["value"] for name, panel in panels.items() if name.startswith("Plot!") and name != "Plot!team"
+               for path in panel["paths"]]
     assert plotted and all(p.startswith(output + ".") and p.split(".")[-1] in fields for p in plotted), plotted
+    # a decentralized team's panel: the truth and each UAV's own estimate, topics of the team's graph
+    team = topics.team_topics(4)
+    team_paths = [path["value"] for path in panels["Plot!team"]["paths"]]
+    assert {p.split(".")[0] for p in team_paths} == {topics.TARGET_TRUTH} | {f"/uav{i}/estimate" for i in range(1, 5)}
+    assert all(p.split(".")[0] in team and p.endswith(".pose.pose.position.x") for p in team_paths)
+    assert all(three_d["topics"][f"/uav{i}/estimate"]["visible"] for i in range(1, 5))
 
     def leaves(node):
         return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])

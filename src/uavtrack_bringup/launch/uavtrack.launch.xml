@@ -9,6 +9,8 @@
   <arg name="steps" default="" description="number of steps; default: the params file's"/>
   <arg name="mode" default="" description="time mode (lockstep or realtime); default: the params file's"/>
   <arg name="rate" default="" description="realtime rate factor (steps of dt per dt / rate wall seconds); default: the params file's"/>
+  <arg name="architecture" default="" description="team.architecture: centralized (a base station) or decentralized (no base; lockstep only); default: the params file's"/>
+  <arg name="links" default="" description="team.links of a decentralized team (full, ring or range); default: the params file's"/>
   <arg name="use_sim_time" default="true" description="the UAVs and the base follow the sim's /clock (true or false)"/>
   <arg name="uav_processes" default="" description="UAV processes: N for a process per UAV, fewer for fleet processes; default: the run_system default for the machine"/>
   <arg name="autostart" default="true" description="the lifecycle manager brings every node to active at once (true or false)"/>
@@ -21,6 +23,8 @@
     <arg name="steps" value="$(var steps)"/>
     <arg name="mode" value="$(var mode)"/>
     <arg name="rate" value="$(var rate)"/>
+    <arg name="architecture" value="$(var architecture)"/>
+    <arg name="links" value="$(var links)"/>
     <arg name="use_sim_time" value="$(var use_sim_time)"/>
     <arg name="uav_processes" value="$(var uav_processes)"/>
     <arg name="autostart" value="$(var autostart)"/>

@@ -24,6 +24,9 @@ ARGUMENTS = (
     ("steps", "", "number of steps; default: the params file's"),
     ("mode", "", f"time mode ({' or '.join(MODES)}); default: the params file's"),
     ("rate", "", "realtime rate factor (steps of dt per dt / rate wall seconds); default: the params file's"),
+    ("architecture", "", "team.architecture: centralized (a base station) or decentralized (no base; lockstep "
+                         "only); default: the params file's"),
+    ("links", "", "team.links of a decentralized team (full, ring or range); default: the params file's"),
     ("use_sim_time", "true", "the UAVs and the base follow the sim's /clock (true or false)"),
     ("uav_processes", "", "UAV processes: N for a process per UAV, fewer for fleet processes; default: the "
                           "run_system default for the machine"),
@@ -69,7 +72,8 @@ def launch_graph(values: dict[str, str], out_dir: Path) -> LaunchGraph:
         raise ScenarioError(f"launch argument 'params_file': no such file '{params_file}'", "params_file")
     scenario = run_scenario(params_file, seed=_number(values, "seed", int), steps=_number(values, "steps", int),
                             mode=values.get("mode") or None, rate=_number(values, "rate", float),
-                            uavs=_number(values, "uavs", int), controller=values.get("controller") or None)
+                            uavs=_number(values, "uavs", int), controller=values.get("controller") or None,
+                            architecture=values.get("architecture") or None, links=values.get("links") or None)
     uav_processes = _number(values, "uav_processes", int)
     if uav_processes is not None and not 1 <= uav_processes <= scenario.n_uavs:
         raise ScenarioError(f"launch argument 'uav_processes' must be in [1, N = {scenario.n_uavs}], got "

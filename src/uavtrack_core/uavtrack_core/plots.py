@@ -4,6 +4,8 @@
   at the origin, equal axes) and the position error against time.
 * ``plot_monte_carlo(summaries, out_dir)``: RMSE against time of each controller,
   with the posterior Cramer-Rao bound ``sqrt(mean over seeds of tr([J_k^-1]_pos))``.
+* ``plot_team_run(run, out_dir)``: a decentralized team's truth, each UAV's estimate and path, and
+  each UAV's position error against time.
 
 PNGs are written atomically (temporary file in the same directory, then rename).
 """
@@ -185,3 +187,39 @@ def plot_multi_run(run, out_dir, prefix: str | None = None, uav_positions=None, 
     return [plot_multi_trajectories(run, out_dir / f"{prefix}_trajectory.png", uav_positions),
             plot_gospa({run.controller: gospa}, out_dir / f"{prefix}_gospa.png", run.dt,
                        f"GOSPA (c = {cutoff:g} m, p = {order:g}), {run.controller}, seed {run.seed}")]
+
+
+def plot_team_run(run, out_dir, prefix: str | None = None) -> list[Path]:
+    """A decentralized run (``decentralized.simulation.TeamRun``'s fields: truth, estimates (T+1, N, 4),
+    uav_positions, dt): the truth with each UAV's own estimate and path, and each UAV's position error
+    against time (NaN where a UAV was down). The PNG paths."""
+    plt = _pyplot()
+    out_dir = Path(out_dir)
+    prefix = prefix or f"{run.controller}_seed{run.seed}_team"
+    fig, ax = plt.subplots(figsize=(7, 6))
+    ax.plot(run.truth[:, 0], run.truth[:, 1], "k-", lw=1.5, label="target (truth)")
+    n = run.estimates.shape[1]
+    for i in range(n):
+        line, = ax.plot(run.uav_positions[:, i, 0], run.uav_positions[:, i, 1], lw=1.0, label=f"UAV {i + 1}")
+        ax.plot(run.estimates[:, i, 0], run.estimates[:, i, 1], "--", lw=0.8, color=line.get_color(),
+                label=f"UAV {i + 1}'s estimate")
+        ax.plot(*run.uav_positions[0, i], "o", ms=4, color=line.get_color())
+    ax.plot(0.0, 0.0, "b^", ms=9, label="illuminator")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m] (east)")
+    ax.set_ylabel("y [m] (north)")
+    ax.set_title(f"decentralized {run.controller}, seed {run.seed}, {run.truth.shape[0] - 1} steps")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=7)
+    trajectory = _save(fig, out_dir / f"{prefix}_trajectory.png")
+    fig, ax = plt.subplots(figsize=(8, 4))
+    t = np.arange(run.truth.shape[0]) * run.dt
+    d = run.truth[:, None, :2] - run.estimates[..., :2]
+    for i in range(n):
+        ax.semilogy(t, np.maximum(np.hypot(d[:, i, 0], d[:, i, 1]), 1e-3), lw=1.0, label=f"UAV {i + 1}")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("position error [m]")
+    ax.set_title(f"each UAV's estimation error, decentralized {run.controller}, seed {run.seed}")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    return [trajectory, _save(fig, out_dir / f"{prefix}_error.png")]

@@ -449,7 +449,7 @@ def _check_many_targets(v: dict, n_uavs: int) -> None:
 
 
 def _check_team(v: dict) -> None:
-    """The decentralized team flies the paper's one target with a built-in objective."""
+    """The decentralized team flies the paper's one target with a built-in objective, in lockstep."""
     if v["team.architecture"] != "decentralized":
         return
     if is_multi_target(v):
@@ -458,6 +458,9 @@ def _check_team(v: dict) -> None:
     if v["controller"] not in DECENTRALIZED_CONTROLLERS:
         raise ScenarioError(f"parameter 'controller' is {v['controller']!r}: a decentralized team flies one of "
                             f"{', '.join(DECENTRALIZED_CONTROLLERS)} by best response", "controller")
+    if v["system.mode"] != "lockstep":
+        raise ScenarioError(f"parameter 'system.mode' is {v['system.mode']!r}: a decentralized team "
+                            "(team.architecture) runs in lockstep only", "system.mode")
 
 
 def is_multi_target(v: Mapping[str, Any]) -> bool:

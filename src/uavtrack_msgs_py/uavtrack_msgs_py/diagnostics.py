@@ -38,6 +38,11 @@ def uav_status_name(index: int) -> str:
     return f"uav{index + 1}: flight"
 
 
+def team_status_name(index: int) -> str:
+    """Status a decentralized team's UAV publishes on /diagnostics each step (its estimate and counters)."""
+    return f"uav{index + 1}: team"
+
+
 def _text(value) -> str:
     if isinstance(value, float):
         return repr(value)

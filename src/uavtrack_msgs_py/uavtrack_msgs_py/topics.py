@@ -114,3 +114,10 @@ def all_topics(n_uavs: int, multi_target: bool = False) -> dict[str, str]:
         for rel in (UAV_ODOM, measurement_topic(multi_target), UAV_CMD_HEADING):
             topics[uav_topic(i, rel)] = TYPES[rel]
     return topics
+
+
+def of_scenario(scenario) -> dict[str, str]:
+    """Every topic of the graph that runs ``scenario``: the team's (``team_topics``) or the base's."""
+    if scenario.team.decentralized:
+        return team_topics(scenario.n_uavs)
+    return all_topics(scenario.n_uavs, scenario.multi_target)

@@ -21,14 +21,16 @@ Messages from a peer whose link is lost this step are dropped on arrival. A peer
 for ``system.step_timeout`` wall seconds while awaited (it died, or its process stalls) is left out of
 the step and counted silent: it is no longer awaited until a message from it arrives again (a UAV that
 hears nobody goes on with its own measurements). Without faults no timeout fires and the run equals
-the offline one. Realtime is not supported:
-configure refuses it (``system.mode``), as it refuses a centralized scenario (``team.architecture``).
+the offline one. A respawned member (``resume_*`` parameters, from its last odometry) rejoins from a
+peer's estimate (``rejoin_team``). Lockstep only (the scenario refuses realtime for a team); configure
+refuses a centralized scenario (``team.architecture``).
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from dataclasses import dataclass, field
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -45,11 +47,24 @@ from uavtrack_core.decentralized.links import LinkLoss, adjacency
 from uavtrack_core.decentralized.planning import Intent, Planner, respond
 from uavtrack_core.decentralized.simulation import fresh_records, initial_knowledge, known_neighbours
 from uavtrack_core.scenario import ScenarioError
+from uavtrack_core.uav import heading_vector
 from uavtrack_msgs_py import conversions, diagnostics, endpoints, peers, qos, topics
 from uavtrack_msgs_py.cdr import CdrError
 from uavtrack_msgs_py.lifecycle import MANAGED_PARAMETERS, ManagedNode
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
 from uavtrack_msgs_py.runtime import kill_if_past, run_node
+from uavtrack_uav.resume import RESUME_PARAMETERS, declare_resume
+
+
+@dataclass
+class Rejoin:
+    """A respawned member's way back: last seen after step ``after``; the peers' newest estimates heard
+    (peer -> (step, state, full covariance))."""
+
+    after: int
+    since: float
+    offers: dict = field(default_factory=dict)
+    subscription: object = None
 
 
 class MemberNode(ManagedNode):
@@ -57,13 +72,11 @@ class MemberNode(ManagedNode):
         super().__init__("uav")
 
     def configure_node(self) -> None:
-        self.scenario = sc = declare_scenario_parameters(self, extra_known=("uav_id",) + MANAGED_PARAMETERS)
+        self.scenario = sc = declare_scenario_parameters(self, extra_known=("uav_id",) + RESUME_PARAMETERS
+                                                         + MANAGED_PARAMETERS)
         if not sc.team.decentralized:
             raise ScenarioError("parameter 'team.architecture' is 'centralized': this node is a member of a "
                                 "decentralized team (uavtrack_uav.node flies for a base station)", "team.architecture")
-        if sc.mode != "lockstep":
-            raise ScenarioError("parameter 'system.mode' is 'realtime': a decentralized team runs in lockstep only",
-                                "system.mode")
         from_ns = topics.uav_index_from_namespace(self.get_namespace())
         uav_id = declare_checked(self, "uav_id", (from_ns + 1) if from_ns is not None else 1, ParameterDescriptor(
             name="uav_id", description="which UAV of the scenario this node flies (1..N); defaults to K of /uavK",
@@ -91,6 +104,7 @@ class MemberNode(ManagedNode):
         self.timeouts = 0
         self.waiting_since = time.monotonic()
         self.create_timer(0.1, self.progress, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.rejoin = self.prepare_rejoin(declare_resume(self, sc.steps))
         self.diag_pub = endpoints.publisher(self, DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
         self.odom_pub = endpoints.publisher(self, Odometry, topics.UAV_ODOM, qos.CONTROL)
         self.estimate_pub = endpoints.publisher(self, Odometry, topics.UAV_ESTIMATE, qos.CONTROL)
@@ -109,10 +123,11 @@ class MemberNode(ManagedNode):
                                f"{team.best_response_rounds} best-response rounds, controller {sc.controller}")
 
     def activate_node(self) -> None:
-        if self.fusion.step == 0 and self.step is None:
+        if self.fusion.step == 0 and self.step is None and self.rejoin is None:
             a = self.agent
             self.odom_pub.publish(conversions.uav_odometry_cdr(self.index, a.position, a.heading, a.speed, 0, self.dt))
             self.publish_estimate(0)
+            self.publish_status(0, 0, 0)
         self.progress()
 
     def on_truth(self, data: bytes) -> None:
@@ -184,6 +199,8 @@ class MemberNode(ManagedNode):
 
     def advance_phase(self) -> bool:
         """One phase of the protocol (the module docstring); False when it waits for a message."""
+        if self.rejoin is not None:
+            return self.rejoin_team()
         k = self.fusion.step + 1
         if self.step is None:
             return k <= self.scenario.steps and self.begin_step(k)
@@ -219,6 +236,74 @@ class MemberNode(ManagedNode):
         else:
             self.close_step(k, hears, fresh)
         return True
+
+    def prepare_rejoin(self, resume) -> Rejoin | None:
+        """A respawned member (``resume_*``, its last odometry after step R): it takes its place there
+        and listens on /diagnostics for its peers' ``uavN: team`` statuses (transient-local: the newest are
+        there at once), which carry their estimates with the full covariance."""
+        if resume is None:
+            return None
+        step, x, y, heading = resume
+        a = self.agent
+        a.position, a.heading, a.step_index = np.array([x, y]), heading, step
+        a.velocity = a.speed * heading_vector(heading)
+        rejoin = Rejoin(step, time.monotonic())
+        rejoin.subscription = endpoints.subscription(self, DiagnosticArray, topics.DIAGNOSTICS,
+                                                     lambda data: self.on_status(rejoin, data), qos.DIAGNOSTICS,
+                                                     raw=True)
+        return rejoin
+
+    def on_status(self, rejoin: Rejoin, data: bytes) -> None:
+        try:
+            report = diagnostics.report_from_cdr(data)
+        except CdrError:
+            self.malformed += 1
+            return
+        for j in range(self.scenario.n_uavs):
+            values = report.values.get(diagnostics.team_status_name(j))
+            if j == self.index or values is None or "state_covariance" not in values:
+                continue
+            k = int(values["step"])
+            if k >= rejoin.offers.get(j, (-1,))[0]:
+                rejoin.offers[j] = (k, np.array([float(v) for v in values["state"].split(",")]),
+                                    diagnostics.covariance_from_text(values["state_covariance"]))
+        self.progress()
+
+    def rejoin_team(self) -> bool:
+        """Rejoin from the newest estimate of a peer it hears (``team.links`` at the peers' last odometry;
+        any peer's once ``system.step_timeout`` has passed with none in reach): S, that estimate's step,
+        is where it goes on. It flies the steps R+1..S it missed holding its heading (the failsafe of a
+        UAV whose computer is down), draws and drops their measurement noise and link losses (its streams
+        stay the fault-free run's), starts its filter from the peer's posterior (``Fusion.resume``) and
+        publishes its odometry and estimate of S: the sim and its peers wait for it again."""
+        rejoin, sc = self.rejoin, self.scenario
+        everyone = np.array([self.last_positions.get(j, self.agent.position) if j != self.index
+                             else self.agent.position for j in range(sc.n_uavs)], dtype=float)
+        near = adjacency(sc.team.links, everyone, sc.team.comm_range)[self.index]
+        offers = {j: o for j, o in rejoin.offers.items() if o[0] >= rejoin.after and
+                  (near[j] or time.monotonic() - rejoin.since > sc.step_timeout)}
+        if not offers:
+            return False
+        peer = max(offers, key=lambda j: (offers[j][0], -j))
+        step, state, covariance = offers[peer]
+        a = self.agent
+        for _ in range(step - rejoin.after):
+            a.fly(a.heading)
+        a.skip_measurements(step)
+        self.loss.skip(step)
+        self.fusion.resume(step, state, covariance)
+        self.truths = {k: v for k, v in self.truths.items() if k > step}
+        self.odometry = {step: {**self.last_positions, self.index: a.position.copy()}}
+        self.destroy_subscription(rejoin.subscription)
+        self.rejoin = None
+        self.get_logger().info(f"UAV {self.index + 1} rejoins the team after step {step} from UAV {peer + 1}'s "
+                               f"estimate (last seen after step {rejoin.after}; {'a neighbour' if near[peer] else 'no neighbour in reach'})")
+        self.odom_pub.publish(conversions.uav_odometry_cdr(self.index, a.position, a.heading, a.speed, step, self.dt))
+        self.publish_estimate(step)
+        self.publish_status(step, 0, 0)
+        if step >= sc.steps:
+            self.finish_node()
+        return step < sc.steps
 
     def begin_step(self, k: int) -> bool:
         """Step k's links and round-1 knowledge, once its truth (and, with range links, every peer's
@@ -258,16 +343,24 @@ class MemberNode(ManagedNode):
         self.odometry = {s: p for s, p in self.odometry.items() if s >= k - 1}
         self.publish_estimate(k)
         c = self.fusion.counts
-        self.diag_pub.publish(diagnostics.diagnostics_cdr(k, self.dt, [diagnostics.status(
-            f"uav{self.index + 1}: team", diagnostics.OK, "fusing", {
-                "step": k, "peers_heard": len(hears), "fused_this_step": len(new), "fused": c.fused,
-                "fused_late": c.late, "duplicates": c.duplicates, "stale": c.stale, "early": c.early,
-                "malformed": self.malformed, "silent_peers": len(self.silent), "timeouts": self.timeouts},
-            hardware_id=f"uav{self.index + 1}")]))
+        self.publish_status(k, len(hears), len(new))
         if k >= self.scenario.steps:
             self.get_logger().info(f"UAV {self.index + 1} finished: {k} steps, {c.fused} records fused "
                                    f"({c.late} late), {c.duplicates} duplicates, {c.stale} stale")
             self.finish_node()
+
+    def publish_status(self, k: int, heard: int, fused: int) -> None:
+        """The ``uavN: team`` status of step k: the estimate with its full covariance (the Odometry carries
+        its blocks only), peers heard, records fused (this step, in all, late), duplicates, stale."""
+        c = self.fusion.counts
+        self.diag_pub.publish(diagnostics.diagnostics_cdr(k, self.dt, [diagnostics.status(
+            diagnostics.team_status_name(self.index), diagnostics.OK, "fusing", {
+                "step": k, "peers_heard": heard, "fused_this_step": fused, "fused": c.fused,
+                "fused_late": c.late, "duplicates": c.duplicates, "stale": c.stale, "early": c.early,
+                "malformed": self.malformed, "silent_peers": len(self.silent), "timeouts": self.timeouts,
+                "state": ",".join(repr(float(v)) for v in self.fusion.state),
+                "state_covariance": diagnostics.covariance_text(self.fusion.covariance)},
+            hardware_id=f"uav{self.index + 1}")]))
 
     def publish_estimate(self, k: int) -> None:
         self.estimate_pub.publish(conversions.estimate_cdr(self.fusion.state, self.fusion.covariance, k, self.dt))

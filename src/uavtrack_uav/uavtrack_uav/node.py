@@ -47,7 +47,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
@@ -63,8 +63,7 @@ from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parame
 from uavtrack_msgs_py.runtime import kill_if_past, run_node
 from uavtrack_uav.failsafe import HOLD, step_heading
 from uavtrack_uav.faults import FaultInjector
-
-RESUME_PARAMETERS = ("resume_step", "resume_x", "resume_y", "resume_heading")
+from uavtrack_uav.resume import RESUME_PARAMETERS, declare_resume
 
 
 def read_truth(node: Node, data: bytes, dt: float):
@@ -112,7 +111,7 @@ class UavNode(ManagedNode):
         self.faults = FaultInjector(sc.faults, self.agent.noise_std, sc.seed, self.index)
         self.multi = sc.multi_target
         self.sensor = EchoSensor(sc, self.index, sc.seed) if self.multi else None
-        resume = self.declare_resume()
+        resume = declare_resume(self, sc.steps)
         self.resumed_after = 0            # steps flown by a previous process of this UAV (their commands are history)
         if resume is not None:
             self.resumed_after = resume[0]
@@ -165,26 +164,6 @@ class UavNode(ManagedNode):
         if not self.done.done():
             self.get_logger().warn(f"UAV {self.index + 1} inactive after step {self.agent.step_index}: "
                                    f"publishing nothing, obeying no command (command-loss failsafe)")
-
-    def declare_resume(self):
-        """``(R, x, y, heading)`` from the resume_* parameters, or None (R = 0: a fresh start)."""
-        step = declare_checked(self, "resume_step", 0, ParameterDescriptor(
-            name="resume_step", read_only=True, additional_constraints=f"integer in [0, {self.scenario.steps}]",
-            description="respawn: the last step this UAV flew before it died (0: a fresh start)",
-            integer_range=[IntegerRange(from_value=0, to_value=self.scenario.steps, step=1)]))
-        values = []
-        for name in RESUME_PARAMETERS[1:]:
-            values.append(declare_checked(self, name, float("nan"), ParameterDescriptor(
-                name=name, type=ParameterType.PARAMETER_DOUBLE, read_only=True,
-                additional_constraints="finite double, required when resume_step > 0",
-                description="respawn: the UAV's state after resume_step (its last published odometry)")))
-        if step == 0:
-            return None
-        for name, value in zip(RESUME_PARAMETERS[1:], values):
-            if not math.isfinite(value):
-                raise ScenarioError(f"parameter '{name}' must be a finite double when resume_step > 0, got {value}",
-                                    name)
-        return (step, *values)
 
     def publish_odometry(self) -> None:
         a = self.agent

@@ -11,7 +11,8 @@ update with the UAVs that reported, the same per-UAV NIS gate and covariance gua
 earlier step j >= k - W is fused late: it joins step j's batch and the filter re-runs j..k from the
 stored posterior of j - 1, so the result is the estimate that would have been, had it arrived in time
 (an exact out-of-sequence update). An older record is dropped (``stale``); a record of a step not
-yet closed is dropped (``early``). Counts are in ``Counts``.
+yet closed is dropped (``early``). A UAV that rejoins from another's posterior of step S (``resume``)
+drops the records of steps <= S as stale. Counts are in ``Counts``.
 """
 
 from __future__ import annotations
@@ -76,6 +77,7 @@ class Fusion:
         self.nis: dict[int, float] = {}
         self.counts = Counts()
         self.covariance_repairs = 0
+        self.floor = 0      # records of steps <= floor are in the estimate it resumed from (``resume``)
 
     @property
     def state(self) -> np.ndarray:
@@ -103,7 +105,7 @@ class Fusion:
         for record in records:
             if record.step > step:
                 self.counts.early += 1
-            elif record.step < step - self.window:
+            elif record.step < step - self.window or record.step <= self.floor:
                 self.counts.stale += 1
             elif self.holds(record.key):
                 self.counts.duplicates += 1
@@ -120,6 +122,14 @@ class Fusion:
         self.step = step
         self._forget()
         return new
+
+    def resume(self, step: int, state, covariance) -> None:
+        """Start over from another UAV's posterior of ``step`` (a respawned UAV rejoining the team): the
+        records of steps up to ``step`` are dropped as stale from now on, since that posterior may hold
+        any of them; a record of a later step is fused as usual."""
+        self.posteriors = {int(step): (np.array(state, dtype=float), np.array(covariance, dtype=float))}
+        self.records, self.gated, self.nis = {}, {}, {}
+        self.step = self.floor = int(step)
 
     def _forget(self) -> None:
         """Keep the posteriors from ``step - W`` and the records from ``step - W + 1`` on: what a record

@@ -46,6 +46,11 @@ class LinkLoss:
         """(N,) bool, ``[j]``: the link from j loses this step's messages."""
         return self.rng.random(self.n) < self.probability
 
+    def skip(self, steps: int) -> None:
+        """Draw and drop the losses of ``steps`` steps (a UAV that was down): later steps keep their draws."""
+        if steps > 0:
+            self.rng.random(self.n * steps)
+
 
 def heard(adjacent: np.ndarray, losses: list) -> np.ndarray:
     """The step's ``[i, j]`` = i hears j and the link did not lose it (one ``LinkLoss.lost()`` per receiver)."""

@@ -18,7 +18,7 @@ from pathlib import Path
 from uavtrack_core.files import finite_or_none
 from uavtrack_tools.bag.mcap_summary import read_metadata
 from uavtrack_tools.bag.metadata import NotABag
-from uavtrack_tools.bag.reader import iter_messages, mcap_statistics, read_custom_data
+from uavtrack_tools.bag.reader import iter_messages, iter_raw_messages, mcap_statistics, read_custom_data
 from uavtrack_tools.run.monitor import RunCollector
 from uavtrack_tools.run.summary import run_figures
 
@@ -96,17 +96,24 @@ def analyze_bag(bag_dir, plots_dir=None) -> BagAnalysis:
         raise NotABag(f"the MCAP file of '{bag_dir}' is not finished (recording cut off); "
                       f"repair it with: uavtrack bag reindex {bag_dir}")
     scenario, controller, seed = scenario_from_bag(bag_dir)
-    collector = RunCollector(scenario, controller, seed)
+    if scenario.team.decentralized:
+        from uavtrack_tools.run.team import TeamCollector
+        collector = TeamCollector(scenario, controller, seed)
+    else:
+        collector = RunCollector(scenario, controller, seed)
     counts: dict[str, int] = {}
-    for message in iter_messages(bag_dir, topics=sorted(collector.handlers)):
+    # a team's collector reads the serialized messages, as the live run reads them
+    messages = iter_raw_messages if scenario.team.decentralized else iter_messages
+    for message in messages(bag_dir, topics=sorted(collector.handlers)):
         collector.feed(message.topic, message.message)
         counts[message.topic] = counts.get(message.topic, 0) + 1
     analysis = BagAnalysis(bag_dir, scenario, collector, run_figures(scenario, collector), counts)
     if plots_dir is not None and collector.steps_completed >= 1:
-        from uavtrack_core.plots import plot_run
+        from uavtrack_core.plots import plot_run, plot_team_run
 
         Path(plots_dir).mkdir(parents=True, exist_ok=True)
-        analysis.plots = plot_run(collector.run(), plots_dir)
+        analysis.plots = (plot_team_run(collector.view(), plots_dir) if scenario.team.decentralized
+                          else plot_run(collector.run(), plots_dir))
     return analysis
 
 

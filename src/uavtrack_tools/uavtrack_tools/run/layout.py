@@ -94,6 +94,7 @@ def node_commands(scenario, params_file: Path, run_dir: Path, expected_estimate_
                   uav_processes: int | None = None, checkpoint: Path | None = None) -> list[Child]:
     """The children of a run: ``graph_processes`` as ``python -m MODULE --ros-args ...``, each logging to
     ``run_dir/logs/NAME.log``."""
-    processes = graph_processes(scenario.n_uavs, expected_estimate_subscribers, uav_processes, checkpoint)
+    processes = graph_processes(scenario.n_uavs, expected_estimate_subscribers, uav_processes, checkpoint,
+                                decentralized=scenario.team.decentralized)
     return [Child(p.name, [sys.executable, "-m", p.module, "--ros-args", *p.ros_arguments(params_file)],
                   run_dir / "logs" / f"{p.name}.log", uavs=list(p.uavs)) for p in processes]

@@ -255,7 +255,12 @@ class RunMonitor:
         self._handlers: dict[str, list] = {}
         multi = collector.multi
         types = {topics.truth_topic(multi): PointCloud2 if multi else Odometry}
-        for i in range(collector.scenario.n_uavs):
+        team = getattr(collector, "team", False)
+        for i in range(collector.scenario.n_uavs if team else 0):    # a team's estimates feed the gate
+            types.update({topics.uav_topic(i, topics.UAV_ODOM): Odometry,
+                          topics.uav_topic(i, topics.UAV_PEER): PointCloud2,
+                          topics.uav_topic(i, topics.UAV_INTENT): PointCloud2})
+        for i in range(0 if team else collector.scenario.n_uavs):
             types[topics.uav_topic(i, topics.UAV_ODOM)] = Odometry
             if not multi:        # the echoes are in the bag; the figures need the tracks only
                 types[topics.uav_topic(i, topics.UAV_MEASUREMENT)] = Vector3Stamped
@@ -264,6 +269,8 @@ class RunMonitor:
         for name, msg_type in types.items():
             if recorder is not None:   # decoded when read, not on arrival
                 recorder.listen(name, lambda data, name=name: collector.defer(name, data))
+            elif team:
+                self.consume_raw(name, msg_type, lambda data, name=name: collector.defer(name, data))
             else:
                 self.consume(name, msg_type, collector.handlers[name])
         # /diagnostics live, read once per array for every consumer (``consume_reports``)
@@ -302,6 +309,11 @@ class RunMonitor:
                                                                _reader_qos(qos.CONTROL))
         self._handlers[topic].append(handler)
 
+    def consume_raw(self, topic: str, msg_type, handler) -> None:
+        """Call ``handler(bytes)`` for every serialized message of ``topic``, from an own subscription."""
+        self.subscriptions[topic] = endpoints.subscription(self.node, msg_type, topic, handler,
+                                                           _reader_qos(qos.CONTROL), raw=True)
+
     def unmatched(self) -> list[str]:
         """Topics whose subscription here (the recorder's, or this monitor's) has not yet matched
         every expected publisher: until it has, a publisher's first messages could be missed."""
@@ -321,6 +333,12 @@ class RunMonitor:
         """Topic -> publishers the complete graph has (the sim and the base both draw markers); an
         absent UAV's own topics are not expected (its commands are: the base sends them)."""
         sc = self.collector.scenario
+        if sc.team.decentralized:     # no base: the sim alone draws markers
+            expected = {name: 1 for name in topics.of_scenario(sc)}
+            for i in self.absent:
+                for relative in (topics.UAV_ODOM, topics.UAV_ESTIMATE, topics.UAV_PEER, topics.UAV_INTENT):
+                    expected.pop(topics.uav_topic(i, relative), None)
+            return expected
         expected = {name: 1 for name in topics.all_topics(sc.n_uavs, sc.multi_target)}
         expected[topics.VISUALIZATION] = 2
         for i in self.absent:
@@ -343,7 +361,12 @@ class RunMonitor:
         """Subscribe to the estimate. The base waits for this subscriber (and the recorder's) before
         step 0; open it once ``unmatched()`` is empty, so the run starts only when every publisher
         of the graph has matched this process's subscriptions."""
-        if self.estimate_subscription is None and self.collector.multi:
+        if self.estimate_subscription is None and getattr(self.collector, "team", False):
+            self.estimate_subscription = [endpoints.subscription(
+                self.node, Odometry, topics.uav_topic(i, topics.UAV_ESTIMATE),
+                lambda data, i=i: self.collector.on_estimate_data(i, data), _reader_qos(qos.CONTROL), raw=True)
+                for i in range(self.collector.scenario.n_uavs)]
+        elif self.estimate_subscription is None and self.collector.multi:
             self.estimate_subscription = endpoints.subscription(
                 self.node, PointCloud2, topics.TARGETS_TRACKS, self.collector.on_tracks_data, _reader_qos(qos.CONTROL),
                 raw=True)

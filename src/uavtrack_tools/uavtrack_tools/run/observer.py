@@ -42,7 +42,7 @@ def run_recorder(node, scenario, run_dir: Path, params_file: Path, storage=None,
               "uavtrack.seed": str(scenario.seed)}
     recorder = BagRecorder(node, run_dir / "bag", discovery_period=RECORDER_DISCOVERY_PERIOD_S, custom_data=custom,
                            storage=storage or DEFAULT_STORAGE)
-    for name, type_name in ros_topics.all_topics(scenario.n_uavs, scenario.multi_target).items():
+    for name, type_name in ros_topics.of_scenario(scenario).items():
         recorder.expect(name, type_name, ros_qos.of_topic(name))
     for name, (type_name, offered) in ros_qos.ROS_TOPICS.items():
         recorder.expect(name, type_name, offered)

@@ -47,6 +47,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--clutter-rate", type=float, default=None, metavar="L",
                    help="measurement.clutter_rate: mean false echoes per UAV per step, >= 0 (default: the "
                         "scenario's, 0)")
+    p.add_argument("--architecture", choices=("centralized", "decentralized"), default=None,
+                   help="team.architecture: centralized (a base station fuses and steers) or decentralized (no "
+                        "base: each UAV fuses its peers' measurements and picks its own heading; lockstep only; "
+                        "docs/decentralized.md) (default: the scenario's, centralized)")
+    p.add_argument("--links", choices=("full", "ring", "range"), default=None,
+                   help="team.links of a decentralized team: who hears whom (default: the scenario's, full)")
     p.add_argument("--mode", choices=MODES, default=None,
                    help="lockstep: simulated time, each step as soon as its loop has closed, deterministic; "
                         "realtime: wall-clock steps of dt/rate, nobody waits (default: the scenario's, lockstep)")
@@ -97,12 +103,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def run_scenario(config=None, seed=None, steps=None, mode=None, rate=None, uavs=None, targets=None,
-                 detection_probability=None, clutter_rate=None, controller=None):
+                 detection_probability=None, clutter_rate=None, controller=None, architecture=None, links=None):
     """The scenario of a run: the params file ``config`` (default: the paper's), the given values over it
     (None keeps the file's), validated together (ScenarioError naming a bad one). run_system's options and
     the bringup's launch arguments alike."""
     overrides = {key: value for key, value in (("seed", seed), ("steps", steps), ("system.mode", mode),
-                                               ("system.rate", rate)) if value is not None}
+                                               ("system.rate", rate), ("team.architecture", architecture),
+                                               ("team.links", links)) if value is not None}
     return with_overrides(load_scenario(config, **overrides), uavs, targets, detection_probability, clutter_rate,
                           controller)
 
@@ -110,11 +117,10 @@ def run_scenario(config=None, seed=None, steps=None, mode=None, rate=None, uavs=
 def configure(args):
     """The validated scenario of the command line (raises ScenarioError)."""
     scenario = run_scenario(args.config, args.seed, args.steps, args.mode, args.rate, args.uavs, args.targets,
-                            args.detection_probability, args.clutter_rate, args.controller)
+                            args.detection_probability, args.clutter_rate, args.controller,
+                            getattr(args, "architecture", None), getattr(args, "links", None))
     if scenario.team.decentralized:
-        raise ScenarioError("parameter 'team.architecture' is 'decentralized': the ROS graph runs the base station's "
-                            "centralized team only; the decentralized team runs offline (scripts/simulate.py "
-                            "--architecture decentralized)", "team.architecture")
+        refuse_for_team(scenario, args)
     if args.uav_processes is not None and not 1 <= args.uav_processes <= scenario.n_uavs:
         raise ScenarioError(f"--uav-processes must be in [1, N = {scenario.n_uavs}], got {args.uav_processes}",
                             "uav-processes")
@@ -140,6 +146,18 @@ def configure(args):
     except StorageError as exc:
         raise ScenarioError(str(exc), "bag storage") from exc
     return scenario
+
+
+def refuse_for_team(scenario, args) -> None:
+    """What a decentralized team's graph does not run (ScenarioError naming it; the scenario itself refuses
+    realtime): fleet processes (a member is a process of its own), the secure transport's port plan (made
+    for the base's graph)."""
+    if args.uav_processes is not None and args.uav_processes != scenario.n_uavs:
+        raise ScenarioError(f"--uav-processes {args.uav_processes}: a decentralized team runs one process per UAV "
+                            f"(N = {scenario.n_uavs})", "uav-processes")
+    if args.secure or args.keystore is not None:
+        raise ScenarioError("--secure runs the centralized graph only (its port plan is the base station's); "
+                            "team.architecture is 'decentralized'", "secure")
 
 
 def default_run_dir(scenario) -> Path:

@@ -45,6 +45,9 @@ def run_figures(scenario, collector) -> dict:
     steps_completed = max(collector.steps_completed, 0)
     figures = {"steps_completed": steps_completed, "position_rmse": None, "final_position_error": None,
                "nees_mean": None, "pcrlb_mean": None}
+    if scenario.team.decentralized:
+        from uavtrack_tools.run.team import team_figures
+        return team_figures(scenario, collector)
     if steps_completed < 1:
         return figures
     if scenario.multi_target:
@@ -112,6 +115,7 @@ def summarise(record: RunRecord) -> dict:
         "steps": sc.steps,
         "steps_completed": steps_completed,
         "controller": sc.controller,
+        "architecture": sc.team.architecture,
         "seed": sc.seed,
         "uavs": sc.n_uavs,
         "mode": sc.mode,
@@ -155,6 +159,16 @@ def _target_rows(summary: dict) -> list[tuple[str, str]]:
                 ("GOSPA / known association", _fmt(summary["gospa_over_known_association"], "", 3)),
                 ("worst target tracked", _fmt(summary["targets_tracked_fraction"], "", 3)),
                 ("swaps / false tracks", f"{summary['track_swaps']} / {summary['false_tracks']}")]
+    if summary.get("architecture") == "decentralized":
+        per_uav = summary.get("per_uav_position_rmse") or []
+        return [("links", summary.get("links", "-")),
+                ("position RMSE (worst UAV)", _fmt(summary["position_rmse"], " m")),
+                ("each UAV's RMSE", ", ".join(_fmt(v, " m") for v in per_uav) or "-"),
+                ("final position error", _fmt(summary["final_position_error"], " m")),
+                ("mean NEES (UAVs' mean)", _fmt(summary["nees_mean"])),
+                ("spread of the estimates", _fmt(summary.get("estimate_spread_mean"), " m")),
+                ("peer traffic per step", f"{_fmt(summary.get('peer_messages_per_step'), '', 1)} messages, "
+                                          f"{_fmt(summary.get('peer_bytes_per_step'), ' B', 0)}")]
     return [("position RMSE", _fmt(summary["position_rmse"], " m")),
             ("final position error", _fmt(summary["final_position_error"], " m")),
             ("mean NEES (4 dof)", _fmt(summary["nees_mean"])),

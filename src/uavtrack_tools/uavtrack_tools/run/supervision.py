@@ -7,6 +7,9 @@
   the last step of its odometry the orchestrator received and ``resume_x``,
   ``resume_y``, ``resume_heading`` = that odometry, so it continues from where
   it was seen last (see ``uavtrack_uav.node``).
+* A decentralized team's member dies: the same; its peers and the sim time out on it
+  (``system.step_timeout``) and go on. With ``--respawn`` the new member rejoins from a peer's estimate
+  (``uavtrack_uav.member``); the sim waits for it again once it has published its estimate.
 * A UAV node dies during start-up (before the first estimate): the same, and
   without ``--respawn`` it is *absent*: the graph is complete without its topics,
   and the base is told (its ``absent_uavs`` parameter) to start without it. With
@@ -281,6 +284,8 @@ class Supervisor:
         process is restarted (``--respawn``) with each UAV resuming from its last odometry seen."""
         indices = hosted_uavs(child)
         pid = child.pid
+        if hasattr(collector, "mark_down"):       # a team's steps close without it until it is back
+            collector.mark_down(indices)
         step = max(done, 0)
         when = "during start-up" if done < 0 else f"after step {step}"
         names = ", ".join(f"uav{i + 1}" for i in indices)

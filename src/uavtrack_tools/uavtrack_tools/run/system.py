@@ -89,6 +89,8 @@ def plot_of(scenario, collector, run_dir) -> list:
 
     from uavtrack_core import plots
 
+    if getattr(collector, "team", False):
+        return plots.plot_team_run(collector.view(), run_dir)
     if not scenario.multi_target:
         return plots.plot_run(collector.run(), run_dir)
     from uavtrack_tools.run.monitor import multi_run
@@ -209,7 +211,12 @@ class SystemRun:
             self.mark("children_started_s")
         supervisor = Supervisor(sc, FaultLog(sc.n_uavs, sc.dt), plan.env, self.args.respawn, plan.armed, log,
                                 run_dir=plan.run_dir, catch_up_timeout=self.args.stall_timeout / 2)
-        watch = self.watch = RunWatch(RunCollector(sc, sc.controller, sc.seed), supervisor.faultlog, supervisor)
+        if sc.team.decentralized:
+            from uavtrack_tools.run.team import TeamCollector
+            collector = TeamCollector(sc, sc.controller, sc.seed)
+        else:
+            collector = RunCollector(sc, sc.controller, sc.seed)
+        watch = self.watch = RunWatch(collector, supervisor.faultlog, supervisor)
         if plan.secure is not None:
             plan.secure.start(starter, plan.children, plan.run_dir, self.t_start + self.args.startup_timeout,
                               self.check_signals, watch.faultlog, log)
@@ -224,10 +231,11 @@ class SystemRun:
             watch.recorder.start()
         watch.monitor = RunMonitor(node, watch.collector, watch.recorder)
         watch.monitor.absent = supervisor.absent      # one set: a UAV lost during start-up is not expected
-        watch.absent_parameter = UavListParameter(node, log, "absent_uavs")
-        watch.respawning_parameter = UavListParameter(node, log, "respawning_uavs")
-        if self.args.respawn:
-            watch.respawning_parameter.connect()
+        if not sc.team.decentralized:       # the base's parameters (a team has no base)
+            watch.absent_parameter = UavListParameter(node, log, "absent_uavs")
+            watch.respawning_parameter = UavListParameter(node, log, "respawning_uavs")
+            if self.args.respawn:
+                watch.respawning_parameter.connect()
         watch.monitor.consume_reports(watch.faultlog.on_report)
         watch.lifecycle = LifecycleManager(node, plan.children)
         watch.startup = StartUp(watch.lifecycle)
@@ -306,11 +314,11 @@ class SystemRun:
             supervisor.check(self.children, done, watch.collector)
         except FatalNodeDeath as exc:
             raise RunFailed(str(exc), exc.node) from exc
-        if supervisor.absent and watch.startup.configured:     # declared once the base is configured
-            watch.absent_parameter.update(supervisor.absent)
+        if supervisor.absent and watch.startup.configured and watch.absent_parameter is not None:
+            watch.absent_parameter.update(supervisor.absent)     # declared once the base is configured
         if supervisor.outages or supervisor.sim_outages:
             supervisor.base_recovered(done)
-        if self.args.respawn:
+        if self.args.respawn and watch.respawning_parameter is not None:
             supervisor.caught_up(watch.collector, done)
             watch.respawning_parameter.update(supervisor.respawning)
         if supervisor.base_dead is not None:
