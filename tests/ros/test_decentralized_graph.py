@@ -14,7 +14,7 @@ from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 
 from uavtrack_core.decentralized.simulation import simulate_team
-from uavtrack_core.scenario import load_scenario, with_formation, write_params_file
+from uavtrack_core.scenario import formation_parameters, load_scenario, with_formation, write_params_file
 from uavtrack_msgs_py import conversions, qos, topics
 from uavtrack_msgs_py.runtime import KILL_AFTER_STEP_VARIABLE
 from uavtrack_tools.run.layout import graph_processes
@@ -72,10 +72,13 @@ def run_team(ros_env, tmp_path, scenario, killed: dict | None = None):
 
 @pytest.mark.parametrize("keys", [{"team.links": "ring", "faults.link_loss_probability": 0.2},
                                   {"team.links": "range", "team.comm_range": 500.0, "controller": "mem"},
-                                  {"team.links": "ring", "faults.link_loss_probability": 0.3, "team.relay_rounds": 2}],
-                         ids=["lossy-ring-osa", "range-mem", "lossy-ring-two-relay-rounds"])
+                                  {"team.links": "ring", "faults.link_loss_probability": 0.3, "team.relay_rounds": 2},
+                                  {"faults.link_outage_uav": 3, "faults.link_outage_start": 8,
+                                   "faults.link_outage_steps": 6, "faults.link_loss_probability": 0.1}],
+                         ids=["lossy-ring-osa", "range-mem", "lossy-ring-two-relay-rounds", "outage-catch-up"])
 def test_a_team_of_four_in_lockstep_equals_the_offline_team(ros_env, tmp_path, keys):
-    scenario = with_formation(load_scenario(**{"team.architecture": "decentralized", "steps": STEPS, **keys}), 4)
+    scenario = load_scenario(**{"team.architecture": "decentralized", "steps": STEPS}).with_parameters(
+        **formation_parameters(4), **keys)
     offline = simulate_team(scenario)
     # what the run exercises: links that drop, records fused late by re-filtering
     assert sum(c.late for c in offline.counts) > 0 and offline.heard[1:].sum(axis=2).min() < 3

@@ -14,15 +14,17 @@ from uavtrack_core.decentralized.metrics import team_summary
 from uavtrack_core.decentralized.planning import Intent, Planner, respond
 from uavtrack_core.decentralized.simulation import simulate_team
 from uavtrack_core.objectives import PROBLEMS
-from uavtrack_core.scenario import ScenarioError, load_scenario, with_formation
+from uavtrack_core.scenario import ScenarioError, formation_parameters, load_scenario
 from uavtrack_core.simulation import simulate
 
 DECENTRALIZED = {"team.architecture": "decentralized"}
 
 
 def team(n: int = 2, **keys):
-    scenario = load_scenario(**{**DECENTRALIZED, **keys})
-    return scenario if n == scenario.n_uavs else with_formation(scenario, n)
+    """The decentralized paper scenario flown by n UAVs (the default formation unless n = 2), with ``keys``."""
+    scenario = load_scenario(**DECENTRALIZED)
+    formation = {} if n == scenario.n_uavs else formation_parameters(n)
+    return scenario.with_parameters(**formation, **keys)
 
 
 def records_of(run, k: int, senders) -> list[Record]:
@@ -218,11 +220,36 @@ def test_stacked_best_responses_equal_each_uavs_own(objective):
 @pytest.mark.parametrize("key, value", [("team.architecture", "star"), ("team.links", "mesh"),
                                         ("team.comm_range", 0.0), ("team.best_response_rounds", 0),
                                         ("team.history_steps", 0), ("team.relay_rounds", 0),
-                                        ("faults.link_loss_probability", 1.5)])
+                                        ("faults.link_loss_probability", 1.5), ("team.catch_up", "yes"),
+                                        ("faults.link_outage_uav", -1), ("faults.link_outage_steps", -2)])
 def test_bad_team_values_name_the_key(key, value):
     with pytest.raises(ScenarioError) as caught:
         load_scenario(**{key: value})
     assert caught.value.key == key and key in str(caught.value)
+
+
+def test_a_uav_whose_links_all_drop_tracks_alone_and_rejoins_the_teams_estimate_when_they_come_back():
+    """UAV 3 of 4 hears nobody and nobody hears it in steps 20..27 (8 steps, within the history of 10): it
+    filters its own measurements meanwhile; at step 28 both sides resend what the other missed (catch-up),
+    so every UAV fuses the same records again and their estimates are equal from then on. Without
+    catch-up the estimates stay apart."""
+    keys = {"steps": 40, "faults.link_outage_uav": 3, "faults.link_outage_start": 20, "faults.link_outage_steps": 8}
+    run = simulate_team(team(4, **keys))
+    assert not run.heard[20:28, 2].any() and not run.heard[20:28, :, 2].any() and run.heard[28, 2, [0, 1, 3]].all()
+    assert all(run.fused[k, 2] == 1 for k in range(20, 28))             # its own record only
+    spread = np.abs(run.estimates - run.estimates[:, :1]).max(axis=(1, 2))
+    assert spread[:20].max() == 0.0 and spread[27] > 0.0
+    np.testing.assert_allclose(run.estimates[28:], np.repeat(run.estimates[28:, :1], 4, axis=1), rtol=0, atol=1e-9)
+    assert run.counts[2].late >= 3 * 8 and run.records_sent[28] > run.records_sent[29]
+    alone = simulate_team(team(4, **keys, **{"team.catch_up": False}))
+    assert np.abs(alone.estimates[28:] - alone.estimates[28:, :1]).max() > 1e-3
+    assert np.array_equal(alone.estimates[:28], run.estimates[:28])      # the same run up to the catch-up
+
+
+def test_an_outage_names_a_uav_of_the_team():
+    with pytest.raises(ScenarioError) as caught:
+        team(2, **{"faults.link_outage_uav": 3})
+    assert caught.value.key == "faults.link_outage_uav"
 
 
 def test_decentralized_refuses_other_controllers_and_many_targets():

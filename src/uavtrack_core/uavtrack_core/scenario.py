@@ -40,7 +40,7 @@ class ParamSpec:
     """Type, range and meaning of one parameter; nodes turn it into a ParameterDescriptor."""
 
     name: str
-    kind: str  # "double" | "integer" | "string" | "double_array" | "integer_array"
+    kind: str  # "double" | "integer" | "string" | "bool" | "double_array" | "integer_array"
     description: str
     low: float | None = None
     high: float | None = None
@@ -171,8 +171,16 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "further within the step (a ring of N hears everyone's step in N // 2)", 1, 100),
     ParamSpec("team.history_steps", "integer", "decentralized: steps a UAV keeps to fuse a late measurement "
               "by re-filtering (older ones are dropped and counted)", 1, 10000),
+    ParamSpec("team.catch_up", "bool", "decentralized: a UAV that hears a peer again after missing it resends "
+              "the records it holds of the steps it missed it (at most team.history_steps)"),
     ParamSpec("faults.link_loss_probability", "double", "injected, decentralized: probability per step that a "
               "directed peer link loses the step's messages (stream LINKS, receiver i)", 0.0, 1.0),
+    ParamSpec("faults.link_outage_uav", "integer", "injected, decentralized: the UAV (1..N) whose links all drop "
+              "for faults.link_outage_steps steps from faults.link_outage_start (0: none)", 0, 100000),
+    ParamSpec("faults.link_outage_start", "integer", "injected, decentralized: the first step of the link outage",
+              1, None),
+    ParamSpec("faults.link_outage_steps", "integer", "injected, decentralized: the link outage's length in steps",
+              0, None),
     ParamSpec("faults.outlier_probability", "double", "injected: probability per step that a UAV's (tau, f) is an outlier", 0.0, 1.0),
     ParamSpec("faults.outlier_sigmas", "double", "injected: outlier size in standard deviations (each of tau and f, random sign)", 0.0, None),
     ParamSpec("faults.dropout_probability", "double", "injected: probability per step that a UAV does not publish its measurement", 0.0, 1.0),
@@ -235,6 +243,13 @@ class Team:
     history_steps: int = 10
     relay_rounds: int = 1
     link_loss_probability: float = 0.0
+    catch_up: bool = True
+    outage: tuple[int, int, int] = (-1, 0, 0)    # (UAV index, first step, steps): its links all down
+
+    def isolated(self, k: int) -> int | None:
+        """The UAV index whose links are all down in step k (``faults.link_outage_*``), or None."""
+        uav, first, steps = self.outage
+        return uav if uav >= 0 and first <= k < first + steps else None
 
     @property
     def decentralized(self) -> bool:
@@ -381,6 +396,10 @@ def _coerce(spec: ParamSpec, value: Any, n_uavs: int | None, n_targets: int | No
         if spec.choices and value not in spec.choices:
             raise ScenarioError(f"{where} is {value!r}; allowed: {spec.allowed()}", spec.name)
         return value
+    if spec.kind == "bool":
+        if not isinstance(value, (bool, np.bool_)):
+            raise ScenarioError(f"{where} must be true or false, got {value!r}", spec.name)
+        return bool(value)
     if spec.kind == "integer":
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
             raise ScenarioError(f"{where} must be an integer ({spec.allowed()}), got {value!r}", spec.name)
@@ -458,6 +477,10 @@ def _check_team(v: dict) -> None:
     if v["controller"] not in DECENTRALIZED_CONTROLLERS:
         raise ScenarioError(f"parameter 'controller' is {v['controller']!r}: a decentralized team flies one of "
                             f"{', '.join(DECENTRALIZED_CONTROLLERS)} by best response", "controller")
+    n = len(v["uav.initial_x"])
+    if v["faults.link_outage_uav"] > n:
+        raise ScenarioError(f"parameter 'faults.link_outage_uav' is {v['faults.link_outage_uav']}; allowed: 0 (none) "
+                            f"or a UAV of the team, 1..{n}", "faults.link_outage_uav")
     if v["system.mode"] != "lockstep":
         raise ScenarioError(f"parameter 'system.mode' is {v['system.mode']!r}: a decentralized team "
                             "(team.architecture) runs in lockstep only", "system.mode")
@@ -529,7 +552,9 @@ def scenario_from_parameters(params: Mapping[str, Any]) -> Scenario:
         targets=_targets_of(v),
         team=Team(architecture=v["team.architecture"], links=v["team.links"], comm_range=v["team.comm_range"],
                   best_response_rounds=v["team.best_response_rounds"], history_steps=v["team.history_steps"],
-                  relay_rounds=v["team.relay_rounds"], link_loss_probability=v["faults.link_loss_probability"]),
+                  relay_rounds=v["team.relay_rounds"], link_loss_probability=v["faults.link_loss_probability"],
+                  catch_up=v["team.catch_up"], outage=(v["faults.link_outage_uav"] - 1, v["faults.link_outage_start"],
+                                                       v["faults.link_outage_steps"])),
         parameters=canonical,
     )
 

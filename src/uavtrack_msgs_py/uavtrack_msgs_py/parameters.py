@@ -28,6 +28,7 @@ _TYPES = {
     "double": ParameterType.PARAMETER_DOUBLE,
     "integer": ParameterType.PARAMETER_INTEGER,
     "string": ParameterType.PARAMETER_STRING,
+    "bool": ParameterType.PARAMETER_BOOL,
     "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY,
     "integer_array": ParameterType.PARAMETER_INTEGER_ARRAY,
 }

@@ -10,7 +10,7 @@ once the truth of step k is in:
    the intents of round r - 1 of every peer it hears are in; each round's intent goes out on
    ``/uavN/intent``;
 3. it flies the last round's heading, measures, publishes its odometry and its first packet on
-   ``/uavN/peer`` (its own record of step k and its relays); ``team.relay_rounds`` - 1 more packets
+   ``/uavN/peer`` (its own record of step k, its relays and its catch-up records); ``team.relay_rounds`` - 1 more packets
    follow, each once the peers' packets of the round before are in, with the records first seen there
    (a peer's packets arrive in the order it sent them: the n-th of a step is round n);
 4. once the last round's packets of every peer it hears are in, it closes the step and publishes its
@@ -43,7 +43,7 @@ from sensor_msgs.msg import PointCloud2
 from uavtrack_core.agents import UavAgent
 from uavtrack_core.angles import yaw_through_quaternion
 from uavtrack_core.decentralized.fusion import Fusion, Record
-from uavtrack_core.decentralized.links import LinkLoss, adjacency
+from uavtrack_core.decentralized.links import Gaps, LinkLoss, adjacency, catch_up_records, isolate
 from uavtrack_core.decentralized.planning import Intent, Planner, respond
 from uavtrack_core.decentralized.simulation import fresh_records, initial_knowledge, known_neighbours
 from uavtrack_core.scenario import ScenarioError
@@ -97,6 +97,8 @@ class MemberNode(ManagedNode):
         self.intents: dict[tuple[int, int], dict[int, Intent]] = {}
         self.packets: dict[int, dict[int, list[Record]]] = {}
         self.relay: list[Record] = []
+        self.gaps = Gaps(sc.n_uavs, team.history_steps)
+        self.catch: list[Record] = []       # the step's catch-up records (``links``)
         self.step: tuple | None = None      # (k, round, hears, known, prediction) of the step under way
         self.malformed = 0
         self.last_positions: dict[int, np.ndarray] = {}
@@ -318,8 +320,12 @@ class MemberNode(ManagedNode):
         kill_if_past(self, k)
         everyone = np.array([positions.get(j, self.last_positions.get(j, self.agent.position)) if j != self.index
                              else self.agent.position for j in range(n)], dtype=float)
-        adjacent = adjacency(team.links, everyone, team.comm_range)[self.index]
+        adjacent = isolate(adjacency(team.links, everyone, team.comm_range), team.isolated(k))[self.index]
         hears = [j for j in np.flatnonzero(adjacent & ~self.loss.lost()).tolist() if j not in self.silent]
+        if team.catch_up:
+            heard = np.zeros(n, dtype=bool)
+            heard[hears] = True
+            self.catch = catch_up_records(self.fusion, k, self.gaps.resend_steps(heard))
         known = known_neighbours(self.fusion, k, self.initial)
         self.step = (k, 1, hears, known, self.fusion.predicted())
         return True
@@ -331,7 +337,7 @@ class MemberNode(ManagedNode):
         self.own = Record(self.index, k, float(tau), float(doppler), float(a.position[0]), float(a.position[1]),
                           yaw_through_quaternion(a.heading))
         self.odom_pub.publish(conversions.uav_odometry_cdr(self.index, a.position, a.heading, a.speed, k, self.dt))
-        self.peer_pub.publish(peers.records_cdr(self.index, [self.own] + self.relay, k, self.dt))
+        self.peer_pub.publish(peers.records_cdr(self.index, [self.own] + self.relay + self.catch, k, self.dt))
         self.relay_round, self.got, self.seen = 1, [self.own], {self.own.key}
 
     def close_step(self, k: int, hears: list, fresh: list) -> None:

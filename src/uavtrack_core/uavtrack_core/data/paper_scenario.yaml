@@ -76,6 +76,7 @@
       best_response_rounds: 2    # headings: rounds per step, each UAV's best response to its neighbours' intents (choice)
       history_steps: 10          # a measurement later than this many steps is dropped, counted (choice)
       relay_rounds: 1            # packet rounds per step, each relaying one hop further (choice)
+      catch_up: true             # a peer heard again gets the records of the steps it was missed (choice)
     faults:                      # fault injection by every UAV node (stream FAULTS, index i); all off by default
       outlier_probability: 0.0
       outlier_sigmas: 50.0
@@ -84,3 +85,6 @@
       delay_bias: 0.0            # [m]
       doppler_bias: 0.0          # [m/s]
       link_loss_probability: 0.0 # decentralized: a directed peer link loses a step's messages (stream LINKS)
+      link_outage_uav: 0         # decentralized: UAV K's links all drop (0: none) ...
+      link_outage_start: 1       # ... from this step ...
+      link_outage_steps: 0       # ... for this many steps

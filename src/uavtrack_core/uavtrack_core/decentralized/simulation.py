@@ -6,7 +6,8 @@ step starts from, each receiver's losses); every UAV predicts its own filter and
 flies its heading (the UAV's own turn limit), measures, and broadcasts ``team.relay_rounds`` packets:
 the first with its own record of step k and the records it first saw in the last round of step k - 1,
 each later one with the records it first saw in the round before (relays: one hop per round; with
-full links and no loss nothing needs relaying and nothing is). Each UAV closes step k with its own
+full links and no loss nothing needs relaying and nothing is), and a peer heard again after a gap the
+records of the steps it missed (``links``: catch-up). Each UAV closes step k with its own
 record and the packets it heard (``fusion.Fusion.advance``). The UAV nodes call the same objects.
 """
 
@@ -19,7 +20,7 @@ import numpy as np
 from ..agents import TargetTruth, UavAgent
 from ..angles import yaw_through_quaternion
 from .fusion import RECORD_BYTES, Counts, Fusion, Record
-from .links import LinkLoss, adjacency, heard
+from .links import Gaps, LinkLoss, adjacency, catch_up_records, heard, isolate
 from .planning import INTENT_BYTES, Intent, Planner
 
 
@@ -118,15 +119,17 @@ def fresh_records(fusion: Fusion, k: int, received, seen: set) -> list[Record]:
     return out
 
 
-def exchange(fusions, own: list, relay: list, hear: np.ndarray, k: int, relaying: bool, rounds: int = 1):
-    """Step k's ``team.relay_rounds`` packet rounds: round 1 carries each UAV's own record and its relays,
-    round h > 1 the records it first saw in round h - 1; every UAV then closes the step with all it received.
+def exchange(fusions, own: list, relay: list, hear: np.ndarray, k: int, relaying: bool, rounds: int = 1,
+             catch: list | None = None):
+    """Step k's ``team.relay_rounds`` packet rounds: round 1 carries each UAV's own record, its relays and
+    its catch-up records (``catch``), round h > 1 the records it first saw in round h - 1; every UAV then
+    closes the step with all it received.
     Returns the next step's relays (first seen in the last round), the records fused per UAV and the
     records broadcast."""
     n = len(fusions)
     got = [[own[i]] for i in range(n)]
     seen = [{own[i].key} for i in range(n)]
-    outbox = [[own[i]] + relay[i] for i in range(n)]
+    outbox = [[own[i]] + relay[i] + (catch[i] if catch else []) for i in range(n)]
     sent = 0
     for _ in range(rounds):
         sent += sum(len(box) for box in outbox)
@@ -159,9 +162,13 @@ def simulate_team(scenario, seed: int | None = None, steps: int | None = None) -
     run.uav_headings[0] = [u.heading for u in uavs]
     initial = initial_knowledge(scenario, adjacency(team.links, run.uav_positions[0], team.comm_range))
     relay = [[] for _ in range(n)]
+    gaps = [Gaps(n, team.history_steps) for _ in range(n)]
     for k in range(1, steps + 1):
         target = truth.step()
-        hear = heard(adjacency(team.links, np.array([u.position for u in uavs]), team.comm_range), losses)
+        adjacent = adjacency(team.links, np.array([u.position for u in uavs]), team.comm_range)
+        hear = heard(isolate(adjacent, team.isolated(k)), losses)
+        catch = [catch_up_records(fusions[i], k, gaps[i].resend_steps(hear[i])) for i in range(n)] \
+            if team.catch_up else None
         headings = plan_step(planner, fusions, uavs, hear, k, team.best_response_rounds, initial)
         own = []
         for i, uav in enumerate(uavs):
@@ -169,7 +176,7 @@ def simulate_team(scenario, seed: int | None = None, steps: int | None = None) -
             tau, doppler = uav.measure(target)
             own.append(Record(i, k, float(tau), float(doppler), float(uav.position[0]), float(uav.position[1]),
                               yaw_through_quaternion(uav.heading)))
-        relay, fused, sent = exchange(fusions, own, relay, hear, k, relaying, team.relay_rounds)
+        relay, fused, sent = exchange(fusions, own, relay, hear, k, relaying, team.relay_rounds, catch)
         run.truth[k] = target
         run.estimates[k] = [f.state for f in fusions]
         run.covariances[k] = [f.covariance for f in fusions]
