@@ -228,8 +228,36 @@ def test_keys_parameters_aliases_and_a_special_key_hooked_in_with_a_line(monkeyp
     assert (scenario.n_uavs, scenario.turn_limit, scenario.doppler_variance) == (4, 0.2, 3.0)
     monkeypatch.setitem(keys.SPECIAL_KEYS, "fast", lambda s, v: s.with_parameters(**{"uav.speed": 2.0 * v}))
     assert keys.apply_keys(load_scenario(), {"fast": 10.0}).uav_speed == 20.0
-    with pytest.raises(keys.StudyError, match="'team.architecture' = 'decentralized': a study flies the centralized"):
-        keys.apply_keys(load_scenario(), {"team.architecture": "decentralized"})
+    assert keys.apply_keys(load_scenario(), {"team.architecture": "decentralized"}).team.decentralized
+
+
+def test_a_grid_over_the_architecture_flies_the_decentralized_team_beside_the_base(tmp_path):
+    """team.architecture and team.links in the grid: a decentralized point's rows are ``simulate_team``'s
+    figures of their seed (the worst UAV's RMSE), a centralized one's ``simulate``'s; a controller the team
+    cannot fly is refused naming it."""
+    from uavtrack_core.decentralized.metrics import team_summary
+    from uavtrack_core.decentralized.simulation import simulate_team
+
+    out = tmp_path / "study"
+    spec_path = write_spec(tmp_path / "spec.yaml", controllers=["osa", "mem"], seeds=2, steps=20,
+                           grid={"team.architecture": ["centralized", "decentralized"], "team.links": ["full", "ring"]})
+    done = study(["run", str(spec_path), "--out", str(out), "--workers", "1"])
+    assert done.returncode == 0, done.stderr
+    spec = load_spec(spec_path)
+    rows = store.read_results(out).to_pylist()
+    assert len(rows) == 4 * 2 * 2
+    for row in rows:
+        scenario = spec.points[row["point"]].scenario.with_parameters(controller=row["controller"])
+        if scenario.team.decentralized:
+            expected = team_summary(simulate_team(scenario, row["seed"], 20), scenario)
+            assert row["rmse"] == expected["position_rmse"] and row["diverged"] == expected["diverged"]
+            assert row["nees_mean"] == pytest.approx(np.mean(expected["per_uav_nees_mean"]), rel=1e-12)
+        else:
+            run = simulate(scenario, row["controller"], seed=row["seed"], steps=20)
+            assert row["rmse"] == pytest.approx(metrics.run_summary(run, scenario)["position_rmse"], rel=1e-12)
+    bad = write_spec(tmp_path / "bad.yaml", controllers=["osa-rh"], grid={"team.architecture": ["decentralized"]})
+    refused = study(["run", str(bad), "--out", str(tmp_path / "bad")])
+    assert refused.returncode == 2 and "'osa-rh' cannot fly point" in refused.stderr, refused.stderr
 
 
 def test_a_grid_of_many_targets_flies_simulate_multi(tmp_path):

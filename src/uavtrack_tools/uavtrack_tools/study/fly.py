@@ -13,7 +13,8 @@ which writes it), so any worker process of the project's environment can import 
 
 A point with many targets flies ``multitarget.simulation.simulate_multi`` per (controller, seed) instead; its
 rows carry ``multitarget.simulation.summary``'s figures (``MULTI_FIGURES``) and the per-step ``gospa`` (T+1,
-NaN at step 0), the single-target figures NaN and their curves None.
+NaN at step 0), the single-target figures NaN and their curves None. A decentralized point flies
+``decentralized.simulation.simulate_team`` (``_fly_team``).
 """
 
 from __future__ import annotations
@@ -71,8 +72,8 @@ def fly_task(task) -> dict:
     hold_freed_memory()
     started, cpu = time.perf_counter(), time.process_time()
     scenario = _scenario(task.parameters)
-    if scenario.multi_target:
-        rows = _fly_many_targets(task, scenario)
+    if scenario.multi_target or scenario.team.decentralized:
+        rows = (_fly_team if scenario.team.decentralized else _fly_many_targets)(task, scenario)
         return {"key": task.key, "cpu_s": time.process_time() - cpu, "wall_s": time.perf_counter() - started,
                 "columns": rows}
     shadowed = set(task.shadow_seeds)
@@ -123,4 +124,36 @@ def _fly_many_targets(task, scenario) -> dict:
             rows["gospa"].append(np.concatenate([[np.nan], gospa]))
             for key in MULTI_FIGURES:
                 rows[key].append(float(figures[key]))
+    return rows
+
+
+def _fly_team(task, scenario) -> dict:
+    """The rows of a decentralized point: ``decentralized.simulation.simulate_team`` of each (controller,
+    seed). ``rmse`` and ``final_error`` are the worst UAV's, ``nees_mean`` the UAVs' mean
+    (``decentralized.metrics.estimate_figures``); per step, ``squared_error`` is the worst UAV's and ``nees``
+    the UAVs' mean; no PCRLB (NaN, None) and no compute time per step (NaN)."""
+    from uavtrack_core.decentralized.metrics import estimate_figures, nees_of
+    from uavtrack_core.decentralized.simulation import simulate_team
+
+    rows = {name: [] for name in ("controller", "seed", "rmse", "final_error", "nees_mean", "pcrlb_mean", "diverged",
+                                  "squared_error", "nees", "pcrlb", "step_ms", "cost", "shadow_cost")}
+    for name in task.controllers:
+        flown = scenario.with_parameters(controller=name)
+        for seed in task.seeds:
+            run = simulate_team(flown, seed, task.steps)
+            figures = estimate_figures(run.truth, run.estimates, run.covariances, scenario.divergence_threshold)
+            d = run.truth[:, None, :2] - run.estimates[..., :2]
+            rows["controller"].append(name)
+            rows["seed"].append(int(seed))
+            rows["rmse"].append(figures["position_rmse"])
+            rows["final_error"].append(figures["final_position_error"])
+            rows["nees_mean"].append(float(np.mean(figures["per_uav_nees_mean"])))
+            rows["pcrlb_mean"].append(float("nan"))
+            rows["diverged"].append(figures["diverged"])
+            rows["squared_error"].append(np.max(d[..., 0] ** 2 + d[..., 1] ** 2, axis=1))
+            rows["nees"].append(np.mean(nees_of(run.truth, run.estimates, run.covariances), axis=1))
+            rows["pcrlb"].append(None)
+            rows["step_ms"].append(np.full(task.steps + 1, np.nan, dtype=np.float32))
+            rows["cost"].append(None)
+            rows["shadow_cost"].append(None)
     return rows

@@ -105,8 +105,4 @@ def apply_keys(scenario: Scenario, values: dict) -> Scenario:
                 raise StudyError(f"key '{given}' = {value!r}: {exc}", given) from exc
             keys = ", ".join(f"'{k}'" for k, _ in dotted.values())
             raise StudyError(f"keys {keys} together: {exc}", exc.key) from exc
-    if scenario.team.decentralized:     # the study's engine flies the base station's team only
-        key = dotted.get("team.architecture", ("team.architecture",))[0]
-        raise StudyError(f"key '{key}' = 'decentralized': a study flies the centralized team only (the "
-                         "decentralized one: scripts/benchmark_decentralized.py)", key)
     return scenario

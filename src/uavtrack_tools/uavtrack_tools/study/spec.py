@@ -27,7 +27,7 @@ from typing import Any
 import yaml
 
 from uavtrack_core.controller_registry import TEAM_CONTROLLERS, ControllerNameError, resolve_controller
-from uavtrack_core.scenario import Scenario, ScenarioError, load_scenario
+from uavtrack_core.scenario import DECENTRALIZED_CONTROLLERS, Scenario, ScenarioError, load_scenario
 
 from .errors import StudyError
 from .keys import apply_keys
@@ -130,9 +130,17 @@ def spec_from_document(document: dict, base: Path | None = None) -> Spec:
 
 
 def _check_controllers(spec: Spec) -> None:
-    """A point with many targets flies the team controllers only (and no shadows); ``nearest`` needs many."""
+    """A point with many targets flies the team controllers only (and no shadows); ``nearest`` needs many; a
+    decentralized team flies ``scenario.DECENTRALIZED_CONTROLLERS`` (and no shadows)."""
     for point in spec.points:
-        if point.scenario.multi_target:
+        if point.scenario.team.decentralized:
+            wrong = [c for c in spec.controllers if c not in DECENTRALIZED_CONTROLLERS]
+            if wrong or spec.shadows:
+                what = f"'{wrong[0]}' cannot fly" if wrong else "shadows are for a base station's team, not"
+                raise StudyError(f"'{'controllers' if wrong else 'shadows'}': {what} point {point.index} "
+                                 f"({_point_text(point)}), a decentralized team: its controllers are "
+                                 f"{', '.join(DECENTRALIZED_CONTROLLERS)}", wrong[0] if wrong else "shadows")
+        elif point.scenario.multi_target:
             wrong = [c for c in spec.controllers if c not in TEAM_CONTROLLERS]
             if wrong:
                 raise StudyError(f"'controllers': '{wrong[0]}' cannot fly point {point.index} "
