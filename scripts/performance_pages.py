@@ -368,6 +368,30 @@ def decentralized(doc: dict) -> Figures:
                            "bytes per step", "wall s per run"], rows, "; ".join(parts) or DASH, labels=2)
 
 
+def team_graph(doc: dict) -> Figures:
+    """benchmark_team_graph: a row per team size and layout, the loop rate and each kind's CPU per step."""
+    rows = []
+    kinds = ("orchestrator", "sim", "uav", "base")
+    for n, layouts in doc.get("sizes", {}).items():
+        for layout, e in layouts.items():
+            cpu = e.get("cpu_ms_per_step", {})
+            rows.append([n, layout, e.get("uav_processes"), e.get("loop_steps_per_s"),
+                         *[dig(cpu, kind, "total") for kind in kinds], dig(cpu, "uav", "per_process"),
+                         e.get("peer_bytes_per_step")])
+    setup = (f"run_system lockstep, controller osa, with its bag, {doc.get('steps')} steps per run, medians of "
+             f"{doc.get('repeat')} interleaved runs; load average {fmt(dig(doc, 'load_average_before', 0))} before, "
+             f"{fmt(dig(doc, 'load_average_after', 0))} after, on {doc.get('cpu_count')} cores")
+    parts = []
+    for n, layouts in doc.get("sizes", {}).items():
+        central, team = dig(layouts, "centralized", "loop_steps_per_s"), dig(layouts, "decentralized", "loop_steps_per_s")
+        if central and team:
+            parts.append(f"N = {n}: decentralized {fmt(team)} steps/s against {fmt(central)} ({fmt(team / central)} ×)")
+    return Figures(setup, ["N", "layout", "UAV processes", "loop steps/s", "orchestrator CPU ms/step",
+                           "sim CPU ms/step", "UAV processes' CPU ms/step", "base CPU ms/step",
+                           "CPU ms/step per UAV process", "peer bytes per step"], rows, "; ".join(parts) or DASH,
+                   labels=2)
+
+
 BENCHMARKS = (
     Benchmark("benchmark_tracking", "Monte-Carlo tracking: the controllers on the paper scenario",
               "The offline Monte-Carlo comparison of the heading controllers: each controller flies the same seeds; "
@@ -444,6 +468,10 @@ BENCHMARKS = (
               "the same seed, each UAV's mean NEES (a consistent filter averages 4), diverged runs, the spread "
               "between the UAVs' estimates, records fused late, and the payload on the peer links per step "
               "(float64 fields, one copy per broadcast).", decentralized),
+    Benchmark("benchmark_team_graph", "No base station on the ROS graph: loop rate and CPU per process",
+              "`run_system` in lockstep with its bag: the centralized graph (the default UAV layout, and one "
+              "process per UAV) against the decentralized team (a member process per UAV, full links, no base): "
+              "the loop rate and each process kind's CPU per step.", team_graph),
 )
 BY_NAME = {b.name: b for b in BENCHMARKS}
 
