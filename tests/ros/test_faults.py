@@ -236,7 +236,8 @@ BAD_CONFIGS = [
     ("team:\n  comm_range: -5.0", "team.comm_range"),
     ("faults:\n  link_loss_probability: 1.5", "faults.link_loss_probability"),
     ("team:\n  architecture: mesh", "team.architecture"),
-    ("team:\n  architecture: decentralized\nsystem:\n  mode: realtime", "system.mode"),   # a team is lockstep
+    ("team:\n  catch_up: maybe", "team.catch_up"),
+    ("team:\n  architecture: decentralized\nfaults:\n  link_outage_uav: 3", "faults.link_outage_uav"),
 ]
 
 

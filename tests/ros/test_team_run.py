@@ -1,7 +1,8 @@
 """run_system with ``--architecture decentralized``: the sim and a member per UAV, no base station; the
 summary's figures, the bag and its analysis equal the offline team of the same seed; a member killed
-mid-run leaves the others tracking, and with ``--respawn`` it rejoins from a neighbour's estimate; what
-the team's graph does not run is refused before anything starts."""
+mid-run leaves the others tracking, and with ``--respawn`` it rejoins from a neighbour's estimate; in
+realtime the team goes on at each step's deadline; what the team's graph does not run is refused before
+anything starts."""
 
 from __future__ import annotations
 
@@ -101,13 +102,30 @@ def test_without_respawn_the_others_track_to_the_end(ros_env, tmp_path):
     assert not s["diverged"]
 
 
+def test_a_realtime_team_goes_on_at_each_deadline_and_fuses_what_comes_late(ros_env, tmp_path):
+    """Realtime at 10 steps per second: a step's phases wait for the peers until half the step has passed
+    (system.deadline_fraction); what misses it is counted and its records are fused late. Every UAV closes
+    every step and stays consistent."""
+    steps, n = 150, 3
+    out = tmp_path / "run"
+    proc = run_system(ros_env, out, "--architecture", "decentralized", "--uavs", str(n), "--steps", str(steps),
+                      "--mode", "realtime", "--rate", "10", timeout=240)
+    assert proc.returncode == 0, proc.stderr
+    s = summary(out)
+    assert s["complete"] and s["steps_completed"] == steps and s["mode"] == "realtime"
+    assert s["estimates_missing"] == {}                       # every UAV closed every step
+    assert not s["diverged"] and all(2.0 < v < 8.0 for v in s["per_uav_nees_mean"]), s["per_uav_nees_mean"]
+    for missed, late in zip(s["per_uav_missed"], s["per_uav_fused_late"]):
+        assert late > 0 if missed > 0 else late == 0, (s["per_uav_missed"], s["per_uav_fused_late"])
+    assert s["per_uav_stale"] == [0] * n and all(isinstance(v, int) for v in s["per_uav_behind_steps"])
+
+
 @pytest.mark.parametrize(("arguments", "named"), [
-    (["--mode", "realtime"], "system.mode"),
     (["--uav-processes", "1"], "--uav-processes 1"),
     (["--secure"], "--secure"),
     (["--controller", "random"], "controller"),
     (["--uavs", "3", "--targets", "2"], "team.architecture"),
-], ids=["realtime", "fleet-process", "secure", "controller", "many-targets"])
+], ids=["fleet-process", "secure", "controller", "many-targets"])
 def test_what_a_team_does_not_run_is_refused_before_anything_starts(tmp_path, arguments, named):
     out = tmp_path / "run"
     proc = subprocess.run([sys.executable, str(RUN_SYSTEM), "--architecture", "decentralized", "--out", str(out),

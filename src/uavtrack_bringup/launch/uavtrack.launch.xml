@@ -9,7 +9,7 @@
   <arg name="steps" default="" description="number of steps; default: the params file's"/>
   <arg name="mode" default="" description="time mode (lockstep or realtime); default: the params file's"/>
   <arg name="rate" default="" description="realtime rate factor (steps of dt per dt / rate wall seconds); default: the params file's"/>
-  <arg name="architecture" default="" description="team.architecture: centralized (a base station) or decentralized (no base; lockstep only); default: the params file's"/>
+  <arg name="architecture" default="" description="team.architecture: centralized (a base station) or decentralized (no base station); default: the params file's"/>
   <arg name="links" default="" description="team.links of a decentralized team (full, ring or range); default: the params file's"/>
   <arg name="use_sim_time" default="true" description="the UAVs and the base follow the sim's /clock (true or false)"/>
   <arg name="uav_processes" default="" description="UAV processes: N for a process per UAV, fewer for fleet processes; default: the run_system default for the machine"/>

@@ -24,8 +24,8 @@ ARGUMENTS = (
     ("steps", "", "number of steps; default: the params file's"),
     ("mode", "", f"time mode ({' or '.join(MODES)}); default: the params file's"),
     ("rate", "", "realtime rate factor (steps of dt per dt / rate wall seconds); default: the params file's"),
-    ("architecture", "", "team.architecture: centralized (a base station) or decentralized (no base; lockstep "
-                         "only); default: the params file's"),
+    ("architecture", "", "team.architecture: centralized (a base station) or decentralized (no base "
+                         "station); default: the params file's"),
     ("links", "", "team.links of a decentralized team (full, ring or range); default: the params file's"),
     ("use_sim_time", "true", "the UAVs and the base follow the sim's /clock (true or false)"),
     ("uav_processes", "", "UAV processes: N for a process per UAV, fewer for fleet processes; default: the "

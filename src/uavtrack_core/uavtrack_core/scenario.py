@@ -468,7 +468,7 @@ def _check_many_targets(v: dict, n_uavs: int) -> None:
 
 
 def _check_team(v: dict) -> None:
-    """The decentralized team flies the paper's one target with a built-in objective, in lockstep."""
+    """The decentralized team flies the paper's one target with a built-in objective."""
     if v["team.architecture"] != "decentralized":
         return
     if is_multi_target(v):
@@ -481,9 +481,6 @@ def _check_team(v: dict) -> None:
     if v["faults.link_outage_uav"] > n:
         raise ScenarioError(f"parameter 'faults.link_outage_uav' is {v['faults.link_outage_uav']}; allowed: 0 (none) "
                             f"or a UAV of the team, 1..{n}", "faults.link_outage_uav")
-    if v["system.mode"] != "lockstep":
-        raise ScenarioError(f"parameter 'system.mode' is {v['system.mode']!r}: a decentralized team "
-                            "(team.architecture) runs in lockstep only", "system.mode")
 
 
 def is_multi_target(v: Mapping[str, Any]) -> bool:

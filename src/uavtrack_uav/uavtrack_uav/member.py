@@ -22,8 +22,18 @@ for ``system.step_timeout`` wall seconds while awaited (it died, or its process 
 the step and counted silent: it is no longer awaited until a message from it arrives again (a UAV that
 hears nobody goes on with its own measurements). Without faults no timeout fires and the run equals
 the offline one. A respawned member (``resume_*`` parameters, from its last odometry) rejoins from a
-peer's estimate (``rejoin_team``). Lockstep only (the scenario refuses realtime for a team); configure
-refuses a centralized scenario (``team.architecture``).
+peer's estimate (``rejoin_team``). Configure refuses a centralized scenario (``team.architecture``).
+
+Realtime (``system.mode``): the sim's clock runs whatever the members do, so a step's phases wait for the
+peers only until ``system.deadline_fraction`` of the step (``dt / rate`` wall seconds) has passed since the
+member began it, and then go on with what is in: the peers missing are counted (``missed``) and their
+packets of that step, when they come, are fused late at the next close (an out-of-sequence update by
+re-filtering, counted in ``fused_late``; older than the history: ``stale``); an intent that comes after its
+step was flown is dropped and counted (``late_intents``). A member behind the clock (the truth of a later
+step is in already: its process could not keep up) flies the step holding its heading and waits for
+nobody, so that it catches up (``behind_steps``). Range links use the peers' last odometry heard.
+A packet from a peer that was left out by a timeout (lockstep) is fused late likewise; any other packet of a
+closed step (a link lost that step) is dropped.
 """
 
 from __future__ import annotations
@@ -105,7 +115,19 @@ class MemberNode(ManagedNode):
         self.silent: set[int] = set()       # peers not awaited since they timed out (until they are heard again)
         self.timeouts = 0
         self.waiting_since = time.monotonic()
+        # realtime: a step's phases wait for the peers until deadline_fraction of the step has passed
+        self.realtime = sc.mode == "realtime"
+        self.budget = sc.deadline_fraction * sc.dt / sc.rate
+        self.step_started = time.monotonic()
+        self.missed = 0                     # peers' intents or packets not in by the step's deadline
+        self.late_packets: list[Record] = []   # records of steps already closed: fused late at the next close
+        self.skipped: dict[int, set] = {}      # step -> peers heard but not waited for (deadline, timeout)
+        self.late_intents = 0
+        self.behind_steps = 0               # realtime: steps flown holding the heading to catch up
         self.create_timer(0.1, self.progress, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # realtime: a one-shot continuation of progress once the executor has taken what came meanwhile
+        self.more = self.create_timer(0.0005, self.go_on, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.more.cancel()
         self.rejoin = self.prepare_rejoin(declare_resume(self, sc.steps))
         self.diag_pub = endpoints.publisher(self, DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
         self.odom_pub = endpoints.publisher(self, Odometry, topics.UAV_ODOM, qos.CONTROL)
@@ -162,6 +184,8 @@ class MemberNode(ManagedNode):
         if intent.sender == j and intent.step > self.fusion.step:
             self.intents.setdefault((intent.step, intent.round), {})[j] = intent
             self.progress()
+        elif intent.sender == j:
+            self.late_intents += 1          # its step is flown: too late to matter
 
     def on_packet(self, j: int, data: bytes) -> None:
         try:
@@ -173,16 +197,27 @@ class MemberNode(ManagedNode):
         if k > self.fusion.step:     # one writer's packets arrive in order: the n-th of a step is round n
             self.packets.setdefault(k, {}).setdefault(j, []).append(records)
             self.progress()
+        elif j in self.skipped.get(k, ()):   # its step closed without it: fused late (re-filtering)
+            self.late_packets += records
 
     def progress(self) -> None:
         """Take every phase of the step under way whose inputs are in."""
+        closed = self.fusion.step
         try:
             while self.active and not self.done.done() and self.advance_phase():
                 self.waiting_since = time.monotonic()
+                if self.realtime and self.fusion.step > closed:
+                    # one step per call: the messages that came meanwhile are taken before the next
+                    self.more.reset()
+                    break
         except RCLError:
             # SIGINT/SIGTERM shut the context down under a publish of a running team: the node is stopping
             if self.context.ok():
                 raise
+
+    def go_on(self) -> None:
+        self.more.cancel()
+        self.progress()
 
     def awaited(self, hears: list, arrived: dict) -> list | None:
         """The peers of ``hears`` to go on with: all of them once each has ``arrived``; without those that
@@ -190,9 +225,17 @@ class MemberNode(ManagedNode):
         missing = [j for j in hears if j not in arrived]
         if not missing:
             return hears
+        k = self.fusion.step + 1
+        if self.realtime:                   # the step goes on at its deadline without them
+            if time.monotonic() - self.step_started < self.budget:
+                return None
+            self.missed += len(missing)
+            self.skipped.setdefault(k, set()).update(missing)
+            return [j for j in hears if j not in missing]
         if time.monotonic() - self.waiting_since < self.scenario.step_timeout:
             return None
         self.silent.update(missing)
+        self.skipped.setdefault(k, set()).update(missing)
         self.timeouts += 1
         self.get_logger().warn(f"step {self.fusion.step + 1}: nothing from UAV(s) "
                                f"{', '.join(str(j + 1) for j in missing)} for {self.scenario.step_timeout:g} s: "
@@ -207,7 +250,15 @@ class MemberNode(ManagedNode):
         if self.step is None:
             return k <= self.scenario.steps and self.begin_step(k)
         _, r, hears, known, prediction = self.step
-        if r <= self.scenario.team.best_response_rounds:
+        rounds = self.scenario.team.best_response_rounds
+        if r <= rounds and self.realtime and max(self.truths) > k:
+            # behind the sim's clock (a newer truth is in): catch up, holding the heading, waiting for nobody
+            self.behind_steps += 1
+            self.step_started -= self.budget
+            self.step = (k, rounds + 1, hears, known, prediction)
+            self.fly_step(k, self.agent.heading)
+            return True
+        if r <= rounds:
             if r > 1:
                 heard = self.intents.get((k, r - 1), {})
                 hears = self.awaited(hears, heard)
@@ -314,7 +365,7 @@ class MemberNode(ManagedNode):
         positions = self.odometry.get(k - 1, {})
         if k not in self.truths:
             return False
-        if team.links == "range" and self.awaited([j for j in range(n) if j != self.index and j not in self.silent],
+        if team.links == "range" and not self.realtime and self.awaited([j for j in range(n) if j != self.index and j not in self.silent],
                                                   positions) is None:
             return False
         kill_if_past(self, k)
@@ -328,6 +379,7 @@ class MemberNode(ManagedNode):
             self.catch = catch_up_records(self.fusion, k, self.gaps.resend_steps(heard))
         known = known_neighbours(self.fusion, k, self.initial)
         self.step = (k, 1, hears, known, self.fusion.predicted())
+        self.step_started = time.monotonic()
         return True
 
     def fly_step(self, k: int, heading: float) -> None:
@@ -341,7 +393,9 @@ class MemberNode(ManagedNode):
         self.relay_round, self.got, self.seen = 1, [self.own], {self.own.key}
 
     def close_step(self, k: int, hears: list, fresh: list) -> None:
-        new = self.fusion.advance(k, self.got)
+        new = self.fusion.advance(k, self.got + self.late_packets)
+        self.late_packets = []
+        self.skipped = {s: p for s, p in self.skipped.items() if s > k - self.fusion.window}
         self.relay = fresh
         self.step = None
         self.packets = {s: p for s, p in self.packets.items() if s > k}
@@ -364,6 +418,7 @@ class MemberNode(ManagedNode):
                 "step": k, "peers_heard": heard, "fused_this_step": fused, "fused": c.fused,
                 "fused_late": c.late, "duplicates": c.duplicates, "stale": c.stale, "early": c.early,
                 "malformed": self.malformed, "silent_peers": len(self.silent), "timeouts": self.timeouts,
+                "missed": self.missed, "late_intents": self.late_intents, "behind_steps": self.behind_steps,
                 "state": ",".join(repr(float(v)) for v in self.fusion.state),
                 "state_covariance": diagnostics.covariance_text(self.fusion.covariance)},
             hardware_id=f"uav{self.index + 1}")]))

@@ -49,7 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "scenario's, 0)")
     p.add_argument("--architecture", choices=("centralized", "decentralized"), default=None,
                    help="team.architecture: centralized (a base station fuses and steers) or decentralized (no "
-                        "base: each UAV fuses its peers' measurements and picks its own heading; lockstep only; "
+                        "base: each UAV fuses its peers' measurements and picks its own heading; "
                         "docs/decentralized.md) (default: the scenario's, centralized)")
     p.add_argument("--links", choices=("full", "ring", "range"), default=None,
                    help="team.links of a decentralized team: who hears whom (default: the scenario's, full)")
@@ -149,9 +149,8 @@ def configure(args):
 
 
 def refuse_for_team(scenario, args) -> None:
-    """What a decentralized team's graph does not run (ScenarioError naming it; the scenario itself refuses
-    realtime): fleet processes (a member is a process of its own), the secure transport's port plan (made
-    for the base's graph)."""
+    """What a decentralized team's graph does not run (ScenarioError naming it): fleet processes (a member
+    is a process of its own), the secure transport's port plan (made for the base's graph)."""
     if args.uav_processes is not None and args.uav_processes != scenario.n_uavs:
         raise ScenarioError(f"--uav-processes {args.uav_processes}: a decentralized team runs one process per UAV "
                             f"(N = {scenario.n_uavs})", "uav-processes")

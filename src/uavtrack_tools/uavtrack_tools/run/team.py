@@ -22,7 +22,8 @@ from uavtrack_msgs_py import conversions, diagnostics, peers, topics
 from uavtrack_msgs_py.cdr import CdrError
 
 #: the counters of a UAV's ``uavN: team`` status that summary.json reports per UAV (its last status's)
-COUNTERS = ("fused", "fused_late", "duplicates", "stale", "early", "malformed", "timeouts")
+COUNTERS = ("fused", "fused_late", "duplicates", "stale", "early", "malformed", "timeouts", "missed", "late_intents",
+            "behind_steps")
 
 
 @dataclass
