@@ -203,6 +203,38 @@ def test_a_cut_off_uav_host_goes_stale_flies_its_failsafe_and_rejoins(ros_env, t
     assert s["final_position_error"] < 100.0
 
 
+@needs_iptables
+def test_a_team_member_cut_off_its_peers_rejoins_the_teams_estimate(ros_env, tmp_path):
+    """A decentralized team of 3 across hosts, UAV 2's host cut off for 20 steps: its peers and it time out
+    on each other and track apart; once the link is back the catch-up resends the records each side
+    missed, and every UAV holds the same estimate again."""
+    from uavtrack_tools.run.analyze import analyze_bag
+
+    config = tmp_path / "team.yaml"
+    # a history long enough for the whole outage: then the records each side missed are all resent in time
+    config.write_text("/**:\n  ros__parameters:\n    system:\n      step_timeout: 1.0\n"
+                      "    team:\n      history_steps: 40\n")
+    out = tmp_path / "run"
+    steps = 70
+    result = run_multihost(ros_env, out, "--architecture", "decentralized", "--uavs", "3", "--steps", str(steps),
+                           "--config", str(config), "--cut", "uav2@15+20")
+    assert result.returncode == 0, result.stdout + result.stderr
+    s = summary(out)
+    assert s["complete"] and s["steps_completed"] == steps and sorted(s["nodes"]) == ["sim", "uav1", "uav2", "uav3"]
+    (cut,) = s["network"]["cuts"]
+    down, up = cut["events"]
+    assert (down["event"], up["event"]) == ("cut", "restored")
+    collector = analyze_bag(out / "bag").collector
+    spread = [float(np.abs(collector.estimates[k] - collector.estimates[k, :1]).max()) for k in range(steps + 1)]
+    assert max(spread[down["after_step"]:]) > 0.1, (spread, s["per_uav_timeouts"])  # apart once cut off
+    # one estimate again, within a few steps of the link's return (the peers hear it again once their wait
+    # for it, system.step_timeout, is over) and from then on
+    together = next((k for k in range(up["after_step"], steps + 1) if max(spread[k:]) < 1e-6), None)
+    assert together is not None and together <= up["after_step"] + 15, (up, spread[20:], s["per_uav_fused"],
+                                                                         s["per_uav_fused_late"], s["per_uav_stale"])
+    assert sum(s["per_uav_fused_late"]) > 0 and s["per_uav_stale"] == [0, 0, 0]
+
+
 def test_sigint_stops_the_run_and_deletes_the_network(ros_env, tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(argv(ros_env, out, "--mode", "realtime", "--rate", "5", "--steps", "500", quiet=False),

@@ -32,8 +32,8 @@ re-filtering, counted in ``fused_late``; older than the history: ``stale``); an 
 step was flown is dropped and counted (``late_intents``). A member behind the clock (the truth of a later
 step is in already: its process could not keep up) flies the step holding its heading and waits for
 nobody, so that it catches up (``behind_steps``). Range links use the peers' last odometry heard.
-A packet from a peer that was left out by a timeout (lockstep) is fused late likewise; any other packet of a
-closed step (a link lost that step) is dropped.
+A packet from a peer that was left out by a timeout, or not waited for because it was silent (lockstep),
+is fused late likewise; any other packet of a closed step (a link lost that step) is dropped.
 """
 
 from __future__ import annotations
@@ -199,6 +199,8 @@ class MemberNode(ManagedNode):
             self.progress()
         elif j in self.skipped.get(k, ()):   # its step closed without it: fused late (re-filtering)
             self.late_packets += records
+        elif k <= self.fusion.step - self.fusion.window:    # too old to be fused: dropped, counted
+            self.fusion.counts.stale += len(records)
 
     def progress(self) -> None:
         """Take every phase of the step under way whose inputs are in."""
@@ -372,7 +374,10 @@ class MemberNode(ManagedNode):
         everyone = np.array([positions.get(j, self.last_positions.get(j, self.agent.position)) if j != self.index
                              else self.agent.position for j in range(n)], dtype=float)
         adjacent = isolate(adjacency(team.links, everyone, team.comm_range), team.isolated(k))[self.index]
-        hears = [j for j in np.flatnonzero(adjacent & ~self.loss.lost()).tolist() if j not in self.silent]
+        reachable = np.flatnonzero(adjacent & ~self.loss.lost()).tolist()
+        hears = [j for j in reachable if j not in self.silent]
+        if len(hears) < len(reachable):     # a silent peer's packet of this step, should it come, is fused late
+            self.skipped.setdefault(k, set()).update(j for j in reachable if j in self.silent)
         if team.catch_up:
             heard = np.zeros(n, dtype=bool)
             heard[hears] = True
@@ -393,7 +398,9 @@ class MemberNode(ManagedNode):
         self.relay_round, self.got, self.seen = 1, [self.own], {self.own.key}
 
     def close_step(self, k: int, hears: list, fresh: list) -> None:
-        new = self.fusion.advance(k, self.got + self.late_packets)
+        # the packets of the step that came from peers it did not wait for (silent, or past the deadline)
+        unawaited = [r for j in sorted(self.skipped.get(k, ())) for p in self.packets.get(k, {}).get(j, ()) for r in p]
+        new = self.fusion.advance(k, self.got + self.late_packets + unawaited)
         self.late_packets = []
         self.skipped = {s: p for s, p in self.skipped.items() if s > k - self.fusion.window}
         self.relay = fresh
