@@ -70,13 +70,18 @@ def plot_trajectories(run, path) -> Path:
         ax.plot(*run.uav_positions[0, i], "o", ms=4, color=ax.lines[-1].get_color())
     ax.plot(run.truth[0, 0], run.truth[0, 1], "ks", ms=5)
     ax.plot(0.0, 0.0, "b^", ms=9, label="base (illuminator)")
+    _map_axes(ax, f"{run.controller}, seed {run.seed}, {run.steps} steps", 8)
+    return _save(fig, path)
+
+
+def _map_axes(ax, title: str, legend_size: int) -> None:
+    """Equal axes in metres, east and north (ENU), a light grid, the title and the legend."""
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m] (east)")
     ax.set_ylabel("y [m] (north)")
-    ax.set_title(f"{run.controller}, seed {run.seed}, {run.steps} steps")
+    ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    return _save(fig, path)
+    ax.legend(loc="best", fontsize=legend_size)
 
 
 def plot_errors(run, path) -> Path:
@@ -205,12 +210,7 @@ def plot_team_run(run, out_dir, prefix: str | None = None) -> list[Path]:
                 label=f"UAV {i + 1}'s estimate")
         ax.plot(*run.uav_positions[0, i], "o", ms=4, color=line.get_color())
     ax.plot(0.0, 0.0, "b^", ms=9, label="illuminator")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x [m] (east)")
-    ax.set_ylabel("y [m] (north)")
-    ax.set_title(f"decentralized {run.controller}, seed {run.seed}, {run.truth.shape[0] - 1} steps")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=7)
+    _map_axes(ax, f"decentralized {run.controller}, seed {run.seed}, {run.truth.shape[0] - 1} steps", 7)
     trajectory = _save(fig, out_dir / f"{prefix}_trajectory.png")
     fig, ax = plt.subplots(figsize=(8, 4))
     t = np.arange(run.truth.shape[0]) * run.dt
