@@ -225,24 +225,36 @@ def multihost(doc: dict) -> Figures:
 
 
 def lifecycle(doc: dict) -> Figures:
-    """benchmark_lifecycle: start-up of this tree (and of a compared one), and a killed base's recovery."""
+    """benchmark_lifecycle: start-up of this tree (and of a compared one), and a killed base's and sim's recovery,
+    phase by phase (seconds from the death), with every round's death-to-estimate in the setup."""
     rows = []
     for tree, figures in doc.get("startup", {}).items():
         commit = dig(doc, "tree_commits", tree)
-        rows.append([f"start-up ({tree} tree{', ' + commit if commit else ''})", figures.get("first_estimate_s"), figures.get("configured_s"),
-                     figures.get("activated_s"), figures.get("shutdown_s"), figures.get("wall_s")])
-    killed = doc.get("killed_base", {})
-    rows.append(["base killed at the middle step (--respawn)", None, None, None, None, killed.get("wall_s")])
-    rounds = [r.get("recovered_s") for r in killed.get("repetitions", [])]
-    recovered = (f"a killed base's recovery {fmt(killed.get('recovered_s'))} s (median"
-                 + (f"; every round: {fmt(rounds)} s" if rounds else "") + f"), NEES after it "
-                 f"{fmt(killed.get('nees_after_outage'))}")
+        rows.append([f"start-up ({tree} tree{', ' + commit if commit else ''})", figures.get("first_estimate_s"),
+                     figures.get("configured_s"), figures.get("activated_s"), figures.get("shutdown_s"), None, None,
+                     None, None, figures.get("wall_s")])
+    recovered = []
+    for key, name in (("killed_base", "base"), ("killed_sim", "sim")):
+        killed = doc.get(key)
+        if not killed:
+            continue
+        rows.append([f"{name} killed at the middle step (--respawn), medians", None, None, None, None,
+                     killed.get("death_seen_s"), killed.get("created_s"), killed.get("restored_s", killed.get("active_s")),
+                     killed.get("death_to_estimate_s"), killed.get("wall_s")])
+        rounds = [r.get("death_to_estimate_s") for r in killed.get("repetitions", [])]
+        recovered.append(f"a killed {name}'s recovery (death to the next estimate) {fmt(killed.get('death_to_estimate_s'))}"
+                         f" s median, {fmt(killed.get('max_death_to_estimate_s'))} s at worst, within 2 s in "
+                         f"{killed.get('within_2_s')} of {len(rounds)} (every round: {fmt(rounds)} s; warm spares "
+                         f"{killed.get('warm_spares')} of {len(rounds)})")
     ratio = doc.get("first_estimate_ratio")
-    headline = (f"first estimate {fmt(dig(doc, 'startup', 'this', 'first_estimate_s'))} s"
-                + (f" ({fmt(ratio)} of the compared tree's)" if ratio is not None else "") + f"; {recovered}")
-    return Figures(f"N = 2, {doc.get('steps')} lockstep steps, medians of {doc.get('repeat')} rounds; {recovered}",
+    first = dig(doc, "startup", "this", "first_estimate_s")
+    headline = "; ".join(([f"first estimate {fmt(first)} s" + (f" ({fmt(ratio)} of the compared tree's)"
+                                                                if ratio is not None else "")] if first else [])
+                         + [r.split(" (every round")[0] for r in recovered])
+    return Figures(f"N = 2, {doc.get('steps')} lockstep steps, {doc.get('repeat')} rounds; " + "; ".join(recovered),
                    ["run", "command to first estimate (s)", "configured (s)", "activated (s)",
-                    "shutdown after the last estimate (s)", "run wall time (s)"], rows, headline)
+                    "shutdown after the last estimate (s)", "death seen (s)", "node created (s)",
+                    "resumed (s)", "next estimate (s)", "run wall time (s)"], rows, headline)
 
 
 def system(doc: dict) -> Figures:
@@ -409,11 +421,14 @@ BENCHMARKS = (
               "TLS (`--secure`, on one host and across hosts): loop rate, command to first estimate, the realtime "
               "runs' missing and late measurements, and how soon a UAV host cut off for 20 steps is used again "
               "once its link is back.", multihost),
-    Benchmark("benchmark_lifecycle", "Managed nodes: start-up, shutdown and a killed base's recovery",
+    Benchmark("benchmark_lifecycle", "Managed nodes: start-up, shutdown and a killed base's or sim's recovery",
               "`run_system` (N = 2, lockstep) brought up and down as a lifecycle manager: command to first "
               "estimate, when every node was configured and activated, the shutdown through the transitions, "
               "alternately against another checkout's start-up; and a run whose base is SIGKILLed at its middle "
-              "step with `--respawn`: seconds from its death to the next estimate.", lifecycle),
+              "step with `--respawn`, and one whose sim is: seconds from the death to the next estimate, and "
+              "where they went (death seen by the orchestrator, the new node created, resumed: the base's "
+              "checkpoint restored once the graph has matched, the sim's step published again), from the nodes' "
+              "logs.", lifecycle),
     Benchmark("benchmark_system", "The ROS 2 graph end to end against the messaging limit",
               "The real system (`run_system`, lockstep, no plots) against the bare loop (the same topics, QoS, "
               "traffic and process layout with no tracking work) per team size and layout: loop rate, its ratio "

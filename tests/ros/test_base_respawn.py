@@ -16,7 +16,7 @@ def test_a_base_killed_mid_run_resumes_from_its_checkpoint_and_lockstep_loses_no
     s = summary(out)
     assert s["complete"] and s["nodes"]["base_station"]["restarts"] == 1, s["nodes"]
     (outage,) = s["base_outages"]
-    assert outage["died_after_step"] >= 40 and outage["recovered_s"] > 0, outage
+    assert outage["died_after_step"] >= 40 and outage["recovered_s"] > 0 and outage["warm_spare"], outage
     assert outage["steps_without_commands"] == 0
     died = [f for f in s["faults"] if f["kind"] == "node_died"]
     assert died and "resuming from its checkpoint" in died[0]["action"], died

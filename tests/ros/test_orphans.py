@@ -74,6 +74,52 @@ def test_the_nodes_end_with_their_orchestrator(ros_env, tmp_path, sig):
     assert info.returncode == 0 and "never closed" not in info.stdout + info.stderr, info.stdout + info.stderr
 
 
+def spare_pids(pids: list[int]) -> list[int]:
+    """Those of ``pids`` that are warm spares (held at a gate without a time-out: ``run.processes``)."""
+    from uavtrack_msgs_py.runtime import START_AFTER_TIMEOUT_VARIABLE
+
+    def environment(pid: int) -> bytes:
+        try:
+            return Path(f"/proc/{pid}/environ").read_bytes()
+        except OSError:
+            return b""
+    return [pid for pid in pids if f"{START_AFTER_TIMEOUT_VARIABLE}=inf".encode() in environment(pid).split(b"\0")]
+
+
+def sockets_of(pid: int) -> list[str]:
+    """The sockets ``pid`` holds open (a DDS participant holds its UDP ones)."""
+    fds = Path(f"/proc/{pid}/fd")
+    return [link for fd in fds.iterdir() if (link := os.readlink(fd)).startswith("socket:")]
+
+
+def test_the_warm_spares_are_in_no_graph_and_end_with_their_orchestrator(ros_env, tmp_path):
+    """With --respawn the sim and the base each have a warm spare: a process of their own, no DDS participant
+    (no socket) and no node in the graph; it ends with the orchestrator like any child."""
+    out = tmp_path / "run"
+    proc = start_run_system(ros_env, out, "--steps", "100000", "--respawn", quiet=False)
+    children: list[int] = []
+    try:
+        wait_for_line(proc, FIRST_PROGRESS, 180)
+        children = children_of(proc.pid)
+        spares = spare_pids(children)
+        assert len(children) == 6 and len(spares) == 2, children          # sim, two UAVs, base, two spares
+        assert {Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")[2] for pid in spares} == {
+            b"uavtrack_sim.node", b"uavtrack_base.node"}
+        assert all(sockets_of(pid) == [] for pid in spares)
+        assert all(sockets_of(pid) for pid in set(children) - set(spares))      # a node's participant has some
+        nodes = subprocess.run([sys.executable, "-m", "uavtrack_tools.cli", "node", "list"], env=ros_env,
+                               capture_output=True, text=True, timeout=120)
+        assert nodes.returncode == 0 and nodes.stdout.split().count("/base_station") == 1, nodes.stdout
+        os.kill(proc.pid, signal.SIGKILL)
+        assert wait_gone(children) == []
+        proc.wait(timeout=60)
+    finally:
+        kill_all(children)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
 BOUND_CHILD = """
 import sys, time
 from pathlib import Path

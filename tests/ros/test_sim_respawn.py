@@ -32,6 +32,7 @@ def test_a_sim_killed_mid_run_resumes_and_lockstep_equals_offline_bit_for_bit(ro
     assert s["complete"] and s["nodes"]["sim"]["restarts"] == 1, s["nodes"]
     (outage,) = s["sim_outages"]
     assert outage["died_after_step"] >= 40 and outage["recovered_s"] > 0 and outage["steps_missed"] == 0, outage
+    assert outage["warm_spare"], outage             # the process that came back was started ahead
     assert "resumed after step 40" in (out / "logs" / "sim.log").read_text()
     est = bag_estimates(out)
     assert sorted(est) == list(range(81))

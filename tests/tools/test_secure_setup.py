@@ -226,7 +226,7 @@ def test_a_node_process_waits_for_its_start_gate(tmp_path):
     import threading
     import time
 
-    from uavtrack_msgs_py.runtime import START_AFTER_VARIABLE, wait_for_start_gate
+    from uavtrack_msgs_py.runtime import START_AFTER_TIMEOUT_VARIABLE, START_AFTER_VARIABLE, wait_for_start_gate
 
     wait_for_start_gate({}, timeout_s=0.0)
     gate = tmp_path / "stage1"
@@ -238,3 +238,11 @@ def test_a_node_process_waits_for_its_start_gate(tmp_path):
     with pytest.raises(SystemExit) as exc:
         wait_for_start_gate({START_AFTER_VARIABLE: str(tmp_path / "never")}, timeout_s=0.2)
     assert exc.value.code == 1
+    # the time-out from the environment (a warm spare's is inf); one that is not a number: exit 2
+    never = {START_AFTER_VARIABLE: str(tmp_path / "never")}
+    with pytest.raises(SystemExit) as exc:
+        wait_for_start_gate({**never, START_AFTER_TIMEOUT_VARIABLE: "0.1"})
+    assert exc.value.code == 1
+    with pytest.raises(SystemExit) as exc:
+        wait_for_start_gate({**never, START_AFTER_TIMEOUT_VARIABLE: "soon"})
+    assert exc.value.code == 2

@@ -78,7 +78,6 @@ from uavtrack_base.fleet import FleetView
 from uavtrack_base.health import NisWindow
 from uavtrack_core import ekf
 from uavtrack_core.agents import Tracker
-from uavtrack_core.multitarget.tracker import MultiTargetTracker
 from uavtrack_core.scenario import ScenarioError
 from uavtrack_msgs_py import clouds, conversions, diagnostics, endpoints, markers, qos, topics
 from uavtrack_msgs_py.cdr import CdrError
@@ -111,6 +110,8 @@ class BaseStationNode(ManagedNode):
         self.dt, self.n = sc.dt, sc.n_uavs
         self.checkpoint_path, self.resume = self.declare_checkpoint()
         self.multi = sc.multi_target
+        if self.multi:      # here, not at the top: its association's scipy.optimize is half a base's imports
+            from uavtrack_core.multitarget.tracker import MultiTargetTracker
         self.tracker = MultiTargetTracker(sc, sc.controller, sc.seed) if self.multi else \
             Tracker(sc, sc.controller, sc.seed)
         self.last_tracks = self.tracker.snapshot() if self.multi else None

@@ -90,14 +90,27 @@ def make_executor(required: str | None = None):
 #: (run_system --secure, see ``uavtrack_tools.secure.plan.start_stages``); unset: no wait
 START_AFTER_VARIABLE = "UAVTRACK_START_AFTER"
 START_AFTER_TIMEOUT_S = 300.0
+#: ``UAVTRACK_START_AFTER_TIMEOUT``: seconds to wait at the gate instead of ``START_AFTER_TIMEOUT_S``;
+#: ``inf`` for a warm spare (``uavtrack_tools.run.processes``), which may wait for the whole run and ends
+#: with its launcher (``parent``)
+START_AFTER_TIMEOUT_VARIABLE = "UAVTRACK_START_AFTER_TIMEOUT"
 
 
-def wait_for_start_gate(environ=os.environ, timeout_s: float = START_AFTER_TIMEOUT_S) -> None:
+def wait_for_start_gate(environ=os.environ, timeout_s: float | None = None) -> None:
     """Return once the file named by ``UAVTRACK_START_AFTER`` exists (at once when unset); exit with
-    code 1 after ``timeout_s`` (its launcher is gone), before anything of ROS was created."""
+    code 1 after ``timeout_s`` (default ``UAVTRACK_START_AFTER_TIMEOUT`` or ``START_AFTER_TIMEOUT_S``:
+    its launcher is gone), before anything of ROS was created."""
     gate = environ.get(START_AFTER_VARIABLE)
     if not gate:
         return
+    if timeout_s is None:
+        text = environ.get(START_AFTER_TIMEOUT_VARIABLE, "").strip()
+        try:
+            timeout_s = float(text) if text else START_AFTER_TIMEOUT_S
+        except ValueError:
+            print(f"error: {START_AFTER_TIMEOUT_VARIABLE} must be a number of seconds or inf, got {text!r}",
+                  file=sys.stderr)
+            raise SystemExit(2) from None
     deadline = time.monotonic() + timeout_s
     while not os.path.exists(gate):
         if time.monotonic() > deadline:

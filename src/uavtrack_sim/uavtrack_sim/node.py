@@ -18,8 +18,8 @@ A managed node (``uavtrack_msgs_py.lifecycle``): configure reads the scenario an
 endpoints; activate publishes step 0 (the first time); while inactive it holds the clock (an
 estimate that arrives meanwhile is acted on at the next activate; realtime ticks are skipped).
 
-Checkpoint (one target): with ``checkpoint_file`` set (run_system --respawn sets it), the sim writes the
-truth, its step and the truth stream's state after every step (``checkpoint``); a sim configured with
+Checkpoint: with ``checkpoint_file`` set (run_system --respawn sets it), the sim writes the truth (every
+target's, with many), its step and the truth streams' states after every step (``checkpoint``); a sim configured with
 that file present resumes from it: activate publishes that step again, and the base's estimate of it
 (transient-local) releases the next. In realtime it first draws, unpublished, the steps that passed
 while it was dead (the truth stays the fault-free run's) and goes on from the one due now.
@@ -64,9 +64,9 @@ class SimNode(ManagedNode):
         self.truth = TargetsTruth(sc, sc.seed) if self.multi else TargetTruth(sc, sc.seed)
         self.checkpoint_path, self.resume = self.declare_checkpoint()
         self.started_unix_s: float | None = None
+        self.shown_targets = np.zeros(0, dtype=int)        # many targets: the ids drawn last
         if self.resume is not None:
             self.restore(self.resume)
-        self.shown_targets = np.zeros(0, dtype=int)        # many targets: the ids drawn last
         self.published_first = False
         self.held_estimate: int | None = None     # the step of an estimate that came while inactive
         self.clock_pub = endpoints.publisher(self, ClockMsg, topics.CLOCK, qos.CLOCK)
@@ -93,7 +93,8 @@ class SimNode(ManagedNode):
 
     def declare_checkpoint(self) -> tuple[Path | None, SimCheckpoint | None]:
         """``checkpoint_file``: where to write the truth after every step, and the checkpoint found there
-        (None: a fresh start); ScenarioError for one that cannot be read. Ignored with many targets."""
+        (None: a fresh start); ScenarioError for one that cannot be read or is of the other kind (one target,
+        many)."""
         text = declare_checked(self, "checkpoint_file", "", ParameterDescriptor(
             name="checkpoint_file", type=ParameterType.PARAMETER_STRING, read_only=True,
             description="write the truth here after every step, and resume from it if it exists at configure "
@@ -101,26 +102,42 @@ class SimNode(ManagedNode):
             additional_constraints="a file path, or empty"))
         if not text:
             return None, None
-        if self.multi:      # its truth streams are one per target: not checkpointed (it is not respawned)
-            self.get_logger().warn("checkpoint_file ignored: the sim of many targets keeps no checkpoint")
-            return None, None
         try:
-            return Path(text), read_sim_checkpoint(Path(text))
+            checkpoint = read_sim_checkpoint(Path(text))
         except SimCheckpointError as exc:
             raise ScenarioError(str(exc), "checkpoint_file") from exc
+        count = self.scenario.targets.count if self.multi else 1
+        if checkpoint is not None and ((checkpoint.targets is not None) != self.multi
+                                       or len(checkpoint.targets or [None]) != count):
+            raise ScenarioError(f"checkpoint {text} is not of this scenario's {count} target(s)", "checkpoint_file")
+        return Path(text), checkpoint
 
     def restore(self, cp: SimCheckpoint) -> None:
-        """The truth as it was after step ``cp.step``: its state, its step and its stream."""
-        self.truth.state = np.array(cp.state, dtype=float)
+        """The truth as it was after step ``cp.step``: its states, its step and its streams."""
         self.truth.step_index = cp.step
-        self.truth.rng.bit_generator.state = cp.stream
         self.started_unix_s = cp.started_unix_s
+        if self.multi:
+            self.truth.states = np.array([t["state"] for t in cp.targets], dtype=float)
+            for rng, target in zip(self.truth.rngs, cp.targets):
+                rng.bit_generator.state = target["stream"]
+            self.shown_targets = np.array(cp.shown or [], dtype=int)
+            return
+        self.truth.state = np.array(cp.state, dtype=float)
+        self.truth.rng.bit_generator.state = cp.stream
 
     def save_checkpoint(self) -> None:
-        if self.checkpoint_path is not None:
+        if self.checkpoint_path is None:
+            return
+        truth = self.truth
+        if self.multi:
+            targets = [{"state": state.tolist(), "stream": rng.bit_generator.state}
+                       for state, rng in zip(truth.states, truth.rngs)]
             write_sim_checkpoint(self.checkpoint_path, SimCheckpoint(
-                self.truth.step_index, self.truth.state.tolist(), self.truth.rng.bit_generator.state,
-                self.started_unix_s))
+                truth.step_index, [], {}, self.started_unix_s, targets=targets,
+                shown=np.asarray(self.shown_targets, dtype=int).tolist()))
+            return
+        write_sim_checkpoint(self.checkpoint_path, SimCheckpoint(
+            truth.step_index, truth.state.tolist(), truth.rng.bit_generator.state, self.started_unix_s))
 
     def activate_node(self) -> None:
         if not self.published_first and self.resume is not None:

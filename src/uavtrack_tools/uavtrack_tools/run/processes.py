@@ -6,6 +6,13 @@ cannot remove its segments, so ``remove_orphan_segments`` deletes the Fast DDS
 files in /dev/shm that appeared during the run, or are older than a few seconds,
 and whose lock no live process holds (see ``shm``). Every child is bound to this
 process (``uavtrack_msgs_py.parent``): it gets SIGTERM when this one dies.
+
+A *warm spare* (``Child.start_spare``) is a child's next process started ahead of need: Python, the
+modules and the type supports loaded, then held at a start gate before ``rclpy.init``
+(``uavtrack_msgs_py.runtime.wait_for_start_gate``, without a time-out), so it has no DDS participant
+and is in no ROS graph. ``Child.start`` opens its gate instead of starting a process, when its command
+is the one asked for: the start-up the respawn waits for is then the node's own, not the interpreter's.
+A spare is bound to this process like any child and stopped with its child.
 """
 
 from __future__ import annotations
@@ -48,22 +55,56 @@ class Child:
     started_at: float = 0.0
     killed: bool = False
     restarts: int = 0
+    #: the warm spare (``start_spare``), its command line and its gate file
+    spare: subprocess.Popen | None = None
+    spare_argv: list[str] = field(default_factory=list)
+    spare_gate: Path | None = None
+    #: whether the running process was a warm spare
+    from_spare: bool = False
 
     def __post_init__(self) -> None:
         self.planned_argv = self.planned_argv or list(self.argv)
 
     def start(self, env: dict) -> None:
         """Start it with ``env`` plus its own variables, bound to this process: it ends when this one
-        dies, however (``uavtrack_msgs_py.parent``; call from the main thread)."""
-        env = child_environment({**env, **self.env})
+        dies, however (``uavtrack_msgs_py.parent``; call from the main thread). A live warm spare with
+        the same command line is let through its gate instead."""
+        spare, self.spare = self.spare, None
+        self.from_spare = spare is not None and spare.poll() is None and self.spare_argv == self.argv
+        if self.from_spare:
+            self.spare_gate.touch()
+            self.process = spare
+        else:
+            if spare is not None:         # another command line, or it died: not this child's process
+                stop_process(spare)
+            self.process = self._popen(self.argv, env, {})
+        self.started_at = time.monotonic()
+
+    def start_spare(self, env: dict, argv: list[str], gate: Path) -> None:
+        """Start ``argv`` as this child's warm spare, held at the gate file ``gate`` (which must not exist)
+        until ``start`` promotes it; without this child's ``--kill`` fault (a respawn is not armed)."""
+        from uavtrack_msgs_py.runtime import (
+            KILL_AFTER_STEP_VARIABLE,
+            START_AFTER_TIMEOUT_VARIABLE,
+            START_AFTER_VARIABLE,
+        )
+
+        gate.parent.mkdir(parents=True, exist_ok=True)
+        gate.unlink(missing_ok=True)
+        own = {k: v for k, v in self.env.items() if k != KILL_AFTER_STEP_VARIABLE}
+        self.spare = self._popen(argv, env, {**own, START_AFTER_VARIABLE: str(gate),
+                                             START_AFTER_TIMEOUT_VARIABLE: "inf"}, own_env=False)
+        self.spare_argv, self.spare_gate = list(argv), gate
+
+    def _popen(self, argv: list[str], env: dict, extra: dict, own_env: bool = True) -> subprocess.Popen:
+        env = child_environment({**env, **(self.env if own_env else {}), **extra})
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         log = open(self.log_path, "ab")
         try:
-            self.process = subprocess.Popen(self.argv, stdin=subprocess.DEVNULL, stdout=log,
-                                            stderr=subprocess.STDOUT, env=env, start_new_session=True)
+            return subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                    start_new_session=True)
         finally:
             log.close()
-        self.started_at = time.monotonic()
 
     def has_logged(self) -> bool:
         """Whether the process has written a ROS log line: its node exists, and with it its rclpy context
@@ -92,8 +133,28 @@ class Child:
                 pass
 
 
+def stop_process(process: subprocess.Popen, grace: float = 2.0) -> None:
+    """SIGINT ``process``'s group, SIGKILL it after ``grace`` s; reaped either way."""
+    for sig in (signal.SIGINT, signal.SIGKILL):
+        if process.poll() is None:
+            try:
+                os.killpg(process.pid, sig)
+            except ProcessLookupError:
+                pass
+        try:
+            process.wait(timeout=grace)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
 def stop_all(children: list[Child], grace: float = 3.0) -> None:
-    """SIGINT every live child, wait up to ``grace`` s, then SIGKILL the rest and reap them."""
+    """Stop every child's warm spare; SIGINT every live child, wait up to ``grace`` s, then SIGKILL the rest
+    and reap them."""
+    for child in children:
+        if child.spare is not None:
+            stop_process(child.spare)
+            child.spare = None
     for child in children:
         child.signal(signal.SIGINT)
     deadline = time.monotonic() + grace

@@ -25,12 +25,18 @@
   advance, so the run stops at once; in realtime the sim and the UAVs go on until the
   sim finishes; either way the run is incomplete (exit 1, ``failed_node`` =
   base_station), and during start-up it is fatal at once in both modes.
-* The sim dies: with ``--respawn`` (one target) it is started again (at most ``MAX_RESPAWNS`` times)
+* The sim dies: with ``--respawn`` (one target or many) it is started again (at most ``MAX_RESPAWNS`` times)
   and resumes from the checkpoint it wrote after its last step (``uavtrack_sim.checkpoint``): in
   lockstep every UAV is waited for as a respawned one meanwhile (no step timeout: the UAVs cannot
   measure without the truth), so the run equals the fault-free one; in realtime the steps that
   passed while it was dead are drawn but never published. Each outage is in summary.json's
   ``sim_outages``. Without ``--respawn``: fatal at once (exit 1).
+* Warm spares (``--respawn``): from the start of the run, the sim and the base each have a warm spare (``processes``: the restarted command's process, its imports done, held before ``rclpy.init``,
+  so in no ROS graph), and the restart lets it through its gate instead of starting Python afresh: the
+  interpreter's and the modules' start-up (1-1.8 s of a restart on a loaded machine) is out of the
+  recovery. A new spare is started once the outage has closed (not while the restarted node discovers the
+  graph: it would take the CPU that discovery needs). A UAV's restart takes resume parameters known only
+  at its death, so it is started afresh.
 * ``--kill NODE@STEP`` (fault injection for tests and demonstrations): the process
   of NODE SIGKILLs itself when it is about to begin step STEP + 1 (a UAV before it
   flies it, the base before it closes it, the sim before it publishes it), so the
@@ -101,6 +107,11 @@ def write_resume_file(path: Path, resumes: dict[int, dict]) -> Path:
     return write_atomic(path, write)
 
 
+def restarted_argv(child) -> list[str]:
+    """The command line of a restarted sim or base: it brings itself up (the run's start-up is past)."""
+    return child.planned_argv + ["-p", "autostart:=true"]
+
+
 def hosted_uavs(child) -> list[int]:
     """The UAV indices a child process hosts (empty: the sim or the base)."""
     return child.uavs
@@ -144,6 +155,31 @@ class Supervisor:
         self.respawning: dict[int, tuple[int, float]] = {}
         self.outages: list[dict] = []      # the base's: died after step, when, recovered at which step
         self.sim_outages: list[dict] = []  # the sim's, the same
+        self.spares_lost: set[str] = set()  # the processes whose warm spare died: not replaced
+
+    def restartable(self, name: str) -> bool:
+        """Whether ``--respawn`` restarts the sim or base process ``name`` from its checkpoint."""
+        return self.respawn and name in ("base_station", "sim")
+
+    def keep_spares(self, children) -> None:
+        """With ``--respawn``: a warm spare for the sim and the base, each while it has restarts left and no
+        outage of its is open (``processes.Child.start_spare``)."""
+        if not self.respawn:
+            return
+        open_outages = {name for name, outages in (("base_station", self.outages), ("sim", self.sim_outages))
+                        if any("recovered_s" not in o for o in outages)}
+        for child in children:
+            if not self.restartable(child.name) or child.name in open_outages or not child.alive():
+                continue
+            if child.spare is not None and child.spare.poll() is not None:
+                self.log(f"run_system: warning: the warm spare of {child.name} (pid {child.spare.pid}) exited "
+                         f"with code {child.spare.returncode}; its next restart starts afresh")
+                self.spares_lost.add(child.name)
+                child.spare = None
+            count = self.respawns.get(child.name, 0)
+            if child.spare is None and child.name not in self.spares_lost and count < MAX_RESPAWNS:
+                gate = (self.run_dir or Path(".")) / "respawn" / f"{child.name}_spare{count + 1}.gate"
+                child.start_spare(self.env, restarted_argv(child), gate)
 
     def caught_up(self, collector, done: int) -> None:
         """Stop waiting for the respawned UAVs that have flown two steps past the one completed when they
@@ -185,8 +221,7 @@ class Supervisor:
                 self.uav_process_died(child, code, done, collector)
             elif child.name == "base_station" and self.respawn and self.respawns.get(child.name, 0) < MAX_RESPAWNS:
                 self.restart_base(child, code, done)
-            elif (child.name == "sim" and self.respawn and not self.scenario.multi_target
-                  and self.respawns.get(child.name, 0) < MAX_RESPAWNS):
+            elif child.name == "sim" and self.restartable("sim") and self.respawns.get(child.name, 0) < MAX_RESPAWNS:
                 self.restart_sim(child, code, done)
             elif done < 0:
                 reason = f"node {child.name} (pid {child.pid}) exited with code {code} during start-up"
@@ -207,7 +242,7 @@ class Supervisor:
         """Start the base again (``--respawn``): it brings itself up and resumes from its checkpoint."""
         pid, step = child.pid, max(done, 0)
         count = self.respawns.get(child.name, 0)
-        child.argv = child.planned_argv + ["-p", "autostart:=true"]
+        child.argv = restarted_argv(child)
         child.previous.append(PreviousProcess(pid, code, step))
         child.start(self.env)
         child.restarts += 1
@@ -217,16 +252,17 @@ class Supervisor:
         self.faultlog.add(step, "node_died", "base_station", f"respawned as pid {child.pid}, {how}",
                           exit_code=code, pid=pid, **startup)
         self.outages.append({"died_after_step": done, "pid": pid, "exit_code": code, "respawned_pid": child.pid,
+                             "warm_spare": child.from_spare, "seen_unix_s": time.time(),
                              "died_monotonic": time.monotonic()})
         when = "during start-up" if done < 0 else f"after step {step}"
-        self.log(f"run_system: base_station (pid {pid}) exited with code {code} {when}; respawned (pid {child.pid}), "
-                 f"{how}")
+        self.log(f"run_system: base_station (pid {pid}) exited with code {code} {when}; respawned (pid {child.pid}"
+                 f"{', a warm spare' if child.from_spare else ''}), {how}")
 
     def restart_sim(self, child, code: int, done: int) -> None:
         """Start the sim again (``--respawn``): it brings itself up and resumes from its checkpoint. In
         lockstep every UAV is waited for without a step timeout until it has flown two steps on."""
         pid, step = child.pid, max(done, 0)
-        child.argv = child.planned_argv + ["-p", "autostart:=true"]
+        child.argv = restarted_argv(child)
         child.previous.append(PreviousProcess(pid, code, step))
         child.start(self.env)
         child.restarts += 1
@@ -239,9 +275,10 @@ class Supervisor:
         self.faultlog.add(step, "node_died", "sim", f"respawned as pid {child.pid}, resuming from its checkpoint",
                           exit_code=code, pid=pid, **startup)
         self.sim_outages.append({"died_after_step": done, "pid": pid, "exit_code": code,
-                                 "respawned_pid": child.pid, "died_monotonic": time.monotonic()})
+                                 "respawned_pid": child.pid, "warm_spare": child.from_spare,
+                                 "seen_unix_s": time.time(), "died_monotonic": time.monotonic()})
         self.log(f"run_system: sim (pid {pid}) exited with code {code} after step {step}; respawned "
-                 f"(pid {child.pid}), resuming from its checkpoint")
+                 f"(pid {child.pid}{', a warm spare' if child.from_spare else ''}), resuming from its checkpoint")
 
     def base_recovered(self, done: int) -> None:
         """Close the open outage (the base's or the sim's) once an estimate past the step it died after has
@@ -249,6 +286,7 @@ class Supervisor:
         for outage in self.outages + self.sim_outages:
             if "recovered_s" not in outage and done > outage["died_after_step"]:
                 outage["recovered_s"] = time.monotonic() - outage["died_monotonic"]
+                outage["recovered_unix_s"] = time.time()
                 outage["first_step_after"] = done
 
     def outage_summary(self, collector, outages: list[dict] | None = None) -> list[dict]:
@@ -268,8 +306,7 @@ class Supervisor:
                     missing = collector.steps_without_estimate()
                     entry["steps_without_commands"] = len([k for k in missing if k > after])
                 else:               # the steps whose truth was never published
-                    entry["steps_missed"] = int(np.sum(~np.isfinite(collector.truth[after + 1:
-                                                                                   collector.steps_completed + 1, 0])))
+                    entry["steps_missed"] = steps_without_truth(collector, after)
                 values = nees(run)[after + 1:]
                 values = values[np.isfinite(values)]
                 entry["nees_after_outage"] = float(np.mean(values)) if values.size else None
@@ -324,6 +361,14 @@ class Supervisor:
                               exit_code=code, pid=pid, **process, **startup)
         self.log(f"run_system: process {child.name} (pid {pid}, {names}) exited with code {code} {when}; "
                  f"respawned (pid {child.pid})")
+
+
+def steps_without_truth(collector, after: int) -> int:
+    """The steps after ``after`` (up to the last completed) of which no truth arrived."""
+    steps = range(after + 1, collector.steps_completed + 1)
+    if collector.scenario.multi_target:
+        return sum(k not in collector.targets_truth for k in steps)
+    return int(np.sum(~np.isfinite(collector.truth[after + 1:collector.steps_completed + 1, 0])))
 
 
 class UavListParameter:
