@@ -53,6 +53,8 @@ def test_a_run_whose_bag_fills_the_disk_tracks_on_and_keeps_every_complete_chunk
             summary = json.JSONDecoder().raw_decode(text)[0]
         assert summary["recording_stopped"] == "no space left on device" and summary["reason"] == NO_SPACE
         assert summary["complete"] and summary["steps_completed"] == 400    # tracking went on to the end
+        info = subprocess.run([sys.executable, "-m", "uavtrack_tools.cli", "bag", "info", str(out / "bag")],
+                              capture_output=True, text=True, timeout=120)
         copy = tmp_path / "bag"
         shutil.copytree(out / "bag", copy)
     result = reindex_bag(copy)
@@ -60,6 +62,15 @@ def test_a_run_whose_bag_fills_the_disk_tracks_on_and_keeps_every_complete_chunk
     steps = sorted(conversions.estimate_from_message(m.message, 1.0)[2]
                    for m in read_bag(copy, topics=["/target/estimate"]))
     assert len(steps) >= 10 and steps == list(range(len(steps))) and len(steps) < 401
+    # the counts are those of the messages in the bag, not of those the full disk dropped
+    in_bag: dict[str, int] = {}
+    for m in read_bag(copy):
+        in_bag[m.topic] = in_bag.get(m.topic, 0) + 1
+    counted = {topic: n for topic, n in summary["bag_message_counts"].items() if n}
+    assert counted == in_bag and counted["/target/estimate"] == len(steps)
+    assert info.returncode == 1 and "never closed" in info.stderr, info.stderr
+    assert f"Messages:          {sum(in_bag.values())} readable" in info.stderr, info.stderr
+    assert all(f"Topic: {topic} | Count: {n}" in info.stderr for topic, n in in_bag.items()), info.stderr
 
 
 def test_a_study_whose_results_fill_the_disk_stops_and_says_so(tmp_path):

@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from uavtrack_tools.bag.mcap_summary import read_metadata
+from uavtrack_tools.bag.mcap_summary import read_file_summary, read_metadata
 from uavtrack_tools.bag.metadata import METADATA_FILE, NotABag, split_order, storage_files, unfinished_files
 
 
@@ -16,15 +16,41 @@ class NeverClosed(NotABag):
 
 
 def never_closed_text(bag_dir: Path, unfinished: list[Path]) -> str:
-    """What ``bag info`` says of a bag that was never closed: files, size, the command that recovers it."""
+    """What ``bag info`` says of a bag that was never closed: files, size, the messages that can be read (those
+    ``reindex`` keeps), the command that recovers it."""
     files = split_order(bag_dir.glob("*.mcap"))
     metadata = "its metadata.yaml does not count them" if (bag_dir / METADATA_FILE).exists() else \
         f"it has no {METADATA_FILE}"
+    counts = readable_counts(files, unfinished)
+    indent = chr(10) + " " * 19
     return (f"bag '{bag_dir}' was never closed (its recorder died, or is still recording): {', '.join(p.name for p in unfinished)} "
             f"{'has' if len(unfinished) == 1 else 'have'} no summary or footer and {metadata}\n"
-            f"{'Files:':<19}{(chr(10) + ' ' * 19).join(p.name for p in files)}\n"
+            f"{'Files:':<19}{indent.join(p.name for p in files)}\n"
             f"{'Bag size:':<19}{format_size(sum(p.stat().st_size for p in files))}\n"
+            f"{'Messages:':<19}{sum(counts.values())} readable (in complete records: what reindex keeps)\n"
+            f"{'Topic information:':<19}{indent.join(f'Topic: {name} | Count: {n}' for name, n in counts.items())}\n"
             f"recover it with:   uavtrack bag reindex {bag_dir}")
+
+
+def readable_counts(files: list[Path], unfinished: list[Path]) -> dict[str, int]:
+    """Per topic, the messages of ``files`` a reader gets back: a finished file's from its summary, an
+    unfinished (or unreadable) one's from its complete records (``reindex.readable_messages``)."""
+    from uavtrack_tools.bag.reindex import readable_messages
+
+    counts: dict[str, int] = {}
+    for path in files:
+        try:
+            found = None if path in unfinished else {t.name: t.message_count for t in read_file_summary(path).topics}
+        except Exception:          # not a finished MCAP after all: what it holds is read record by record
+            found = None
+        if found is None:
+            try:
+                found = readable_messages(path).counts
+            except OSError:
+                found = {}
+        for name, n in found.items():
+            counts[name] = counts.get(name, 0) + n
+    return counts
 
 
 def format_size(size: int) -> str:

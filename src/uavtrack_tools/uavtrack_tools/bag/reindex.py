@@ -119,31 +119,65 @@ class _Copy:
             writer.add_metadata(record.name, dict(record.metadata))
 
 
+def _complete_records(source, report: FileReport):
+    """The records of ``source`` up to its cut, in order, a chunk's broken up (the chunk whole, or nothing of
+    it); ``report`` says how far they went (``kept_end``, ``kept_chunks``) and why they stopped (``problem``)."""
+    try:
+        for record in StreamReader(_WholeReads(source), emit_chunks=True, validate_crcs=True).records:
+            if isinstance(record, Chunk):
+                yield from breakup_chunk(record, validate_crc=True)
+                report.kept_chunks += 1
+            elif isinstance(record, (DataEnd, Footer)):
+                report.problem = "its summary is unreadable"
+                return
+            else:
+                yield record
+            report.kept_end = source.tell()
+    except Exception as error:   # the cut: a record past the end, a chunk or CRC that does not check out
+        report.problem = str(error) or type(error).__name__
+
+
 def _copy_complete_records(source, sink, report: FileReport) -> None:
     """Copy every complete record of ``source`` into ``sink`` as a finished MCAP; ``report`` says how far."""
     copy = _Copy(McapFileWriter(sink), report)
     started = False
-    try:
-        for record in StreamReader(_WholeReads(source), emit_chunks=True, validate_crcs=True).records:
-            if isinstance(record, Header):
-                copy.writer.start(record.profile, record.library)
-                started = True
-            elif isinstance(record, Chunk):
-                inner = breakup_chunk(record, validate_crc=True)   # the chunk whole, or nothing of it
-                for item in inner:
-                    copy.record(item)
-                report.kept_chunks += 1
-            elif isinstance(record, (DataEnd, Footer)):
-                report.problem = "its summary is unreadable"
-                break
-            else:
-                copy.record(record)
-            report.kept_end = source.tell()
-    except Exception as error:   # the cut: a record past the end, a chunk or CRC that does not check out
-        report.problem = str(error) or type(error).__name__
+    for record in _complete_records(source, report):
+        if isinstance(record, Header):
+            copy.writer.start(record.profile, record.library)
+            started = True
+        else:
+            copy.record(record)
     if not started:
         raise NotAnMcap(f"its MCAP header is unreadable ({report.problem})")
     copy.writer.finish()
+
+
+@dataclass
+class Readable:
+    """What a reader gets back of an MCAP file cut off: messages per topic and their log time range (ns;
+    0, 0 without any)."""
+
+    counts: dict[str, int]
+    start_ns: int = 0
+    end_ns: int = 0
+
+
+def readable_messages(path: Path) -> Readable:
+    """The messages of the cut MCAP file ``path`` that ``reindex`` keeps (those of its complete records),
+    counted per topic, without changing the file."""
+    topics: dict[int, str] = {}
+    counts: dict[str, int] = {}
+    start = end = None
+    with open(path, "rb") as source:
+        for record in _complete_records(source, FileReport(path, None)):
+            if isinstance(record, Channel):
+                topics.setdefault(record.id, record.topic)
+            elif isinstance(record, Message) and record.channel_id in topics:
+                topic = topics[record.channel_id]
+                counts[topic] = counts.get(topic, 0) + 1
+                start = record.log_time if start is None else min(start, record.log_time)
+                end = record.log_time if end is None else max(end, record.log_time)
+    return Readable(counts, start or 0, end or 0)
 
 
 def _rebuild(path: Path) -> FileReport:

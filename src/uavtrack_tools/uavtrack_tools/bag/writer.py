@@ -15,7 +15,9 @@ file still being written, and a bag whose writer was killed is one with an unfin
 A full file system stops the writer (``stopped``: ``"no space left on device"``): what is on disk stays as
 a killed writer leaves it (its complete chunks recoverable with ``reindex``), nothing more is written, and
 ``close()`` writes neither footer nor metadata (there is no room for them, and a bag that looks closed
-must be one).
+must be one). Its counts (``summary()``, what ``close()`` returns) are then those of the messages in the
+bag: the finished files' and, of the file the disk filled, those of its complete chunks on disk
+(``reindex.readable_messages``, what reindex keeps), not those dropped.
 
 ``custom_data`` (string keys and values, e.g. the scenario a run was recorded with) goes into
 metadata.yaml's rosbag2 ``custom_data`` field and into an MCAP Metadata record named
@@ -139,6 +141,7 @@ class BagWriter:
         self._sequence: dict[str, int] = {}
         self._files: list[FileRecord] = []
         self._file_last_ns = 0
+        self._finished_counts: dict[str, int] = {}    # topic -> its messages in the finished files
         self.closed = False
         #: why the writer stopped before it was closed (None: it did not)
         self.stopped: str | None = None
@@ -201,11 +204,25 @@ class BagWriter:
             self._sequence[name] = 0
 
     def _stop_if_full(self) -> bool:
-        """Stop writing for good once the file system was found full (``SpaceGuard.full``); whether it was."""
+        """Stop writing for good once the file system was found full (``SpaceGuard.full``), the counts made
+        those of the messages on disk (``_count_what_is_on_disk``); whether it was."""
         if self._stream.full and self.stopped is None:
             self.stopped, self.closed = os.strerror(errno.ENOSPC).lower(), True
             self._stream.close()
+            self._count_what_is_on_disk()
         return self.stopped is not None
+
+    def _count_what_is_on_disk(self) -> None:
+        """Every topic's count: its messages in the finished files and in the complete records of the file
+        the disk filled; that file's count and time range the same."""
+        from uavtrack_tools.bag.reindex import readable_messages
+
+        readable = readable_messages(self.path)
+        for name, record in self._topics.items():
+            record.message_count = self._finished_counts.get(name, 0) + readable.counts.get(name, 0)
+        current = self._files[-1]
+        current.message_count = sum(readable.counts.values())
+        current.starting_time_ns, current.duration_ns = readable.start_ns, readable.end_ns - readable.start_ns
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Append one serialized message of a registered topic (to a new file if the current one is full)."""
@@ -250,6 +267,7 @@ class BagWriter:
         if self._stop_if_full():
             return
         finished = self._summary_locked()
+        self._finished_counts = {name: record.message_count for name, record in self._topics.items()}
         self._open_file()
         try:
             write_metadata(self.bag_dir, finished)
@@ -291,7 +309,7 @@ class BagWriter:
                 return summary
             self._finish_file()
             if self._stop_if_full():
-                return summary
+                return self._summary_locked()       # the messages on disk
             self.closed = True
         write_metadata(self.bag_dir, summary)
         return summary
