@@ -18,6 +18,8 @@ def test_a_base_killed_mid_run_resumes_from_its_checkpoint_and_lockstep_loses_no
     (outage,) = s["base_outages"]
     assert outage["died_after_step"] >= 40 and outage["recovered_s"] > 0 and outage["warm_spare"], outage
     assert outage["steps_without_commands"] == 0
+    # the UAVs' history of the steps the checkpoint holds is not counted again, whenever it arrives
+    assert s["late_measurements"] == 0 and s["missing_measurements"] == 0, s
     died = [f for f in s["faults"] if f["kind"] == "node_died"]
     assert died and "resuming from its checkpoint" in died[0]["action"], died
     assert "resumed after step 40" in (out / "logs" / "base_station.log").read_text()

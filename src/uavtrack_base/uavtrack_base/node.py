@@ -133,6 +133,9 @@ class BaseStationNode(ManagedNode):
             raise ScenarioError(error, "respawning_uavs")
         self.respawning = {int(i) - 1 for i in respawning or []}
         self.step = 0 if self.resume is None else self.resume.step + 1               # the step being collected (0: not started)
+        # a restarted base: the last step its checkpoint folded in; the UAVs' history of it and of the steps
+        # before is dropped unseen whenever it arrives (their writers can match this base after it resumed)
+        self.folded_step = -1 if self.resume is None else self.resume.step
         self.blocking = (0, 0)      # (step, UAV) that try_close found still awaited last
         # step -> (tau, f, wall ns of its arrival here), or None: arrived but dropped at the boundary
         self.measurements: list[dict[int, tuple[float, float, int] | None]] = [{} for _ in range(self.n)]
@@ -308,7 +311,7 @@ class BaseStationNode(ManagedNode):
         except CdrError as exc:
             self.reject(i, self.step, "malformed", f"measurement ({exc})")
             return
-        if self.resume is not None and k <= self.resume.step:
+        if k <= self.folded_step:
             return                         # history of steps the checkpoint has folded in already
         reason = validation.check_arrival(tau, doppler, frame, k, topics.uav_frame(i), max(self.step, 1),
                                           self.scenario.future_steps)
@@ -332,6 +335,8 @@ class BaseStationNode(ManagedNode):
         except CdrError as exc:
             self.reject(i, self.step, "malformed", f"echoes ({exc})")
             return
+        if k <= self.folded_step:
+            return                         # history of steps the checkpoint has folded in already
         finite = bool(np.all(np.isfinite(values)))
         reason = validation.check_arrival(0.0 if finite else np.nan, 0.0, frame, k, topics.uav_frame(i),
                                           max(self.step, 1), self.scenario.future_steps)
@@ -700,8 +705,16 @@ class BaseStationNode(ManagedNode):
         self.finish_node()
 
 
+def preload() -> None:
+    """What configure imports (the NIS window's scipy.special, the many-targets tracker), loaded before a
+    start gate: a warm spare's configure then imports nothing (0.4-0.8 s on a loaded machine)."""
+    import scipy.special  # noqa: F401
+
+    import uavtrack_core.multitarget.tracker  # noqa: F401
+
+
 def main(args=None) -> int:
-    return run_node(BaseStationNode, args)
+    return run_node(BaseStationNode, args, preload=preload)
 
 
 if __name__ == "__main__":

@@ -197,18 +197,23 @@ def finalize(executor, managed: list[ManagedNode], timeout_s: float = FINALIZE_T
         managed[0].get_logger().warn(f"no lifecycle shutdown within {timeout_s:g} s for {left}: exiting")
 
 
-def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, executor_kind: str | None = None) -> int:
+def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, executor_kind: str | None = None,
+             preload: Callable[[], None] | None = None) -> int:
     """Init rclpy, build the node, spin until it reports done (``node.done`` Future) or a signal."""
-    return run_nodes(lambda: iter([make_node()]), args, executor_kind)
+    return run_nodes(lambda: iter([make_node()]), args, executor_kind, preload)
 
 
-def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor_kind: str | None = None) -> int:
+def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor_kind: str | None = None,
+              preload: Callable[[], None] | None = None) -> int:
     """Init rclpy, build the nodes ``make_nodes()`` yields (one context, one executor: the composition
     pattern), spin until every node with a ``done`` Future has completed it, or a signal.
-    Nodes built before one that fails to build are destroyed too."""
+    Nodes built before one that fails to build are destroyed too. ``preload``: what the nodes import
+    lazily, imported before a start gate (a process that waits at one: a warm spare, a staged start)."""
     try:
         die_with_parent()              # a launcher's child ends with it (``parent``)
         preload_type_supports()
+        if preload is not None and os.environ.get(START_AFTER_VARIABLE):
+            preload()
         # rclpy's first log call finds its caller with inspect, which first maps every loaded module to its
         # file (realpath of each): 0.1 s of a node's construction after the gate, here before it
         inspect.getframeinfo(sys._getframe())
