@@ -211,7 +211,7 @@ class Supervisor:
 
     def check(self, children, done: int, collector) -> None:
         """React to every child that exited with a non-zero code since the last call
-        (``done``: the steps completed, -1 during start-up)."""
+        (``done``: the steps completed, -1 during start-up); then keep the warm spares (``keep_spares``)."""
         for child in self.new_deaths(children):
             code = child.poll()
             self.handled.add((child.name, child.pid))
@@ -237,6 +237,7 @@ class Supervisor:
                 reason = f"node {child.name} (pid {child.pid}) exited with code {code}"
                 self.faultlog.add(step, "node_died", child.name, "run stopped", exit_code=code, pid=child.pid)
                 raise FatalNodeDeath(reason, child.name)
+        self.keep_spares(children)
 
     def restart_base(self, child, code: int, done: int) -> None:
         """Start the base again (``--respawn``): it brings itself up and resumes from its checkpoint."""

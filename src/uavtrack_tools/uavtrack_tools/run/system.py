@@ -311,7 +311,6 @@ class SystemRun:
         if supervisor.outages or supervisor.sim_outages:
             supervisor.base_recovered(done)
         if self.args.respawn:
-            supervisor.keep_spares(self.children)
             supervisor.caught_up(watch.collector, done)
             watch.respawning_parameter.update(supervisor.respawning)
         if supervisor.base_dead is not None:
