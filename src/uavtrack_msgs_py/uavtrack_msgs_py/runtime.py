@@ -90,14 +90,27 @@ def make_executor(required: str | None = None):
 #: (run_system --secure, see ``uavtrack_tools.secure.plan.start_stages``); unset: no wait
 START_AFTER_VARIABLE = "UAVTRACK_START_AFTER"
 START_AFTER_TIMEOUT_S = 300.0
+#: ``UAVTRACK_START_AFTER_TIMEOUT``: seconds to wait at the gate instead of ``START_AFTER_TIMEOUT_S``;
+#: ``inf`` for a warm spare (``uavtrack_tools.run.processes``), which may wait for the whole run and ends
+#: with its launcher (``parent``)
+START_AFTER_TIMEOUT_VARIABLE = "UAVTRACK_START_AFTER_TIMEOUT"
 
 
-def wait_for_start_gate(environ=os.environ, timeout_s: float = START_AFTER_TIMEOUT_S) -> None:
+def wait_for_start_gate(environ=os.environ, timeout_s: float | None = None) -> None:
     """Return once the file named by ``UAVTRACK_START_AFTER`` exists (at once when unset); exit with
-    code 1 after ``timeout_s`` (its launcher is gone), before anything of ROS was created."""
+    code 1 after ``timeout_s`` (default ``UAVTRACK_START_AFTER_TIMEOUT`` or ``START_AFTER_TIMEOUT_S``:
+    its launcher is gone), before anything of ROS was created."""
     gate = environ.get(START_AFTER_VARIABLE)
     if not gate:
         return
+    if timeout_s is None:
+        text = environ.get(START_AFTER_TIMEOUT_VARIABLE, "").strip()
+        try:
+            timeout_s = float(text) if text else START_AFTER_TIMEOUT_S
+        except ValueError:
+            print(f"error: {START_AFTER_TIMEOUT_VARIABLE} must be a number of seconds or inf, got {text!r}",
+                  file=sys.stderr)
+            raise SystemExit(2) from None
     deadline = time.monotonic() + timeout_s
     while not os.path.exists(gate):
         if time.monotonic() > deadline:
@@ -184,18 +197,23 @@ def finalize(executor, managed: list[ManagedNode], timeout_s: float = FINALIZE_T
         managed[0].get_logger().warn(f"no lifecycle shutdown within {timeout_s:g} s for {left}: exiting")
 
 
-def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, executor_kind: str | None = None) -> int:
+def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, executor_kind: str | None = None,
+             preload: Callable[[], None] | None = None) -> int:
     """Init rclpy, build the node, spin until it reports done (``node.done`` Future) or a signal."""
-    return run_nodes(lambda: iter([make_node()]), args, executor_kind)
+    return run_nodes(lambda: iter([make_node()]), args, executor_kind, preload)
 
 
-def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor_kind: str | None = None) -> int:
+def run_nodes(make_nodes: Callable[[], Iterator], args=None, executor_kind: str | None = None,
+              preload: Callable[[], None] | None = None) -> int:
     """Init rclpy, build the nodes ``make_nodes()`` yields (one context, one executor: the composition
     pattern), spin until every node with a ``done`` Future has completed it, or a signal.
-    Nodes built before one that fails to build are destroyed too."""
+    Nodes built before one that fails to build are destroyed too. ``preload``: what the nodes import
+    lazily, imported before a start gate (a process that waits at one: a warm spare, a staged start)."""
     try:
         die_with_parent()              # a launcher's child ends with it (``parent``)
         preload_type_supports()
+        if preload is not None and os.environ.get(START_AFTER_VARIABLE):
+            preload()
         # rclpy's first log call finds its caller with inspect, which first maps every loaded module to its
         # file (realpath of each): 0.1 s of a node's construction after the gate, here before it
         inspect.getframeinfo(sys._getframe())
