@@ -114,6 +114,8 @@ def main(argv=None) -> int:
     p.add_argument("--sizes", default="8,32", help="comma-separated team sizes")
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--repeat", type=int, default=1)
+    p.add_argument("--per-uav-max", type=int, default=8,
+                   help="run centralized-per-uav only up to this N (its start-up with a process per UAV is long)")
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)
     sizes = [int(n) for n in args.sizes.split(",")]
@@ -122,7 +124,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="uavtrack_team_graph_") as tmp:
         for r in range(args.repeat):
             for n in sizes:
-                for layout in LAYOUTS:
+                for layout in [name for name in LAYOUTS if name != "centralized-per-uav" or n <= args.per_uav_max]:
                     out = Path(tmp) / f"{layout}_{n}_{r}"
                     figures = one_run(n, layout, args.steps, out)
                     runs.setdefault((n, layout), []).append(figures)
@@ -130,7 +132,8 @@ def main(argv=None) -> int:
     results = {"steps": args.steps, "repeat": args.repeat, "controller": "osa", "cpu_count": os.cpu_count(),
                "wall_s": time.monotonic() - started, "load_average_before": list(load_before),
                "load_average_after": list(os.getloadavg()),
-               "sizes": {str(n): {layout: medians(runs[(n, layout)]) for layout in LAYOUTS} for n in sizes}}
+               "sizes": {str(n): {layout: medians(runs[(n, layout)]) for layout in LAYOUTS if (n, layout) in runs}
+                         for n in sizes}}
     from benchmark_stamp import publish  # scripts/ is on sys.path (the script's own directory)
     publish(results, args.json)
     return 0

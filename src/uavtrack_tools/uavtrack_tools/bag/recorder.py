@@ -240,9 +240,11 @@ class BagRecorder:
             self._timer = None
         if self.writer is not None and not self.writer.closed:
             self.drain()
+        # the bag first: should a subscription's destruction hang in the middleware (it did once, in
+        # Subscription.destroy, after a 33-process graph's nodes had gone), the bag is finished already
+        summary = None if self.writer is None else self.writer.close()
+        self._report_stop()          # the last batches, written here, can be the ones that met the full disk
         for subscription in self._subscriptions.values():
             self.node.destroy_subscription(subscription)
         self._subscriptions.clear()
-        summary = None if self.writer is None else self.writer.close()
-        self._report_stop()          # the last batches, written here, can be the ones that met the full disk
         return summary
