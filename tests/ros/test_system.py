@@ -52,12 +52,13 @@ def test_lockstep_other_fleets_and_controllers(ros_env, tmp_path, extra):
     assert_equals_offline(out, 100)
     # lossless from step 0: the base starts only once every publisher has matched the recorder
     counts = Counter(m.topic for m in iter_messages(out / "bag"))
-    per_step = {topics.CLOCK: 101, topics.TARGET_TRUTH: 101, topics.TARGET_ESTIMATE: 101,
-                topics.VISUALIZATION: 2 * 101}
+    per_step = {topics.CLOCK: 101, topics.TARGET_TRUTH: 101, topics.TARGET_ESTIMATE: 101}
     for i in range(n):
         per_step.update({topics.uav_topic(i, topics.UAV_ODOM): 101, topics.uav_topic(i, topics.UAV_MEASUREMENT): 100,
                          topics.uav_topic(i, topics.UAV_CMD_HEADING): 100})
     assert {t: counts[t] for t in per_step} == per_step
+    # markers for a viewer at system.marker_rate: the sim's and the base's, each with the first and last step
+    assert 4 <= counts[topics.VISUALIZATION] <= 2 * 101
 
 
 def test_realtime_completes_and_reports_late_and_missing(ros_env, tmp_path):

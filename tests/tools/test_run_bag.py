@@ -50,10 +50,9 @@ def lockstep_run(tmp_path_factory):
 
 def loop_topic_counts(steps: int, uavs: int) -> dict[str, int]:
     """What the publishers send in lockstep: one message per step on every loop topic (steps 0..S
-    for state, 1..S for measurements and commands), two marker arrays per step (sim and base).
-    /diagnostics: the base's S+1 (counted apart: the UAVs add a status whenever a counter changes)."""
-    counts = {topics.TARGET_TRUTH: steps + 1, topics.TARGET_ESTIMATE: steps + 1,
-              topics.CLOCK: steps + 1, topics.VISUALIZATION: 2 * (steps + 1)}
+    for state, 1..S for measurements and commands). /diagnostics: the base's S+1 (counted apart: the UAVs
+    add a status whenever a counter changes); /visualization at ``system.marker_rate`` (counted apart)."""
+    counts = {topics.TARGET_TRUTH: steps + 1, topics.TARGET_ESTIMATE: steps + 1, topics.CLOCK: steps + 1}
     for i in range(uavs):
         counts[topics.uav_topic(i, topics.UAV_ODOM)] = steps + 1
         counts[topics.uav_topic(i, topics.UAV_MEASUREMENT)] = steps
@@ -124,16 +123,19 @@ def test_counts_equal_mcap_statistics_and_what_was_published(lockstep_run):
     assert set(publishers) <= {"base_station", "uav1", "uav2"} and sum(publishers.values()) == counts[topics.DIAGNOSTICS]
 
     # what the publishers sent: every publisher's steps, each exactly once (no loss, no duplicate) ...
-    steps: dict[str, Counter] = {t: Counter() for t in expected}
-    for m in iter_messages(bag, topics=list(expected)):
+    steps: dict[str, Counter] = {t: Counter() for t in [*expected, topics.VISUALIZATION]}
+    for m in iter_messages(bag, topics=list(steps)):
         if m.topic == topics.VISUALIZATION:
             for marker_ns in {marker.ns for marker in m.message.markers} & {"target", "estimate"}:
                 steps[m.topic][(marker_ns, stamp_step(m.message.markers[0]))] += 1
         else:
             steps[m.topic][stamp_step(m.message)] += 1
     for topic, seen in steps.items():
-        if topic == topics.VISUALIZATION:
-            want = Counter({(ns, k): 1 for ns in ("target", "estimate") for k in range(STEPS + 1)})
+        if topic == topics.VISUALIZATION:     # the sim's and the base's, the first and last step among them
+            drawn = {ns: {k for n, k in seen if n == ns} for ns in ("target", "estimate")}
+            assert all({0, STEPS} <= ks for ks in drawn.values()), drawn
+            assert set(seen.values()) == {1} and sum(seen.values()) == counts[topics.VISUALIZATION], seen
+            continue
         elif topic.endswith(topics.UAV_MEASUREMENT) or topic.endswith(topics.UAV_CMD_HEADING):
             want = Counter({k: 1 for k in range(1, STEPS + 1)})
         else:

@@ -84,6 +84,7 @@ from uavtrack_msgs_py import clouds, conversions, diagnostics, endpoints, marker
 from uavtrack_msgs_py.cdr import CdrError
 from uavtrack_msgs_py.lifecycle import MANAGED_PARAMETERS, ManagedNode
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
+from uavtrack_msgs_py.rates import WallRate
 from uavtrack_msgs_py.runtime import kill_if_past, run_node
 from uavtrack_msgs_py.stamps import stamp_step
 
@@ -149,6 +150,8 @@ class BaseStationNode(ManagedNode):
                                                 topics.step_topic(self.multi), qos.CONTROL)
         self.diag_pub = endpoints.publisher(self, DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
         self.viz_pub = endpoints.publisher(self, MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
+        self.marker_rate, self.link_rate = WallRate(sc.marker_rate), WallRate(sc.diagnostics_rate)
+        self.drawn_tracks: set[int] = set()        # many targets: the track ids on the viewer's markers
         self.cmd_pubs = [endpoints.publisher(self, QuaternionStamped, topics.uav_topic(i, topics.UAV_CMD_HEADING),
                                              qos.CONTROL) for i in range(self.n)]
         # raw: the base reads the few fields it needs from the serialized messages (conversions.*_from_cdr)
@@ -638,8 +641,9 @@ class BaseStationNode(ManagedNode):
             level, message = diagnostics.ERROR, message + ", diverging"
         statuses = [diagnostics.status(diagnostics.FILTER_STATUS, level, message, values), *self.link_statuses(k)]
         self.diag_pub.publish(diagnostics.diagnostics_cdr(k, self.dt, statuses))
-        positions, headings = self.fleet.states_at(k)
-        self.viz_pub.publish(markers.base_markers_cdr(tr.state, tr.covariance, positions, headings, k, self.dt))
+        if self.markers_due(k):
+            positions, headings = self.fleet.states_at(k)
+            self.viz_pub.publish(markers.base_markers_cdr(tr.state, tr.covariance, positions, headings, k, self.dt))
 
     def publish_targets_reports(self, k: int, tracks, used, newest_arrival_ns: int) -> None:
         """Many targets: the filter status (track counts, plan and update times) and the tracks' markers."""
@@ -666,15 +670,28 @@ class BaseStationNode(ManagedNode):
                    else "initial")
         statuses = [diagnostics.status(diagnostics.FILTER_STATUS, level, message, values), *self.link_statuses(k)]
         self.diag_pub.publish(diagnostics.diagnostics_cdr(k, self.dt, statuses))
-        positions, headings = self.fleet.states_at(k)
-        self.viz_pub.publish(markers.tracks_markers_cdr(t, positions, headings, k, self.dt))
+        if self.markers_due(k):
+            positions, headings = self.fleet.states_at(k)
+            deleted = sorted(self.drawn_tracks - set(np.asarray(t.ids).tolist()))
+            self.viz_pub.publish(markers.tracks_markers_cdr(t, positions, headings, k, self.dt, deleted))
+            self.drawn_tracks = set(np.asarray(t.ids).tolist())
+
+    def markers_due(self, k: int) -> bool:
+        """Whether step k's markers go out: someone subscribes, and ``system.marker_rate`` allows (the first
+        step reported and the last always)."""
+        return self.viz_pub.get_subscription_count() > 0 and self.marker_rate.due(force=k >= self.scenario.steps)
 
     def link_statuses(self, k: int) -> list:
-        """Each UAV link's status at step k (STALE after ``diagnostics.STALE_STEPS`` steps without a report)."""
+        """Each UAV link's status at step k (STALE after ``diagnostics.STALE_STEPS`` steps without a report):
+        all of them at ``system.diagnostics_rate`` (the first step and the last always), else only those
+        whose level changed (none: the array holds the filter status alone)."""
+        changed = [i for i in range(self.n)
+                   if (self.fleet.staleness(i, k) >= diagnostics.STALE_STEPS) != self.stale[i]]
+        every = self.link_rate.due(force=k >= self.scenario.steps)
         statuses = []
-        for i in range(self.n):
+        for i in range(self.n) if every else changed:
             stale = self.fleet.staleness(i, k)
-            if (stale >= diagnostics.STALE_STEPS) != self.stale[i]:
+            if i in changed:
                 self.stale[i] = not self.stale[i]
                 if self.stale[i]:
                     self.get_logger().warn(f"step {k}: UAV {i + 1} is stale (last report step "

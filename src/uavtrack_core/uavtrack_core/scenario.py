@@ -153,6 +153,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("system.rate", "double", "realtime speed-up factor: a step lasts dt / rate seconds", 0.0, 1000.0, low_open=True),
     ParamSpec("system.deadline_fraction", "double", "realtime: fraction of a step after which the base updates with what arrived", 0.0, 1.0, low_open=True, high_open=True),
     ParamSpec("system.step_timeout", "double", "lockstep: wall seconds the base waits for a live UAV before closing a step without it", 0.0, 3600.0, low_open=True),
+    ParamSpec("system.marker_rate", "double", "marker arrays on /visualization per wall second at most, from the "
+              "sim and from the base (the first and last step always); 0: every step", 0.0, 1000.0),
+    ParamSpec("system.diagnostics_rate", "double", "the base's link statuses per wall second at most besides "
+              "every change of level (the filter status goes out every step); 0: every step", 0.0, 1000.0),
     ParamSpec("system.future_steps", "integer", "the base drops a measurement stamped more than this many steps after the step it collects", 0, 1000),
     ParamSpec("filter.gate_probability", "double", "chi-square (2 dof) NIS gate per UAV measurement pair; 1 disables the gate", 0.0, 1.0, low_open=True),
     ParamSpec("filter.nis_window", "integer", "steps over which the NIS is summed to detect divergence", 1, 100000),
@@ -269,6 +273,8 @@ class Scenario:
     deadline_fraction: float = 0.5
     step_timeout: float = 5.0
     future_steps: int = 1
+    marker_rate: float = 10.0
+    diagnostics_rate: float = 1.0
     gate_probability: float = 0.9999
     nis_window: int = 20
     divergence_probability: float = 0.999
@@ -512,6 +518,8 @@ def scenario_from_parameters(params: Mapping[str, Any]) -> Scenario:
         deadline_fraction=v["system.deadline_fraction"],
         step_timeout=v["system.step_timeout"],
         future_steps=v["system.future_steps"],
+        marker_rate=v["system.marker_rate"],
+        diagnostics_rate=v["system.diagnostics_rate"],
         gate_probability=v["filter.gate_probability"],
         nis_window=v["filter.nis_window"],
         divergence_probability=v["filter.divergence_probability"],

@@ -131,14 +131,14 @@ def targets_markers_cdr(ids, states, gone, step: int, dt: float) -> bytes:
     return bytes(w)
 
 
-def tracks_markers_cdr(tracks, positions, headings, step: int, dt: float) -> bytes:
-    """Serialized MarkerArray: per track (``StepTracks``-like) its ellipse and id, DELETE for its
-    ``deleted``; the UAVs' heading arrows as ``base_markers_cdr``'s."""
+def tracks_markers_cdr(tracks, positions, headings, step: int, dt: float, deleted=None) -> bytes:
+    """Serialized MarkerArray: per track (``StepTracks``-like) its ellipse and id, DELETE for the ids
+    ``deleted`` (default: the tracks' own ``deleted``); the UAVs' heading arrows as ``base_markers_cdr``'s."""
     stamp = step_nanoseconds(step, dt)
     positions = np.asarray(positions, dtype=float)
     headings = np.asarray(headings, dtype=float)
     ends = positions + 150.0 * np.stack([np.cos(headings), np.sin(headings)], axis=-1)
-    deleted = tuple(getattr(tracks, "deleted", ()))
+    deleted = tuple(getattr(tracks, "deleted", ()) if deleted is None else deleted)
     w = CdrWriter()
     w.uint32(2 * len(tracks.ids) + 2 * len(deleted) + len(positions))
     for ident, state, cov, confirmed in zip(np.asarray(tracks.ids).tolist(), tracks.states, tracks.covariances,

@@ -47,6 +47,7 @@ from uavtrack_msgs_py import clouds, conversions, endpoints, markers, qos, topic
 from uavtrack_msgs_py.cdr import CdrError, CdrReader
 from uavtrack_msgs_py.lifecycle import MANAGED_PARAMETERS, ManagedNode
 from uavtrack_msgs_py.parameters import declare_checked, declare_scenario_parameters
+from uavtrack_msgs_py.rates import WallRate
 from uavtrack_msgs_py.runtime import kill_if_past, run_node
 from uavtrack_msgs_py.stamps import nanoseconds_step, stamp_step
 from uavtrack_sim.checkpoint import SimCheckpoint, SimCheckpointError, read_sim_checkpoint, write_sim_checkpoint
@@ -73,6 +74,7 @@ class SimNode(ManagedNode):
         self.truth_pub = endpoints.publisher(self, PointCloud2 if self.multi else Odometry,
                                              topics.truth_topic(self.multi), qos.CONTROL)
         self.viz_pub = endpoints.publisher(self, MarkerArray, topics.VISUALIZATION, qos.VISUALIZATION)
+        self.marker_rate = WallRate(sc.marker_rate)
         self.team_estimates: dict[int, set] = {}   # decentralized: step -> the UAVs whose estimate is in
         self.silent: set[int] = set()              # decentralized: UAVs no longer awaited
         self.waiting_since = time.monotonic()
@@ -157,12 +159,19 @@ class SimNode(ManagedNode):
             ids = self.truth.alive
             states = self.truth.states[ids]
             self.truth_pub.publish(clouds.targets_truth_cdr(ids, states, k, self.dt))
-            gone = np.setdiff1d(self.shown_targets, ids).tolist()
-            self.viz_pub.publish(markers.targets_markers_cdr(ids, states, gone, k, self.dt))
-            self.shown_targets = ids
+            if self.markers_due(k):
+                gone = np.setdiff1d(self.shown_targets, ids).tolist()
+                self.viz_pub.publish(markers.targets_markers_cdr(ids, states, gone, k, self.dt))
+                self.shown_targets = ids
             return
         self.truth_pub.publish(conversions.truth_cdr(self.truth.state, k, self.dt))
-        self.viz_pub.publish(markers.target_markers_cdr(self.truth.state, k, self.dt))
+        if self.markers_due(k):
+            self.viz_pub.publish(markers.target_markers_cdr(self.truth.state, k, self.dt))
+
+    def markers_due(self, k: int) -> bool:
+        """Whether step k's markers go out: someone subscribes, and ``system.marker_rate`` allows (the first
+        step published and the last always)."""
+        return self.viz_pub.get_subscription_count() > 0 and self.marker_rate.due(force=k == self.scenario.steps)
 
     def advance(self) -> None:
         if self.truth.step_index >= self.scenario.steps:

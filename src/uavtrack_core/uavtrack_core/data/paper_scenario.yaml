@@ -69,6 +69,8 @@
       deadline_fraction: 0.5     # realtime: the base updates at this fraction of a step with what has arrived
       step_timeout: 5.0          # lockstep: wall seconds the base waits for a live UAV, then closes the step without it
       future_steps: 1            # the base drops measurements stamped beyond the collected step + 1
+      marker_rate: 10.0          # /visualization arrays per wall second at most (first and last step always); 0: every step
+      diagnostics_rate: 1.0      # the base's link statuses per wall second besides every change; 0: every step
     team:                        # who fuses and who steers
       architecture: centralized  # centralized: the base station | decentralized: no base, each UAV its own EKF (docs/decentralized.md)
       links: full                # decentralized: full | ring (UAV i hears i - 1 and i + 1) | range (within comm_range)

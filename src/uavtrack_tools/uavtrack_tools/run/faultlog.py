@@ -96,7 +96,10 @@ class FaultLog:
             self.add(k, "filter_diverging" if diverging else "filter_consistent", "base_station",
                      "reported in diagnostics (level ERROR)" if diverging else "reported in diagnostics")
         for i in range(self.n):
-            stale = report.levels.get(diagnostics.link_status_name(i)) == diagnostics.STALE
+            level = report.levels.get(diagnostics.link_status_name(i))
+            if level is None:           # the base sends a link's status on a change and at its rate only
+                continue
+            stale = level == diagnostics.STALE
             if stale != self.stale[i]:
                 self.stale[i] = stale
                 self.add(k, "uav_stale" if stale else "uav_rejoined", f"uav{i + 1}",
