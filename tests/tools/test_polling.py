@@ -6,6 +6,7 @@ from collections import deque
 
 from rclpy.subscription import Subscription
 
+from uavtrack_tools.ros import polling
 from uavtrack_tools.ros.polling import take_messages
 
 
@@ -29,19 +30,25 @@ class FakeSubscription:
         return (self.queue.popleft(), None) if self.queue else None
 
 
-def test_messages_are_taken_round_robin_until_every_queue_is_empty():
+def test_messages_are_taken_round_robin_until_every_queue_is_empty(monkeypatch):
     taken = []
     subscriptions = [FakeSubscription("a", 3, taken), FakeSubscription("b", 1, taken), FakeSubscription("c", 2, taken)]
     assert take_messages(subscriptions, budget_s=60.0) == 6
-    assert taken == ["a1", "b1", "c1", "a2", "c2", "a3"]
+    assert taken == ["a1", "a2", "a3", "b1", "c1", "c2"]      # up to TAKE_BATCH a visit
     assert take_messages(subscriptions, budget_s=60.0) == 0
+    monkeypatch.setattr(polling, "TAKE_BATCH", 1)
+    taken.clear()
+    subscriptions = [FakeSubscription("a", 3, taken), FakeSubscription("b", 1, taken), FakeSubscription("c", 2, taken)]
+    assert take_messages(subscriptions, budget_s=60.0) == 6
+    assert taken == ["a1", "b1", "c1", "a2", "c2", "a3"]
 
 
-def test_a_spent_budget_leaves_the_rest_queued():
+def test_a_spent_budget_leaves_the_rest_queued(monkeypatch):
+    monkeypatch.setattr(polling, "TAKE_BATCH", 2)
     taken = []
     subscriptions = [FakeSubscription("a", 5, taken), FakeSubscription("b", 5, taken)]
     assert take_messages(subscriptions, budget_s=0.0) == 0 and taken == []
-    assert take_messages(subscriptions, budget_s=60.0) == 10 and taken[:4] == ["a1", "b1", "a2", "b2"]
+    assert take_messages(subscriptions, budget_s=60.0) == 10 and taken[:6] == ["a1", "a2", "b1", "b2", "a3", "a4"]
 
 
 def test_the_polling_executor_runs_timers_and_leaves_subscriptions_to_the_poller(ros_env):

@@ -8,6 +8,7 @@ the orchestrator a whole core in lockstep. It takes every queued message directl
 
 from __future__ import annotations
 
+import functools
 import time
 
 #: the orchestrator's poll period: its subscriptions queue (keep-all or 1000 deep) while it sleeps
@@ -41,17 +42,21 @@ def handle_ready(executor, budget_s: float = HANDLE_BUDGET_S) -> None:
             pass
 
 
+#: messages taken from one subscription per visit of a round: a take that finds the queue empty costs as
+#: much as one that finds a message (3.3 us), and one message a visit made most takes empty ones
+TAKE_BATCH = 32
+
+
 def take_messages(subscriptions, budget_s: float = HANDLE_BUDGET_S) -> int:
     """Take the queued messages of ``subscriptions`` and call each one's callback, directly (rcl take, as
     rclpy's executor does for one message), for at most ``budget_s``; the count taken.
 
-    Round-robin, one message per subscription a round, so that when the budget runs out every topic
-    has been served alike: draining each in turn starved the last ones (the estimate among them)
-    whenever messages came in faster than the budget allowed. No wait set is built: with ~100
+    Round-robin, up to ``TAKE_BATCH`` messages per subscription a round, so that when the budget runs out
+    every topic has been served alike: draining each in turn starved the last ones (the estimate among
+    them) whenever messages came in faster than the budget allowed. No wait set is built: with ~100
     subscriptions (32 UAVs) rebuilding it for every round of ``handle_ready`` was a third of this
-    process's CPU (py-spy)."""
-    from rclpy.subscription import Subscription
-
+    process's CPU (py-spy). A subscription leaves the round at its first empty take."""
+    message_only = _message_only()
     deadline = time.monotonic() + budget_s
     taken = 0
     pending = list(subscriptions)
@@ -60,18 +65,30 @@ def take_messages(subscriptions, budget_s: float = HANDLE_BUDGET_S) -> int:
         for subscription in pending:
             if time.monotonic() >= deadline:
                 return taken
-            with subscription.handle:
-                item = subscription.handle.take_message(subscription.msg_type, subscription.raw)
-            if item is None:
-                continue
-            if subscription._callback_type is Subscription.CallbackType.MessageOnly:
-                subscription.callback(item[0])
-            else:
-                subscription.callback(*item)
-            taken += 1
-            still.append(subscription)
+            handle, msg_type, raw = subscription.handle, subscription.msg_type, subscription.raw
+            callback, only = subscription.callback, subscription._callback_type is message_only
+            with handle:        # the subscription is not destroyed while it is taken from (nor by a callback)
+                take = handle.take_message
+                for _ in range(TAKE_BATCH):
+                    item = take(msg_type, raw)
+                    if item is None:
+                        break
+                    if only:
+                        callback(item[0])
+                    else:
+                        callback(*item)
+                    taken += 1
+                else:
+                    still.append(subscription)
         pending = still
     return taken
+
+
+@functools.cache
+def _message_only():
+    from rclpy.subscription import Subscription
+
+    return Subscription.CallbackType.MessageOnly
 
 
 #: how often the executor runs the timers, services and clients (the subscriptions are taken directly)
