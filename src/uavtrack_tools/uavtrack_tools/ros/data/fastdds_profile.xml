@@ -10,10 +10,11 @@
   are complete within about 1 s. The lease (20 s) is unchanged. Reliable writers send a
   heartbeat every 100 ms instead of every 3 s, so a node that waits at exit for its last
   messages to be acknowledged waits about 0.1 s, not 1-2 s (measured on a 20-step run:
-  teardown 2 s -> 0.25 s). Reliable writers send no heartbeat piggybacked on their data: every
-  reader answered each one with an acknowledgement from its event thread, which cost a recorder of a
-  run 16-19 us of CPU per message recorded (dds.ev.0's CPU time; 6-7 us without); the periodic
-  heartbeat still repairs a lost sample within 100 ms. Everything else stays as rmw_fastrtps configures it (domain id, discovery range, transports).
+  teardown 2 s -> 0.25 s). A reliable reader answers a heartbeat after 50 ms instead of 5 ms: a writer
+  piggybacks one on its data, and answering each within 5 ms cost a recorder of a run 16-19 us of CPU
+  per message recorded (its event thread, dds.ev.0); with 50 ms the heartbeats of a burst share one
+  answer (6 us). Not sending the piggybacked heartbeats saved as much, but a flat-out keep_all writer
+  then waited for the periodic one to free its history (3 to 10 times slower). Everything else stays as rmw_fastrtps configures it (domain id, discovery range, transports).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="uavtrack_participant" is_default_profile="true">
@@ -30,11 +31,13 @@
     </rtps>
   </participant>
   <data_writer profile_name="uavtrack_writer" is_default_profile="true">
-    <qos>
-      <disable_heartbeat_piggyback>true</disable_heartbeat_piggyback>
-    </qos>
     <times>
       <heartbeatPeriod><nanosec>100000000</nanosec></heartbeatPeriod>
     </times>
   </data_writer>
+  <data_reader profile_name="uavtrack_reader" is_default_profile="true">
+    <times>
+      <heartbeatResponseDelay><nanosec>50000000</nanosec></heartbeatResponseDelay>
+    </times>
+  </data_reader>
 </profiles>
