@@ -233,17 +233,24 @@ class BagRecorder:
         self.write_pending()
         return taken
 
-    def stop(self):
-        """Stop recording, record what is queued, finalise the bag; returns its BagSummary (idempotent)."""
+    def finish(self):
+        """Stop recording, record what is queued, finalise the bag; returns its BagSummary (idempotent).
+        The subscriptions stay (``stop`` destroys them): should their destruction hang in the middleware,
+        the bag is finished already."""
         if self._timer is not None:
             self.node.destroy_timer(self._timer)
             self._timer = None
-        if self.writer is not None and not self.writer.closed:
+        if self.writer is None:
+            return None
+        if not self.writer.closed:
             self.drain()
-        # the bag first: should a subscription's destruction hang in the middleware (it did once, in
-        # Subscription.destroy, after a 33-process graph's nodes had gone), the bag is finished already
-        summary = None if self.writer is None else self.writer.close()
+        summary = self.writer.close()
         self._report_stop()          # the last batches, written here, can be the ones that met the full disk
+        return summary
+
+    def stop(self):
+        """``finish``, then destroy the subscriptions; the bag's BagSummary (idempotent)."""
+        summary = self.finish()
         for subscription in self._subscriptions.values():
             self.node.destroy_subscription(subscription)
         self._subscriptions.clear()

@@ -44,7 +44,7 @@ from uavtrack_tools.net.ddsnet import all_ports, udp_only_profile
 from uavtrack_tools.ros.domains import PROFILE_VARIABLES, claim_domain_id
 from uavtrack_tools.run.layout import node_commands
 from uavtrack_tools.run.options import EXIT_USAGE, build_parser, configure
-from uavtrack_tools.run.system import SystemRun
+from uavtrack_tools.run.system import SystemRun, exit_if_stuck
 from uavtrack_tools.secure.plan import ORCHESTRATOR
 
 ORCHESTRATOR_HOST = "orchestrator"
@@ -348,6 +348,7 @@ def run(argv=None) -> int:
             for sig, handler in handlers.items():
                 signal.signal(sig, handler)
             claim.release()
+    exit_if_stuck(system, code)       # the network is gone: a teardown stuck in the middleware stops nothing more
     return code
 
 

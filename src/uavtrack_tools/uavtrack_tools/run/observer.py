@@ -91,13 +91,35 @@ class Observer:
         self.node.destroy_node()
 
 
-def stop_recorder(recorder):
-    """The bag finished: its summary, or None (a warning) if finishing it failed; the run's summary is
-    written either way."""
+def finish_recorder(recorder):
+    """The bag finished (its subscriptions left for the teardown): its summary, or None (a warning) if
+    finishing it failed; the run's summary is written either way."""
     if recorder is None or recorder.writer is None:
         return None
     try:
-        return recorder.stop()
+        return recorder.finish()
     except Exception as exc:
         print(f"run_system: warning: finishing the bag failed: {exc}", file=sys.stderr)
         return None
+
+
+def within(seconds: float, work) -> bool:
+    """Run ``work()`` in a daemon thread; whether it returned within ``seconds`` (its exception, if it
+    raised in time, is raised here). A call stuck in the middleware cannot be interrupted: the thread is
+    left to the process's exit."""
+    import threading
+
+    failure: list[BaseException] = []
+
+    def run():
+        try:
+            work()
+        except BaseException as exc:       # handed to the caller
+            failure.append(exc)
+
+    thread = threading.Thread(target=run, name="teardown", daemon=True)
+    thread.start()
+    thread.join(seconds)
+    if failure:
+        raise failure[0]
+    return not thread.is_alive()

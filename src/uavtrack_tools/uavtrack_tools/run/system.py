@@ -29,7 +29,7 @@ from uavtrack_tools.run.failures import Interrupted, RunFailed
 from uavtrack_tools.run.layout import node_commands
 from uavtrack_tools.run.lifecycle import LifecycleManager, StartUp, managed_nodes, shut_down
 from uavtrack_tools.run.live import live_child, live_node_name, live_summary, port_taken, recorder_view
-from uavtrack_tools.run.observer import Observer, open_node, run_recorder, stop_recorder
+from uavtrack_tools.run.observer import Observer, finish_recorder, open_node, run_recorder, within
 from uavtrack_tools.run.options import (
     EXIT_FAILED,
     EXIT_INTERRUPTED,
@@ -78,6 +78,9 @@ class RunWatch:
     startup: StartUp | None = None
 
 
+#: seconds the middleware's teardown at the end (the recorder's subscriptions, the node, rclpy) may take
+TEARDOWN_TIMEOUT_S = 15.0
+
 #: seconds each end-of-run lifecycle transition may take (a finished node first waits up to 2 s for its
 #: readers' acknowledgements: ``uavtrack_msgs_py.runtime.FINISHED_ACK_TIMEOUT_S``)
 FINISH_TRANSITION_TIMEOUT_S = 5.0
@@ -120,6 +123,7 @@ class SystemRun:
         self.progress = Progress(0, enabled=False)   # the steps' bar, from the first estimate on
         self.live = None          # --live: the Foxglove server (in this process, or a Child), not a node of the graph
         self.shm_before: set = set()
+        self.teardown_hung = False     # the middleware's teardown never returned (``stop``)
         self.removed: list[str] = []
         self.bag_summary = None
 
@@ -371,12 +375,25 @@ class SystemRun:
         stop_all(self.children + ([self.live] if isinstance(self.live, Child) else []))
         self.mark("nodes_stopped_s")
         if self.watch is not None:
-            self.bag_summary = stop_recorder(self.watch.recorder)
-        if self.live is not None and not isinstance(self.live, Child):
-            self.live.close()
-        if self.watch is not None and self.watch.observer is not None:
-            self.watch.observer.close()
-        rclpy.try_shutdown()
+            self.bag_summary = finish_recorder(self.watch.recorder)
+
+        def teardown():
+            if self.watch is not None and self.watch.recorder is not None:
+                self.watch.recorder.stop()
+            if self.live is not None and not isinstance(self.live, Child):
+                self.live.close()
+            if self.watch is not None and self.watch.observer is not None:
+                self.watch.observer.close()
+            rclpy.try_shutdown()
+
+        # a dead process can leave a Fast DDS shared-memory port locked, and destroying an endpoint then
+        # blocks for good on its mutex (seen: Subscription.destroy -> SharedMemManager::Port::regenerate_port):
+        # the bag is finished already; the summary is written and the process exits without the teardown
+        if not within(TEARDOWN_TIMEOUT_S, teardown):
+            self.teardown_hung = True
+            print(f"run_system: warning: the middleware's teardown did not return within {TEARDOWN_TIMEOUT_S:g} s "
+                  "(a shared-memory port left locked by a dead process); the run's files are complete, exiting "
+                  "without it", file=sys.stderr)
         self.removed = remove_orphan_segments(self.shm_before)
         self.plan.claim.release()
         self.mark("bag_closed_s")
@@ -480,8 +497,20 @@ def usage_error(text: str) -> int:
     return EXIT_USAGE
 
 
+def exit_if_stuck(run, code: int) -> None:
+    """Exit at once with ``code`` if ``run``'s teardown left a thread stuck in the middleware (``stop``):
+    the interpreter's own exit would wait on it, or on rclpy's finalisers behind the same lock."""
+    if run is not None and getattr(run, "teardown_hung", False):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+
 def main(argv=None) -> int:
-    return SystemRun(build_parser().parse_args(argv)).execute()
+    run = SystemRun(build_parser().parse_args(argv))
+    code = run.execute()
+    exit_if_stuck(run, code)
+    return code
 
 
 if __name__ == "__main__":
