@@ -10,11 +10,12 @@
   are complete within about 1 s. The lease (20 s) is unchanged. Reliable writers send a
   heartbeat every 100 ms instead of every 3 s, so a node that waits at exit for its last
   messages to be acknowledged waits about 0.1 s, not 1-2 s (measured on a 20-step run:
-  teardown 2 s -> 0.25 s). A reliable reader answers a heartbeat after 50 ms instead of 5 ms: a writer
-  piggybacks one on its data, and answering each within 5 ms cost a recorder of a run 16-19 us of CPU
-  per message recorded (its event thread, dds.ev.0); with 50 ms the heartbeats of a burst share one
-  answer (6 us). Not sending the piggybacked heartbeats saved as much, but a flat-out keep_all writer
-  then waited for the periodic one to free its history (3 to 10 times slower). Everything else stays as rmw_fastrtps configures it (domain id, discovery range, transports).
+  teardown 2 s -> 0.25 s). Readers answer a heartbeat after rmw_fastrtps's 5 ms: 50 ms let the
+  heartbeats of a burst share one answer (a recorder's event thread: 6 us of CPU per message instead
+  of 16-19), but a restarted node then waited longer for the history it joins (its recovery, median
+  of 6 kills each, interleaved: base 2.1 s against 1.8 s), and the recorder's whole cost per message
+  changed by 6%, within the noise. Not sending the piggybacked heartbeats saved as much, but a
+  flat-out keep_all writer then waited for the periodic one to free its history (3 to 10 times slower). Everything else stays as rmw_fastrtps configures it (domain id, discovery range, transports).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="uavtrack_participant" is_default_profile="true">
@@ -35,9 +36,4 @@
       <heartbeatPeriod><nanosec>100000000</nanosec></heartbeatPeriod>
     </times>
   </data_writer>
-  <data_reader profile_name="uavtrack_reader" is_default_profile="true">
-    <times>
-      <heartbeatResponseDelay><nanosec>50000000</nanosec></heartbeatResponseDelay>
-    </times>
-  </data_reader>
 </profiles>
