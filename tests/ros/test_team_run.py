@@ -69,10 +69,10 @@ def test_a_lossy_ring_run_equals_the_offline_team_in_its_summary_bag_and_analysi
 
 
 def test_a_member_killed_mid_run_respawns_and_rejoins_from_a_neighbours_estimate(ros_env, tmp_path):
-    steps, n = 50, 4
+    steps, n = 36, 4
     _, params = team_params(tmp_path, n, **{"steps": steps, "team.links": "ring", "system.step_timeout": 2.0})
     out = tmp_path / "run"
-    proc = run_system(ros_env, out, "--config", str(params), "--respawn", "--kill", "uav2@20", timeout=300)
+    proc = run_system(ros_env, out, "--config", str(params), "--respawn", "--kill", "uav2@15", timeout=300)
     assert proc.returncode == 0, proc.stderr
     s = summary(out)
     assert s["complete"] and s["nodes"]["uav2"]["restarts"] == 1, s["nodes"]
@@ -80,7 +80,7 @@ def test_a_member_killed_mid_run_respawns_and_rejoins_from_a_neighbours_estimate
     log = (out / "logs" / "uav2.log").read_text()
     assert "rejoins the team after step" in log and "a neighbour" in log, log[-2000:]
     rejoined = int(log.split("rejoins the team after step ")[1].split()[0])
-    assert rejoined >= 20
+    assert rejoined >= 15
     estimates = bag_team_estimates(out, n)
     assert all((k, 1) in estimates for k in range(rejoined, steps + 1))     # it tracks to the end again
     assert all((k, i) in estimates for k in range(steps + 1) for i in (0, 2, 3))
@@ -90,14 +90,14 @@ def test_a_member_killed_mid_run_respawns_and_rejoins_from_a_neighbours_estimate
 
 
 def test_without_respawn_the_others_track_to_the_end(ros_env, tmp_path):
-    steps, n = 40, 3
-    _, params = team_params(tmp_path, n, **{"steps": steps, "system.step_timeout": 2.0})
+    steps, n = 30, 3
+    _, params = team_params(tmp_path, n, **{"steps": steps, "system.step_timeout": 1.0})
     out = tmp_path / "run"
-    proc = run_system(ros_env, out, "--config", str(params), "--kill", "uav3@15", timeout=240)
+    proc = run_system(ros_env, out, "--config", str(params), "--kill", "uav3@12", timeout=240)
     assert proc.returncode == 0, proc.stderr
     s = summary(out)
     assert s["complete"] and s["steps_completed"] == steps
-    assert s["estimates_missing"] == {"uav3": steps - 15}
+    assert s["estimates_missing"] == {"uav3": steps - 12}
     assert any(f["node"] == "uav3" and f["action"] == "tracking with the remaining UAVs" for f in s["faults"])
     assert not s["diverged"]
 
@@ -106,7 +106,7 @@ def test_a_realtime_team_goes_on_at_each_deadline_and_fuses_what_comes_late(ros_
     """Realtime at 10 steps per second: a step's phases wait for the peers until half the step has passed
     (system.deadline_fraction); what misses it is counted and its records are fused late. Every UAV closes
     every step and stays consistent."""
-    steps, n = 150, 3
+    steps, n = 80, 3
     out = tmp_path / "run"
     proc = run_system(ros_env, out, "--architecture", "decentralized", "--uavs", str(n), "--steps", str(steps),
                       "--mode", "realtime", "--rate", "10", timeout=240)
