@@ -94,7 +94,7 @@ def test_a_team_of_four_in_lockstep_equals_the_offline_team(ros_env, tmp_path, k
 def test_a_uav_killed_mid_run_leaves_the_others_tracking(ros_env, tmp_path):
     steps, kill_after = 40, 15
     scenario = with_formation(load_scenario(**{"team.architecture": "decentralized", "steps": steps,
-                                               "system.step_timeout": 5.0}), 3)
+                                               "system.step_timeout": 2.0}), 3)
     offline = simulate_team(scenario)
     codes, estimates, logs = run_team(ros_env, tmp_path, scenario, killed={1: kill_after})
     assert codes[0] == 0 and codes[1] == 0 and codes[3] == 0, {n: p.read_text()[-2000:] for n, p in logs.items()}
