@@ -79,6 +79,11 @@ class UavAgent:
         """Noisy ``(tau, f)`` of the target from where the UAV is now (``bistatic.measure`` for one receiver)."""
         return clean_measurement(target_state, self.position, self.velocity) + self.noise_std * self.rng.standard_normal(2)
 
+    def place(self, x: float, y: float, heading: float, step: int) -> None:
+        """Stand where a previous process of this UAV was last seen: after ``step``, at (x, y), heading."""
+        self.position, self.heading, self.step_index = np.array([x, y], dtype=float), float(heading), int(step)
+        self.velocity = self.speed * heading_vector(self.heading)
+
     def skip_measurements(self, steps: int) -> None:
         """Consume the noise draws of ``steps`` unmeasured steps, so later measurements keep their draws."""
         if steps > 0:

@@ -57,7 +57,6 @@ from uavtrack_core.decentralized.links import Gaps, LinkLoss, adjacency, catch_u
 from uavtrack_core.decentralized.planning import Intent, Planner, respond
 from uavtrack_core.decentralized.simulation import fresh_records, initial_knowledge, known_neighbours
 from uavtrack_core.scenario import ScenarioError
-from uavtrack_core.uav import heading_vector
 from uavtrack_msgs_py import conversions, diagnostics, endpoints, peers, qos, topics
 from uavtrack_msgs_py.cdr import CdrError
 from uavtrack_msgs_py.lifecycle import MANAGED_PARAMETERS, ManagedNode
@@ -148,8 +147,7 @@ class MemberNode(ManagedNode):
 
     def activate_node(self) -> None:
         if self.fusion.step == 0 and self.step is None and self.rejoin is None:
-            a = self.agent
-            self.odom_pub.publish(conversions.uav_odometry_cdr(self.index, a.position, a.heading, a.speed, 0, self.dt))
+            self.publish_odometry(0)
             self.publish_estimate(0)
             self.publish_status(0, 0, 0)
         self.progress()
@@ -300,8 +298,7 @@ class MemberNode(ManagedNode):
             return None
         step, x, y, heading = resume
         a = self.agent
-        a.position, a.heading, a.step_index = np.array([x, y]), heading, step
-        a.velocity = a.speed * heading_vector(heading)
+        a.place(x, y, heading, step)
         rejoin = Rejoin(step, time.monotonic())
         rejoin.subscription = endpoints.subscription(self, DiagnosticArray, topics.DIAGNOSTICS,
                                                      lambda data: self.on_status(rejoin, data), qos.DIAGNOSTICS,
@@ -353,7 +350,7 @@ class MemberNode(ManagedNode):
         self.rejoin = None
         self.get_logger().info(f"UAV {self.index + 1} rejoins the team after step {step} from UAV {peer + 1}'s "
                                f"estimate (last seen after step {rejoin.after}; {'a neighbour' if near[peer] else 'no neighbour in reach'})")
-        self.odom_pub.publish(conversions.uav_odometry_cdr(self.index, a.position, a.heading, a.speed, step, self.dt))
+        self.publish_odometry(step)
         self.publish_estimate(step)
         self.publish_status(step, 0, 0)
         if step >= sc.steps:
@@ -393,7 +390,7 @@ class MemberNode(ManagedNode):
         tau, doppler = a.measure(self.truths.pop(k))
         self.own = Record(self.index, k, float(tau), float(doppler), float(a.position[0]), float(a.position[1]),
                           yaw_through_quaternion(a.heading))
-        self.odom_pub.publish(conversions.uav_odometry_cdr(self.index, a.position, a.heading, a.speed, k, self.dt))
+        self.publish_odometry(k)
         self.peer_pub.publish(peers.records_cdr(self.index, [self.own] + self.relay + self.catch, k, self.dt))
         self.relay_round, self.got, self.seen = 1, [self.own], {self.own.key}
 
@@ -429,6 +426,10 @@ class MemberNode(ManagedNode):
                 "state": ",".join(repr(float(v)) for v in self.fusion.state),
                 "state_covariance": diagnostics.covariance_text(self.fusion.covariance)},
             hardware_id=f"uav{self.index + 1}")]))
+
+    def publish_odometry(self, k: int) -> None:
+        a = self.agent
+        self.odom_pub.publish(conversions.uav_odometry_cdr(self.index, a.position, a.heading, a.speed, k, self.dt))
 
     def publish_estimate(self, k: int) -> None:
         self.estimate_pub.publish(conversions.estimate_cdr(self.fusion.state, self.fusion.covariance, k, self.dt))

@@ -55,7 +55,6 @@ from sensor_msgs.msg import PointCloud2
 from uavtrack_core.agents import UavAgent
 from uavtrack_core.multitarget.echoes import EchoSensor
 from uavtrack_core.scenario import ScenarioError
-from uavtrack_core.uav import heading_vector
 from uavtrack_msgs_py import clouds, conversions, diagnostics, endpoints, qos, topics
 from uavtrack_msgs_py.cdr import CdrError
 from uavtrack_msgs_py.lifecycle import MANAGED_PARAMETERS, ManagedNode
@@ -117,9 +116,8 @@ class UavNode(ManagedNode):
             self.resumed_after = resume[0]
             step, x, y, heading = resume
             a = self.agent
-            a.position, a.heading, a.step_index = np.array([x, y]), heading, step
-            a.velocity = a.speed * heading_vector(heading)
-            a.rng.standard_normal(2 * step)       # the noise draws of steps 1..R
+            a.place(x, y, heading, step)
+            a.skip_measurements(step)             # the noise draws of steps 1..R
             self.faults.skip(step)
             for s in range(1, step + 1):
                 self.skip_echoes(s)
